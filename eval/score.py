@@ -1,0 +1,70 @@
+"""``floorbench score``: a map folder against its capture's exact ground truth.
+
+Reads the capture's ``capture.json`` (true poses) and ``ground_truth.geojson``, the map's
+``map.json``, brings the map into the world frame through the first frame's true pose, and
+computes :class:`eval.metrics.MapScore`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import shapely
+from shapely.geometry import shape
+
+from eval.metrics import THESIS_GT_PIXEL_SIZE_M, MapScore, map_to_world, score_map
+from kinect_model.errors import CaptureError
+from mapping.pipeline import read_map
+from scenes.ground_truth import load_ground_truth
+
+__all__ = ["score_capture_map"]
+
+
+def _read_manifest(capture_dir: Path) -> dict:
+    path = capture_dir / "capture.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CaptureError(f"{path}: no such file (is {capture_dir} a capture folder?)") from None
+    except json.JSONDecodeError as exc:
+        raise CaptureError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    frames = manifest.get("frames")
+    if not isinstance(frames, list) or not frames:
+        raise CaptureError(f"{path}: field 'frames' missing or empty")
+    for k, frame in enumerate(frames):
+        if "true_pose" not in frame:
+            raise CaptureError(f"{path}: frames[{k}].true_pose missing; only simulated captures "
+                               "carry the true poses that scoring needs")
+    return manifest
+
+
+def score_capture_map(capture_dir: str | os.PathLike, map_dir: str | os.PathLike, *,
+                      gt_pixel_size_m: float = THESIS_GT_PIXEL_SIZE_M) -> MapScore:
+    """Score the map in ``map_dir`` against the ground truth of ``capture_dir``."""
+    capture_dir, map_dir = Path(capture_dir), Path(map_dir)
+    manifest = _read_manifest(capture_dir)
+    gt_path = capture_dir / "ground_truth.geojson"
+    if not gt_path.exists():
+        raise CaptureError(f"{gt_path}: no such file; only simulated captures can be scored")
+    truth = load_ground_truth(gt_path)
+    the_map = read_map(map_dir)
+
+    first_pose = manifest["frames"][0]["true_pose"]
+
+    def to_world(geometry):
+        return shapely.transform(geometry, lambda xy: map_to_world(xy, first_pose))
+
+    contour_world = map_to_world(np.asarray(the_map["contour_m"], dtype=float), first_pose)
+    mapped_world = to_world(shape(the_map["floor_geometry"]))
+    used = [frame["rotation_deg"] for frame in the_map["frames"]]
+    true_yaw = [frame["true_pose"]["yaw_deg"] for frame in manifest["frames"]]
+    mapped_files = [frame["file"] for frame in the_map["frames"]]
+    if len(used) != len(true_yaw):  # frames skipped by the mapper: compare the ones it kept
+        by_file = {frame["file"]: frame["true_pose"]["yaw_deg"] for frame in manifest["frames"]}
+        true_yaw = [by_file[name] for name in mapped_files]
+    return score_map(contour_world, mapped_world, truth["observed_floor"], truth["free_floor"],
+                     used_rotation_deg=used, true_yaw_deg=true_yaw,
+                     timings_s=the_map.get("timings_s", {}), gt_pixel_size_m=gt_pixel_size_m)

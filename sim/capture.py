@@ -1,0 +1,124 @@
+"""Writing a capture folder (DESIGN.md) from a scene: render, add noise, mesh, PLY, ground truth.
+
+The folder is built in a temporary sibling and renamed into place at the end, so an interrupted
+capture leaves either the previous complete folder or none, never a half-written one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Literal
+
+import numpy as np
+
+from kinect_model.mesh import organized_mesh
+from kinect_model.noise import NoNoise
+from kinect_model.ply import write_ply
+from kinect_model.spec import KinectSpec
+from scenes.ground_truth import ground_truth_geojson
+from scenes.io import scene_to_dict
+from scenes.model import Scene, odometry_of
+from sim.render import DepthRenderer
+
+__all__ = ["CAPTURE_SCHEMA_VERSION", "CaptureSummary", "write_capture"]
+
+CAPTURE_SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class CaptureSummary:
+    """What :func:`write_capture` wrote."""
+
+    path: Path
+    n_frames: int
+    n_vertices: tuple[int, ...]
+    n_faces: tuple[int, ...]
+
+
+def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec = KinectSpec(),
+                  trajectory: str | None = None, noise=None, seed: int = 0,
+                  encoding: Literal["binary_little_endian", "ascii"] = "binary_little_endian",
+                  max_jump_ratio: float = 0.05,
+                  progress: Callable[[int, int], None] | None = None) -> CaptureSummary:
+    """Render every pose of a trajectory and write the capture folder.
+
+    Parameters
+    ----------
+    scene : Scene
+    out_dir : path
+        The capture folder; replaced as a whole if it exists.
+    spec : KinectSpec
+    trajectory : str, optional
+        Name of the scene's trajectory; its first one by default.
+    noise : NoiseModel, optional
+        ``NoNoise()`` by default. Frame k draws from ``default_rng([seed, k])``, so a capture is
+        the same bit for bit for the same seed.
+    seed : int
+    encoding : {"binary_little_endian", "ascii"}
+    max_jump_ratio : float
+        Triangles whose depth spread exceeds this share of their nearest depth are dropped.
+    progress : callable(done, total), optional
+    """
+    noise = NoNoise() if noise is None else noise
+    traj = scene.trajectory(trajectory)
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    renderer = DepthRenderer(scene, spec)
+    odometry = odometry_of(traj.poses)
+
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
+    try:
+        (tmp / "frames").mkdir()
+        frames, n_vertices, n_faces = [], [], []
+        for k, pose in enumerate(traj.poses):
+            depth = renderer.render(pose)
+            depth = noise.apply(depth, np.random.default_rng([seed, k]))
+            vertices, faces = organized_mesh(depth, spec, max_jump_ratio=max_jump_ratio)
+            name = f"frames/frame_{k:03d}.ply"
+            write_ply(tmp / name, vertices, faces, encoding=encoding)
+            n_vertices.append(len(vertices))
+            n_faces.append(len(faces))
+            frames.append({
+                "file": name,
+                "odometry": odometry[k],
+                "true_pose": {"x": pose.x, "y": pose.y, "z": pose.height_m,
+                              "yaw_deg": pose.yaw_deg, "tilt_deg": pose.tilt_deg},
+            })
+            if progress is not None:
+                progress(k + 1, len(traj.poses))
+        manifest = {
+            "schema_version": CAPTURE_SCHEMA_VERSION,
+            "kind": "simulated",
+            "sensor": spec.to_dict(),
+            "noise": noise.to_dict(),
+            "seed": int(seed),
+            "mesh": {"mode": "grid", "max_jump_ratio": max_jump_ratio, "encoding": encoding},
+            "scene": scene_to_dict(scene),
+            "trajectory": traj.name,
+            "frames": frames,
+        }
+        (tmp / "capture.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        geojson = ground_truth_geojson(scene, traj.poses, spec)
+        (tmp / "ground_truth.geojson").write_text(json.dumps(geojson) + "\n")
+        _replace_dir(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return CaptureSummary(out_dir, len(frames), tuple(n_vertices), tuple(n_faces))
+
+
+def _replace_dir(new: Path, target: Path) -> None:
+    """Put the finished folder ``new`` at ``target``, replacing what was there."""
+    if target.exists():
+        old = target.with_name(f".{target.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(target, old)
+        os.replace(new, target)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(new, target)
