@@ -1,8 +1,18 @@
 """Floor plans: rooms, obstacles, sensor trajectories and their exact ground-truth floor.
 
-Knows nothing of MuJoCo or the sensor's noise; see DESIGN.md.
+Knows nothing of MuJoCo or of the sensor's noise; see DESIGN.md.
 """
 
+from scenes.builtin import get_scene, list_scenes
+from scenes.ground_truth import (FAR_SHADOW_M, box_shadow, free_floor, ground_truth_geojson,
+                                 load_ground_truth, observed_floor, shadows, view_footprint)
+from scenes.io import load_scene_file, save_scene_file, scene_from_dict, scene_to_dict
 from scenes.model import BoxObstacle, Pose, Scene, Trajectory, odometry_of
 
-__all__ = ["BoxObstacle", "Pose", "Scene", "Trajectory", "odometry_of"]
+__all__ = [
+    "BoxObstacle", "Pose", "Scene", "Trajectory", "odometry_of",
+    "get_scene", "list_scenes",
+    "scene_to_dict", "scene_from_dict", "load_scene_file", "save_scene_file",
+    "free_floor", "view_footprint", "box_shadow", "shadows", "observed_floor",
+    "ground_truth_geojson", "load_ground_truth", "FAR_SHADOW_M",
+]
