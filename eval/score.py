@@ -59,12 +59,11 @@ def score_capture_map(capture_dir: str | os.PathLike, map_dir: str | os.PathLike
 
     contour_world = map_to_world(np.asarray(the_map["contour_m"], dtype=float), first_pose)
     mapped_world = to_world(shape(the_map["floor_geometry"]))
-    used = [frame["rotation_deg"] for frame in the_map["frames"]]
-    true_yaw = [frame["true_pose"]["yaw_deg"] for frame in manifest["frames"]]
-    mapped_files = [frame["file"] for frame in the_map["frames"]]
-    if len(used) != len(true_yaw):  # frames skipped by the mapper: compare the ones it kept
-        by_file = {frame["file"]: frame["true_pose"]["yaw_deg"] for frame in manifest["frames"]}
-        true_yaw = [by_file[name] for name in mapped_files]
+    # frames the mapper skipped (no floor found) carry no rotation: compare the ones it used
+    used_frames = [frame for frame in the_map["frames"] if not frame.get("skipped")]
+    used = [frame["rotation_deg"] for frame in used_frames]
+    by_file = {frame["file"]: frame["true_pose"]["yaw_deg"] for frame in manifest["frames"]}
+    true_yaw = [by_file[frame["file"]] for frame in used_frames]
     return score_map(contour_world, mapped_world, truth["observed_floor"], truth["free_floor"],
                      used_rotation_deg=used, true_yaw_deg=true_yaw,
                      timings_s=the_map.get("timings_s", {}), gt_pixel_size_m=gt_pixel_size_m)

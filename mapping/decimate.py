@@ -1,0 +1,74 @@
+"""Triangle decimation of a frame's mesh (thesis 2.2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+__all__ = ["decimate", "check_mesh"]
+
+
+def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a triangle mesh and return it as ``float64`` / ``int64`` arrays.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres
+    faces : (m, 3) int
+        Indices into ``vertices``.
+
+    Raises
+    ------
+    ValueError
+        Naming ``vertices`` or ``faces`` when a shape, value or index is wrong.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (n, 3), got {vertices.shape}")
+    if not np.all(np.isfinite(vertices)):
+        raise ValueError("vertices must be finite (found NaN or inf)")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"faces must have shape (m, 3), got {faces.shape}")
+    if faces.size and not np.issubdtype(faces.dtype, np.integer):
+        raise ValueError(f"faces must hold integers, got dtype {faces.dtype}")
+    faces = faces.astype(np.int64, copy=False)
+    if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise ValueError(
+            f"faces index vertices out of range [0, {len(vertices)}): "
+            f"min {faces.min()}, max {faces.max()}"
+        )
+    return vertices, faces
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, target_faces: int
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Reduce a mesh to about ``target_faces`` triangles, keeping its shape (thesis 2.2).
+
+    The thesis used MatLab's ``reducepatch``; here quadric error decimation
+    (``trimesh.Trimesh.simplify_quadric_decimation``, fast-simplification backend) plays its
+    part. Face winding, hence the side the normals face, is kept.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres
+    faces : (m, 3) int
+    target_faces : int
+        Wanted face count (>= 4). When ``m <= target_faces`` the mesh is returned unchanged.
+
+    Returns
+    -------
+    vertices : (n', 3) float64, metres
+    faces : (m', 3) int64
+        ``m'`` is close to, and usually not above, ``target_faces``.
+    """
+    vertices, faces = check_mesh(vertices, faces)
+    if isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer)) \
+            or target_faces < 4:
+        raise ValueError(f"target_faces must be an integer >= 4, got {target_faces!r}")
+    if len(faces) <= target_faces:
+        return vertices, faces
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+    reduced = mesh.simplify_quadric_decimation(face_count=int(target_faces))
+    return (np.asarray(reduced.vertices, dtype=np.float64),
+            np.asarray(reduced.faces, dtype=np.int64))

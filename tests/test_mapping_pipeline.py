@@ -1,0 +1,115 @@
+"""The whole pipeline on a tiny synthetic capture whose floor area is known."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from kinect_model.errors import NoFloorFound
+from kinect_model.ply import write_ply
+from mapping.params import DecimationParams, PipelineParams
+from mapping.pipeline import STAGES, map_capture, read_map, write_map
+from mapping.synthetic import camera_axes_in_levelled, grid_mesh, weld_meshes
+
+HEIGHT = 0.64
+WALL_X = -3.5          # map frame: the far wall, 3.5 m in front of the first sensor
+# Frame k: (translation [tx, ty] in the map frame, tilt in degrees, nearest floor seen, m).
+FRAMES = [((0.0, 0.0), -10.0, 1.0), ((-0.5, 0.0), -5.0, 1.0)]
+# Union of the floor seen: x in [-3.5, -1.0], y in [-1, 1].
+KNOWN_AREA_M2 = 2.5 * 2.0
+
+
+def _frame_mesh(translation, tilt_deg, near_m, rng, cell=0.05):
+    """Floor + far wall in the sensor's levelled frame, then in its Kinect camera frame."""
+    wall_x = WALL_X - translation[0]                  # local x of the wall
+    depth = -near_m - wall_x
+    floor = grid_mesh([wall_x, -1.0, -HEIGHT], [depth, 0, 0], [0, 2.0, 0],
+                      round(depth / cell), round(2.0 / cell))             # normal +z
+    wall = grid_mesh([wall_x, -1.0, -HEIGHT], [0, 2.0, 0], [0, 0, 1.2],
+                     round(2.0 / cell), round(1.2 / cell))               # normal +x
+    vertices, faces = weld_meshes(floor, wall)
+    vertices = vertices + rng.normal(0.0, 0.001, size=vertices.shape)
+    return vertices @ camera_axes_in_levelled(tilt_deg), faces          # p_cam = M.T p_lev
+
+
+def _write_capture(folder, frames=FRAMES, wall_only=()):
+    rng = np.random.default_rng(0)
+    (folder / "frames").mkdir(parents=True)
+    entries = []
+    for k, (translation, tilt, near) in enumerate(frames):
+        vertices, faces = _frame_mesh(translation, tilt, near, rng)
+        if k in wall_only:
+            normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                               vertices[faces[:, 2]] - vertices[faces[:, 0]])
+            faces = faces[np.abs(normals[:, 1]) < 0.5 * np.linalg.norm(normals, axis=1)]
+        name = f"frames/frame_{k:03d}.ply"
+        write_ply(folder / name, vertices, faces)
+        entries.append({"file": name, "odometry": {"translation_m": list(translation),
+                                                   "rotation_deg": 0.0}})
+    manifest = {"schema_version": 1, "kind": "synthetic", "frames": entries}
+    (folder / "capture.json").write_text(json.dumps(manifest))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def capture(tmp_path_factory):
+    return _write_capture(tmp_path_factory.mktemp("capture"))
+
+
+@pytest.mark.parametrize("target_faces", [6000, 2000])   # without and with real decimation
+def test_mapped_floor_area_matches_the_known_area(capture, target_faces):
+    calls = []
+    params = PipelineParams(decimation=DecimationParams(target_faces=target_faces))
+    start = time.perf_counter()
+    result = map_capture(capture, params, progress=lambda i, n: calls.append((i, n)))
+    elapsed = time.perf_counter() - start
+
+    assert result.floor_area_m2 == pytest.approx(KNOWN_AREA_M2, rel=0.05)
+    assert result.warnings == []
+    assert calls == [(0, 2), (1, 2)]
+    for frame in result.frames:
+        assert frame.sensor_height_m == pytest.approx(HEIGHT, abs=0.005)
+        assert frame.n_faces_decimated <= max(target_faces, frame.n_faces)
+        assert len(frame.planes) >= 2
+    x_min, y_min, x_max, y_max = result.floor_geometry.bounds
+    assert (x_min, x_max) == (pytest.approx(-3.5, abs=0.06), pytest.approx(-1.0, abs=0.06))
+    assert (y_min, y_max) == (pytest.approx(-1.0, abs=0.06), pytest.approx(1.0, abs=0.06))
+    assert set(result.timings_s["total"]) == set(STAGES) | {"all"}
+    assert elapsed < 10.0
+
+
+def test_map_folder_round_trip(capture, tmp_path):
+    result = map_capture(capture)
+    json_path, png_path = write_map(result, tmp_path / "map")
+    assert png_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    data = read_map(tmp_path / "map")
+    assert data["schema_version"] == 1
+    assert data["floor_area_m2"] == pytest.approx(result.floor_area_m2)
+    assert data["floor_geometry"].area == pytest.approx(result.floor_area_m2)
+    np.testing.assert_allclose(data["contour_m"], result.contour_m)
+    np.testing.assert_array_equal(data["raster"]["mask"], result.raster.mask)
+    assert data["frames"][1]["translation_m"] == [-0.5, 0.0]
+    assert data["frames"][1]["estimated_rotation_deg"] == pytest.approx(0.0, abs=1.0)
+    assert not list((tmp_path / "map").glob("*.tmp"))
+
+
+def test_rotation_from_planes_agrees_with_odometry(capture):
+    result = map_capture(capture, PipelineParams(rotation_source="planes"))
+    assert result.frames[1].rotation_deg == pytest.approx(0.0, abs=1.0)
+    assert result.floor_area_m2 == pytest.approx(KNOWN_AREA_M2, rel=0.05)
+
+
+def test_a_frame_without_floor_is_skipped_with_a_warning(tmp_path):
+    capture = _write_capture(tmp_path / "one_wall", wall_only={1})
+    result = map_capture(capture)
+    assert len(result.warnings) == 1 and "frame 1 (frames/frame_001.ply) skipped" in \
+        result.warnings[0]
+    assert result.frames[1].skipped is not None and result.frames[1].floor_plane is None
+    assert result.floor_area_m2 == pytest.approx(2.5 * 2.0, rel=0.05)   # frame 0 sees it all
+
+
+def test_walls_only_capture_has_no_floor(tmp_path):
+    capture = _write_capture(tmp_path / "walls", wall_only={0, 1})
+    with pytest.raises(NoFloorFound, match="no floor found in any of 2 frames"):
+        map_capture(capture)

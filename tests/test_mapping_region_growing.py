@@ -1,0 +1,57 @@
+"""Region growing over triangles (thesis 2.4)."""
+
+import numpy as np
+
+from mapping.params import RegionGrowingParams
+from mapping.ransac import Plane, normalise_plane
+from mapping.region_growing import face_adjacency, grow_region
+from mapping.synthetic import grid_mesh, weld_meshes
+
+FLOOR = normalise_plane([0.0, 1.0, 0.0, 0.6])     # camera frame: floor 0.6 m below the sensor
+
+
+def _floor_and_wall():
+    floor = grid_mesh([-1, -0.6, -1], [2, 0, 0], [0, 0, -2], 10, 10)        # y = -0.6
+    wall = grid_mesh([-1, -0.6, -3], [2, 0, 0], [0, 1.5, 0], 10, 6)         # z = -3, joined
+    return weld_meshes(floor, wall), 2 * 10 * 10
+
+
+def test_face_adjacency_of_a_square():
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    neighbours = face_adjacency(faces)
+    assert neighbours[0].tolist() == [1] and neighbours[1].tolist() == [0]
+
+
+def test_grid_faces_share_edges_across_the_crease():
+    (vertices, faces), n_floor = _floor_and_wall()
+    neighbours = face_adjacency(faces)
+    crossing = sum(int(np.any(nb >= n_floor)) for nb in neighbours[:n_floor])
+    assert crossing == 10          # one floor face per cell along the crease touches the wall
+
+
+def test_growing_from_the_floor_covers_the_floor_and_stops_at_the_crease():
+    (vertices, faces), n_floor = _floor_and_wall()
+    region = grow_region(vertices, faces, seed_face=55, params=RegionGrowingParams(),
+                         floor_plane=FLOOR)
+    np.testing.assert_array_equal(region, np.arange(n_floor))
+
+
+def test_without_the_plane_test_a_gentle_slope_is_grown_into():
+    floor = grid_mesh([-1, -0.6, -1], [2, 0, 0], [0, 0, -1], 10, 5)
+    slope = grid_mesh([-1, -0.6, -2], [2, 0, 0], [0, 0.35, -1], 10, 5)   # ~19 deg ramp
+    vertices, faces = weld_meshes(floor, slope)
+    normal_only = grow_region(vertices, faces, 5, RegionGrowingParams())
+    assert len(normal_only) == len(faces)
+    on_floor = grow_region(vertices, faces, 5, RegionGrowingParams(), floor_plane=FLOOR)
+    centroids = vertices[faces[on_floor]].mean(axis=1)
+    assert np.all(np.abs(centroids[:, 1] + 0.6) <= 0.05)
+    assert 100 <= len(on_floor) < len(faces)
+
+
+def test_region_is_connected_to_the_seed_only():
+    a = grid_mesh([-1, -0.6, -1], [1, 0, 0], [0, 0, -1], 4, 4)
+    b = grid_mesh([0.5, -0.6, -1], [1, 0, 0], [0, 0, -1], 4, 4)       # separate patch
+    vertices, faces = weld_meshes(a, b)
+    region = grow_region(vertices, faces, 0, floor_plane=Plane(
+        abcd=FLOOR, inliers=np.arange(len(vertices)), centroid=np.zeros(3)))
+    np.testing.assert_array_equal(region, np.arange(32))
