@@ -74,11 +74,13 @@ def _noise(args):
     return noise_from_name(args.noise)
 
 
-def _spec(args):
+def _spec(args, overrides: dict | None = None):
+    from dataclasses import replace
+
     from kinect_model.spec import KinectSpec
 
     width, height = args.resolution
-    return KinectSpec().with_resolution(width, height)
+    return replace(KinectSpec().with_resolution(width, height), **(overrides or {}))
 
 
 def cmd_scenes(args) -> int:
@@ -95,12 +97,12 @@ def cmd_scenes(args) -> int:
     return 0
 
 
-def _do_capture(scene, out: Path, args, *, quiet: bool = False):
+def _do_capture(scene, out: Path, args, *, sensor: dict | None = None, quiet: bool = False):
     from sim.capture import write_capture
 
     n = len(scene.trajectory(args.trajectory).poses)
     with _progress(f"capture {scene.name}", n, enabled=not quiet) as update:
-        return write_capture(scene, out, spec=_spec(args), trajectory=args.trajectory,
+        return write_capture(scene, out, spec=_spec(args, sensor), trajectory=args.trajectory,
                              noise=_noise(args), seed=args.seed,
                              encoding="ascii" if args.ascii else "binary_little_endian",
                              progress=update)
@@ -187,7 +189,7 @@ def cmd_run(args) -> int:
     scene = get_scene(experiment.scene)
     console.print(f"[bold]{experiment.title}[/bold]")
     started = time.perf_counter()
-    _do_capture(scene, out / "capture", args)
+    _do_capture(scene, out / "capture", args, sensor=experiment.sensor)
     result = _do_map(out / "capture", out / "map", _map_params(args, experiment.map_params))
     score = score_capture_map(out / "capture", out / "map")
     write_json_atomic(out / "metrics.json", score.to_dict())
@@ -303,6 +305,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _error_line(message: str) -> None:
+    """One unwrapped line on stderr (rich would wrap it at the terminal's width)."""
+    print(" ".join(message.split()), file=sys.stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -314,17 +321,16 @@ def main(argv: list[str] | None = None) -> int:
     except (FloorbenchError, ValueError, OSError) as exc:
         if args.debug:
             raise
-        err_console.print(f"floorbench {args.command}: error: {exc}", markup=False)
+        _error_line(f"floorbench {args.command}: error: {exc}")
         return EXIT_USAGE
     except KeyboardInterrupt:
-        err_console.print("interrupted; finished outputs are kept, nothing half-written")
+        _error_line("interrupted; finished outputs are kept, nothing half-written")
         return 130
     except Exception as exc:  # a bug, not the user's mistake
         if args.debug:
             raise
-        err_console.print(f"floorbench {args.command}: internal error: "
-                          f"{type(exc).__name__}: {exc} (re-run with --debug for the traceback)",
-                          markup=False)
+        _error_line(f"floorbench {args.command}: internal error: {type(exc).__name__}: {exc} "
+                    "(re-run with --debug for the traceback)")
         return EXIT_BUG
 
 

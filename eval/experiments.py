@@ -24,6 +24,8 @@ class Experiment:
     title : str
     map_params : dict
         Overrides of the mapping pipeline's defaults (``PipelineParams.from_dict`` layout).
+    sensor : dict
+        Overrides of :class:`kinect_model.spec.KinectSpec` fields for this experiment.
     thesis : dict
         Figures the thesis reports, keyed like our metrics, with the table they come from.
     """
@@ -32,6 +34,7 @@ class Experiment:
     scene: str
     title: str
     map_params: dict
+    sensor: dict = field(default_factory=dict)
     thesis: dict = field(default_factory=dict)
 
 
@@ -46,6 +49,10 @@ EXPERIMENTS: dict[str, Experiment] = {
             "region_growing": {"normal_threshold": 0.3},
             "raster": {"pixel_size_m": 0.025},
         },
+        # The thesis captured through Kinect Fusion Explorer, whose depth threshold reaches down
+        # to 0.35 m (1.3.3); with the 0.8 m design-card minimum a sensor 0.31 m high and 0.9 m
+        # from the walls sees almost no floor, so this experiment uses the Explorer's range.
+        sensor={"min_range_m": 0.35, "max_range_m": 8.0},
         thesis={
             "contour_error_cm": (0.98, "3.1.5"),
             "n_frames": (3, "Table 2"),

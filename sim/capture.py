@@ -77,7 +77,7 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         frames, n_vertices, n_faces = [], [], []
         for k, pose in enumerate(traj.poses):
             depth = renderer.render(pose)
-            depth = noise.apply(depth, np.random.default_rng([seed, k]))
+            depth = noise.apply(depth, np.random.default_rng([seed, k]), spec=spec)
             vertices, faces = organized_mesh(depth, spec, max_jump_ratio=max_jump_ratio)
             name = f"frames/frame_{k:03d}.ply"
             write_ply(tmp / name, vertices, faces, encoding=encoding)

@@ -1,0 +1,687 @@
+"""Read and write triangle meshes as PLY files (thesis 1.3.4).
+
+A frame of the capture folder is one PLY mesh in the Kinect camera frame (metres). The writer
+produces exactly the header the thesis shows (``float x, y, z`` vertices and
+``list uchar int vertex_indices`` faces). The reader accepts what other tools write as well:
+ASCII and both binary byte orders, vertex properties in any order and of any PLY type, extra
+properties and extra elements (skipped), and polygon faces (fan-triangulated).
+
+Every way a file can be malformed raises :class:`~kinect_model.errors.PlyFormatError` with a
+message ``"<path>: <what is wrong>"``; a header whose counts need more bytes than the file holds
+is refused before any array is allocated. A file that cannot be opened at all raises the usual
+``OSError``.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from kinect_model.errors import PlyFormatError
+
+__all__ = ["PlyMesh", "PlyEncoding", "read_ply", "write_ply"]
+
+PlyEncoding = Literal["binary_little_endian", "binary_big_endian", "ascii"]
+_ENCODINGS = ("binary_little_endian", "binary_big_endian", "ascii")
+_BYTE_ORDER = {"binary_little_endian": "<", "binary_big_endian": ">"}
+
+#: PLY scalar type names (the classic ones and the sized aliases) -> numpy type codes.
+_SCALAR_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
+    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
+    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}
+#: Names under which writers store a face's vertex list.
+_FACE_LIST_NAMES = ("vertex_indices", "vertex_index")
+#: The header is text; anything longer than this is not a PLY header.
+_MAX_HEADER_BYTES = 1 << 20
+
+
+@dataclass(frozen=True, eq=False)
+class PlyMesh:
+    """A triangle mesh read from a PLY file.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+        Vertex coordinates, in the file's units (metres, Kinect camera frame for a frame).
+    faces : (m, 3) int64
+        Vertex indices of each triangle, in ``[0, n)``.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray = field(default_factory=lambda: np.empty((0, 3), dtype=np.int64))
+
+    def __post_init__(self) -> None:
+        vertices = np.asarray(self.vertices, dtype=np.float64)
+        faces = np.asarray(self.faces, dtype=np.int64)
+        if vertices.ndim != 2 or vertices.shape[1] != 3:
+            raise ValueError(f"vertices must have shape (n, 3), got {vertices.shape}")
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise ValueError(f"faces must have shape (m, 3), got {faces.shape}")
+        object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "faces", faces)
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+
+
+def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, *,
+              encoding: PlyEncoding = "binary_little_endian",
+              comments: tuple[str, ...] | list[str] = ()) -> None:
+    """Write a triangle mesh as a PLY file, atomically.
+
+    The data go to a temporary file in the same directory, which then replaces ``path``, so a
+    reader never sees a half-written file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination file; its directory must exist.
+    vertices : (n, 3) float
+        Vertex coordinates, stored as 32-bit floats (``property float x``, ``y``, ``z``).
+    faces : (m, 3) int
+        Triangles as vertex indices in ``[0, n)``, stored as ``property list uchar int
+        vertex_indices``. An empty array writes a point cloud with ``element face 0``.
+    encoding : {"binary_little_endian", "binary_big_endian", "ascii"}
+    comments : sequence of str
+        Extra ``comment`` lines for the header (single-line text).
+    """
+    if encoding not in _ENCODINGS:
+        raise ValueError(f"encoding must be one of {_ENCODINGS}, got {encoding!r}")
+    vertices = np.asarray(vertices, dtype=np.float64)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (n, 3), got {vertices.shape}")
+    vertices32 = vertices.astype(np.float32)
+    if not np.all(np.isfinite(vertices32)):
+        raise ValueError("vertices must be finite (and fit a 32-bit float)")
+    faces = np.asarray(faces)
+    if faces.size == 0:
+        faces = np.empty((0, 3), dtype=np.int64)
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"faces must have shape (m, 3), got {faces.shape}")
+    if faces.dtype.kind not in "iu":
+        raise ValueError(f"faces must be an integer array, got dtype {faces.dtype}")
+    n = vertices.shape[0]
+    if faces.size and (faces.min() < 0 or faces.max() >= n):
+        raise ValueError(f"faces must index vertices in [0, {n}), got indices in "
+                         f"[{faces.min()}, {faces.max()}]")
+    if n > np.iinfo(np.int32).max:
+        raise ValueError(f"vertices: at most 2**31 - 1 vertices fit the 'int' index, got {n}")
+    for comment in comments:
+        if "\n" in comment or "\r" in comment:
+            raise ValueError(f"comments must be single lines, got {comment!r}")
+
+    lines = ["ply", f"format {encoding} 1.0"]
+    lines += [f"comment {c}" for c in comments]
+    lines += [f"element vertex {n}", "property float x", "property float y", "property float z",
+              f"element face {faces.shape[0]}", "property list uchar int vertex_indices",
+              "end_header"]
+    header = ("\n".join(lines) + "\n").encode("ascii")
+
+    if encoding == "ascii":
+        # %.9g keeps every bit of a float32, so ASCII and binary files read back identically.
+        body = (("%.9g %.9g %.9g\n" * n) % tuple(vertices32.astype(np.float64).ravel().tolist())
+                + ("3 %d %d %d\n" * faces.shape[0]) % tuple(faces.ravel().tolist()))
+        payload = header + body.encode("ascii")
+    else:
+        order = _BYTE_ORDER[encoding]
+        records = np.empty(faces.shape[0], dtype=[("n", "u1"), ("v", order + "i4", (3,))])
+        records["n"] = 3
+        records["v"] = faces
+        payload = header + vertices32.astype(order + "f4").tobytes() + records.tobytes()
+    _write_atomically(Path(path), payload)
+
+
+def _write_atomically(path: Path, payload: bytes) -> None:
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(payload)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(tmp_name, 0o644)  # mkstemp creates 0600; a capture is meant to be shared
+        os.replace(tmp_name, path)
+    except BaseException:
+        try:
+            os.unlink(tmp_name)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+# --------------------------------------------------------------------------------------------
+# Header
+
+
+@dataclass(frozen=True)
+class _Property:
+    name: str
+    type_code: str                 # numpy code of the value ("f4"), of the items for a list
+    count_code: str | None = None  # numpy code of a list's length, None for a scalar
+
+    @property
+    def is_list(self) -> bool:
+        return self.count_code is not None
+
+
+@dataclass
+class _Element:
+    name: str
+    count: int
+    properties: list[_Property]
+
+
+@dataclass(frozen=True)
+class _Header:
+    encoding: str
+    elements: tuple[_Element, ...]
+    data_offset: int  # bytes from the start of the file to the first data byte
+
+
+def _fail(path: str, message: str) -> PlyFormatError:
+    return PlyFormatError(f"{path}: {message}")
+
+
+def _type_code(path: str, line_no: int, name: str) -> str:
+    try:
+        return _SCALAR_TYPES[name]
+    except KeyError:
+        raise _fail(path, f"header line {line_no}: unknown property type {name!r} (known: "
+                          f"{', '.join(_SCALAR_TYPES)})") from None
+
+
+def _read_header(handle, path: str) -> _Header:
+    magic = handle.readline(16)
+    if magic.strip() != b"ply":
+        raise _fail(path, f"bad magic: a PLY file starts with the line 'ply', got {magic!r}")
+    consumed = len(magic)
+    encoding: str | None = None
+    elements: list[_Element] = []
+    line_no = 1
+    while True:
+        raw = handle.readline(_MAX_HEADER_BYTES)
+        consumed += len(raw)
+        line_no += 1
+        if not raw:
+            raise _fail(path, "truncated header: the file ends before 'end_header'")
+        if consumed > _MAX_HEADER_BYTES:
+            raise _fail(path, f"no 'end_header' within the first {_MAX_HEADER_BYTES} bytes")
+        try:
+            words = raw.decode("ascii").split()
+        except UnicodeDecodeError:
+            raise _fail(path, f"header line {line_no} is not ASCII text") from None
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        keyword = words[0]
+        if keyword == "end_header":
+            break
+        if keyword == "format":
+            if encoding is not None:
+                raise _fail(path, f"header line {line_no}: a second 'format' line")
+            if len(words) != 3 or words[1] not in _ENCODINGS:
+                raise _fail(path, f"unknown format {' '.join(words[1:])!r} on header line "
+                                  f"{line_no} (known: {', '.join(_ENCODINGS)})")
+            if words[2] not in ("1.0", "1"):
+                raise _fail(path, f"unsupported PLY version {words[2]!r} (only 1.0 is known)")
+            encoding = words[1]
+        elif keyword == "element":
+            if len(words) != 3:
+                raise _fail(path, f"header line {line_no}: expected 'element <name> <count>'")
+            try:
+                count = int(words[2])
+            except ValueError:
+                count = -1
+            if count < 0:
+                raise _fail(path, f"header line {line_no}: element count must be a "
+                                  f"non-negative integer, got {words[2]!r}")
+            if any(e.name == words[1] for e in elements):
+                raise _fail(path, f"header line {line_no}: element {words[1]!r} is declared "
+                                  "twice")
+            elements.append(_Element(words[1], count, []))
+        elif keyword == "property":
+            if not elements:
+                raise _fail(path, f"header line {line_no}: 'property' before any 'element'")
+            element = elements[-1]
+            if len(words) == 5 and words[1] == "list":
+                prop = _Property(words[4], _type_code(path, line_no, words[3]),
+                                 _type_code(path, line_no, words[2]))
+                if prop.count_code[0] == "f":
+                    raise _fail(path, f"header line {line_no}: a list length must have an "
+                                      f"integer type, got {words[2]!r}")
+            elif len(words) == 3 and words[1] != "list":
+                prop = _Property(words[2], _type_code(path, line_no, words[1]))
+            else:
+                raise _fail(path, f"header line {line_no}: expected 'property <type> <name>' "
+                                  "or 'property list <count type> <item type> <name>'")
+            if any(p.name == prop.name for p in element.properties):
+                raise _fail(path, f"header line {line_no}: property {prop.name!r} of element "
+                                  f"{element.name!r} is declared twice")
+            element.properties.append(prop)
+        else:
+            raise _fail(path, f"header line {line_no}: unknown keyword {keyword!r}")
+    if encoding is None:
+        raise _fail(path, "unknown format: the header has no 'format' line")
+    return _Header(encoding, tuple(elements), consumed)
+
+
+def _check_layout(header: _Header, path: str) -> None:
+    """The vertex element has scalar x, y, z; the face element has an integer vertex list."""
+    by_name = {e.name: e for e in header.elements}
+    vertex = by_name.get("vertex")
+    if vertex is None:
+        raise _fail(path, "the header has no 'vertex' element")
+    props = {p.name: p for p in vertex.properties}
+    missing = [axis for axis in "xyz" if axis not in props]
+    if missing:
+        raise _fail(path, f"the vertex element is missing property {'/'.join(missing)} "
+                          "(need x, y and z)")
+    for axis in "xyz":
+        if props[axis].is_list:
+            raise _fail(path, f"vertex property {axis!r} is a list, expected a scalar")
+    face = by_name.get("face")
+    if face is not None:
+        lst = _face_list(face)
+        if lst is None:
+            raise _fail(path, "the face element has no 'vertex_indices' list property")
+        if lst.type_code[0] == "f":
+            raise _fail(path, "face vertex indices must have an integer type")
+
+
+def _face_list(face: _Element) -> _Property | None:
+    for prop in face.properties:
+        if prop.is_list and prop.name in _FACE_LIST_NAMES:
+            return prop
+    return None
+
+
+def _min_data_bytes(header: _Header) -> int:
+    """The fewest data bytes that can hold every element the header declares."""
+    total = 0
+    for element in header.elements:
+        is_face = element.name == "face"
+        if header.encoding == "ascii":
+            # each value is at least one character plus one separator
+            tokens = sum(1 + (3 if is_face and p.name in _FACE_LIST_NAMES else 0)
+                         for p in element.properties)
+            total += 2 * tokens * element.count
+        else:
+            record = 0
+            for p in element.properties:
+                if p.is_list:
+                    items = 3 if is_face and p.name in _FACE_LIST_NAMES else 0
+                    record += np.dtype(p.count_code).itemsize
+                    record += items * np.dtype(p.type_code).itemsize
+                else:
+                    record += np.dtype(p.type_code).itemsize
+            total += record * element.count
+    if header.encoding == "ascii" and total:
+        total -= 1  # the last value needs no separator
+    return total
+
+
+# --------------------------------------------------------------------------------------------
+# Data
+#
+# Each element parser returns its scalar columns {name: (count,) array} and its lists
+# {name: (lengths (count,) int64, items (sum of lengths,) array)}.
+
+
+def _parse_binary_element(buf: bytes, pos: int, element: _Element, order: str,
+                          path: str) -> tuple[int, tuple[dict, dict]]:
+    lists = [p for p in element.properties if p.is_list]
+    if element.count == 0 or not element.properties:
+        return pos, _empty_columns(element)
+    if not lists:
+        dtype = np.dtype([(f"f{i}", order + p.type_code) for i, p in enumerate(element.properties)])
+        end = pos + dtype.itemsize * element.count
+        if end > len(buf):
+            raise _truncated(path, element)
+        records = np.frombuffer(buf, dtype, element.count, pos)
+        scalars = {p.name: records[f"f{i}"] for i, p in enumerate(element.properties)}
+        return end, (scalars, {})
+    if len(lists) == 1:
+        fast = _parse_binary_constant_list(buf, pos, element, order)
+        if fast is not None:
+            return fast
+    return _parse_binary_element_slow(buf, pos, element, order, path)
+
+
+def _parse_binary_constant_list(buf: bytes, pos: int, element: _Element, order: str):
+    """Fast path: one list whose length is the same in every record (e.g. all triangles).
+
+    The length is read from the first record and the whole element viewed with one structured
+    dtype; the guess is right exactly when every record's length field then equals it, because
+    records are laid out back to back.
+    """
+    fields, offset = [], 0
+    for i, p in enumerate(element.properties):
+        if p.is_list:
+            count_dtype = np.dtype(order + p.count_code)
+            if pos + offset + count_dtype.itemsize > len(buf):
+                return None
+            length = int(np.frombuffer(buf, count_dtype, 1, pos + offset)[0])
+            if length < 0:
+                return None
+            fields.append(("n", count_dtype))
+            if length:
+                fields.append(("items", order + p.type_code, (length,)))
+            offset += count_dtype.itemsize + length * np.dtype(p.type_code).itemsize
+        else:
+            fields.append((f"f{i}", order + p.type_code))
+            offset += np.dtype(p.type_code).itemsize
+    dtype = np.dtype(fields)
+    end = pos + dtype.itemsize * element.count
+    if end > len(buf):
+        return None
+    records = np.frombuffer(buf, dtype, element.count, pos)
+    if not np.all(records["n"] == length):
+        return None
+    scalars, lists = {}, {}
+    for i, p in enumerate(element.properties):
+        if p.is_list:
+            items = records["items"].reshape(-1) if length else np.empty(0, p.type_code)
+            lists[p.name] = (np.full(element.count, length, dtype=np.int64), items)
+        else:
+            scalars[p.name] = records[f"f{i}"]
+    return end, (scalars, lists)
+
+
+def _parse_binary_element_slow(buf: bytes, pos: int, element: _Element, order: str,
+                               path: str) -> tuple[int, tuple[dict, dict]]:
+    """Any layout: walk the records to find where each value is, then gather vectorised."""
+    size = len(buf)
+    n = element.count
+    scalar_at = {p.name: np.empty(n, dtype=np.int64) for p in element.properties if not p.is_list}
+    list_at = {p.name: (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
+               for p in element.properties if p.is_list}
+    layout = []
+    for p in element.properties:
+        if p.is_list:
+            count_struct = struct.Struct(order + np.dtype(p.count_code).char)
+            layout.append((p.name, count_struct, np.dtype(p.type_code).itemsize))
+        else:
+            layout.append((p.name, None, np.dtype(p.type_code).itemsize))
+    for r in range(n):
+        for name, count_struct, itemsize in layout:
+            if count_struct is None:
+                scalar_at[name][r] = pos
+                pos += itemsize
+                continue
+            if pos + count_struct.size > size:
+                raise _truncated(path, element)
+            (length,) = count_struct.unpack_from(buf, pos)
+            if length < 0:
+                raise _fail(path, f"element {element.name!r} record {r}: negative list length "
+                                  f"{length}")
+            starts, lengths = list_at[name]
+            starts[r] = pos + count_struct.size
+            lengths[r] = length
+            pos += count_struct.size + length * itemsize
+        if pos > size:
+            raise _truncated(path, element)
+    raw = np.frombuffer(buf, dtype=np.uint8)
+    props = {p.name: p for p in element.properties}
+    scalars = {name: _gather(raw, at, order + props[name].type_code)
+               for name, at in scalar_at.items()}
+    lists = {}
+    for name, (starts, lengths) in list_at.items():
+        dtype = np.dtype(order + props[name].type_code)
+        first = np.cumsum(lengths) - lengths
+        k = np.arange(int(lengths.sum()), dtype=np.int64) - np.repeat(first, lengths)
+        lists[name] = (lengths, _gather(raw, np.repeat(starts, lengths) + k * dtype.itemsize,
+                                        dtype))
+    return pos, (scalars, lists)
+
+
+def _gather(raw: np.ndarray, offsets: np.ndarray, dtype) -> np.ndarray:
+    """Values of ``dtype`` starting at the byte ``offsets`` of ``raw`` (any alignment)."""
+    dtype = np.dtype(dtype)
+    index = offsets[:, None] + np.arange(dtype.itemsize, dtype=np.int64)
+    return np.ascontiguousarray(raw[index]).view(dtype).reshape(-1)
+
+
+def _parse_ascii_element(tokens: np.ndarray, pos: int, element: _Element,
+                         path: str) -> tuple[int, tuple[dict, dict]]:
+    n = element.count
+    if n == 0 or not element.properties:
+        return pos, _empty_columns(element)
+    lists = [p for p in element.properties if p.is_list]
+    if not lists:
+        width = len(element.properties)
+        if pos + width * n > len(tokens):
+            raise _truncated(path, element)
+        table = tokens[pos:pos + width * n].reshape(n, width)
+        scalars = {p.name: _ascii_values(table[:, i], p.type_code, path, element)
+                   for i, p in enumerate(element.properties)}
+        return pos + width * n, (scalars, {})
+    if len(lists) == 1:
+        fast = _parse_ascii_constant_list(tokens, pos, element, path)
+        if fast is not None:
+            return fast
+    return _parse_ascii_element_slow(tokens, pos, element, path)
+
+
+def _parse_ascii_constant_list(tokens: np.ndarray, pos: int, element: _Element, path: str):
+    """Fast path for one list of the same length in every record (see the binary one)."""
+    n = element.count
+    k = next(i for i, p in enumerate(element.properties) if p.is_list)
+    length = _ascii_ints_or_none(tokens[pos + k:pos + k + 1])
+    if length is None or length[0] < 0:
+        return None
+    length = int(length[0])
+    width = len(element.properties) + length
+    if pos + width * n > len(tokens):
+        return None
+    table = tokens[pos:pos + width * n].reshape(n, width)
+    lengths = _ascii_ints_or_none(table[:, k])
+    if lengths is None or not np.all(lengths == length):
+        return None
+    # every record's length equals the guess, so the columns are aligned: parse for real
+    scalars, lists = {}, {}
+    for i, p in enumerate(element.properties):
+        if p.is_list:
+            items = table[:, k + 1:k + 1 + length].reshape(-1)
+            lists[p.name] = (lengths, _ascii_values(items, p.type_code, path, element))
+        else:
+            column = i if i < k else i + length
+            scalars[p.name] = _ascii_values(table[:, column], p.type_code, path, element)
+    return pos + width * n, (scalars, lists)
+
+
+def _ascii_ints_or_none(tokens: np.ndarray) -> np.ndarray | None:
+    if tokens.size == 0:
+        return None
+    try:
+        return tokens.astype(np.int64)
+    except (ValueError, OverflowError):
+        return None
+
+
+def _parse_ascii_element_slow(tokens: np.ndarray, pos: int, element: _Element,
+                              path: str) -> tuple[int, tuple[dict, dict]]:
+    n = element.count
+    scalar_at = {p.name: np.empty(n, dtype=np.int64) for p in element.properties if not p.is_list}
+    list_at = {p.name: (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
+               for p in element.properties if p.is_list}
+    total = len(tokens)
+    for r in range(n):
+        for p in element.properties:
+            if pos >= total:
+                raise _truncated(path, element)
+            if not p.is_list:
+                scalar_at[p.name][r] = pos
+                pos += 1
+                continue
+            try:
+                length = int(tokens[pos])
+            except ValueError:
+                raise _fail(path, f"element {element.name!r} record {r}: list length "
+                                  f"{tokens[pos].decode(errors='replace')!r} is not an "
+                                  "integer") from None
+            if length < 0:
+                raise _fail(path, f"element {element.name!r} record {r}: negative list length "
+                                  f"{length}")
+            starts, lengths = list_at[p.name]
+            starts[r], lengths[r] = pos + 1, length
+            pos += 1 + length
+    if pos > total:
+        raise _truncated(path, element)
+    props = {p.name: p for p in element.properties}
+    scalars = {name: _ascii_values(tokens[at], props[name].type_code, path, element)
+               for name, at in scalar_at.items()}
+    lists = {}
+    for name, (starts, lengths) in list_at.items():
+        first = np.cumsum(lengths) - lengths
+        k = np.arange(int(lengths.sum()), dtype=np.int64) - np.repeat(first, lengths)
+        lists[name] = (lengths, _ascii_values(tokens[np.repeat(starts, lengths) + k],
+                                              props[name].type_code, path, element))
+    return pos, (scalars, lists)
+
+
+def _ascii_values(tokens: np.ndarray, type_code: str, path: str, element: _Element) -> np.ndarray:
+    """Parse ASCII tokens as numbers of the declared type (float -> float32, like binary)."""
+    dtype = np.dtype(type_code)
+    try:
+        if dtype.kind == "f":
+            with np.errstate(over="ignore", invalid="ignore"):  # 1e99 -> inf, caught later
+                return tokens.astype(np.float64).astype(dtype)
+        values = tokens.astype(np.int64)
+    except (ValueError, OverflowError):
+        bad = next((t for t in tokens.tolist() if not _is_number(t, dtype.kind)), b"?")
+        raise _fail(path, f"element {element.name!r}: {bad.decode(errors='replace')!r} is not "
+                          f"a valid {dtype.name} value") from None
+    info = np.iinfo(dtype)
+    if values.size and (values.min() < info.min or values.max() > info.max):
+        raise _fail(path, f"element {element.name!r}: a value is out of range for {dtype.name}")
+    return values.astype(dtype)
+
+
+def _is_number(token: bytes, kind: str) -> bool:
+    try:
+        (float if kind == "f" else int)(token)
+    except (ValueError, OverflowError):
+        return False
+    return True
+
+
+def _empty_columns(element: _Element) -> tuple[dict, dict]:
+    scalars = {p.name: np.empty(0, p.type_code) for p in element.properties if not p.is_list}
+    lists = {p.name: (np.empty(0, np.int64), np.empty(0, p.type_code))
+             for p in element.properties if p.is_list}
+    return scalars, lists
+
+
+def _truncated(path: str, element: _Element) -> PlyFormatError:
+    return _fail(path, f"truncated data: the file ends inside element {element.name!r} "
+                       f"({element.count} records declared)")
+
+
+def _triangulate(lengths: np.ndarray, items: np.ndarray, n_vertices: int, path: str) -> np.ndarray:
+    """Fan-triangulate polygons ``(v0, v1, ..., vk-1) -> (v0, vi, vi+1)``, keeping file order."""
+    short = np.flatnonzero(lengths < 3)
+    if short.size:
+        raise _fail(path, f"face {short[0]} has {lengths[short[0]]} vertex indices; a face "
+                          "needs at least 3")
+    items = items.astype(np.int64)
+    bad = np.flatnonzero((items < 0) | (items >= n_vertices))
+    if bad.size:
+        face = int(np.searchsorted(np.cumsum(lengths), bad[0], side="right"))
+        raise _fail(path, f"face index out of range: face {face} refers to vertex "
+                          f"{items[bad[0]]} but there are {n_vertices} vertices")
+    if np.all(lengths == 3):
+        return items.reshape(-1, 3)
+    first = np.cumsum(lengths) - lengths
+    n_triangles = lengths - 2
+    fan_start = np.repeat(first, n_triangles)
+    j = np.arange(int(n_triangles.sum()), dtype=np.int64) - np.repeat(
+        np.cumsum(n_triangles) - n_triangles, n_triangles)
+    return np.column_stack([items[fan_start], items[fan_start + j + 1], items[fan_start + j + 2]])
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+def read_ply(path: str | os.PathLike) -> PlyMesh:
+    """Read a PLY mesh (ASCII, binary little- or big-endian).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    PlyMesh
+        ``vertices`` (n, 3) float64 from the vertex element's ``x``, ``y``, ``z`` (other vertex
+        properties and other elements are skipped); ``faces`` (m, 3) int64, polygons
+        fan-triangulated in file order; no face element gives ``m = 0``.
+
+    Raises
+    ------
+    PlyFormatError
+        The file is not a valid PLY mesh; the message starts with ``path``.
+    OSError
+        The file cannot be opened.
+    """
+    name = os.fspath(path)
+    with open(path, "rb") as handle:
+        file_size = os.fstat(handle.fileno()).st_size
+        header = _read_header(handle, name)
+        _check_layout(header, name)
+        available = file_size - header.data_offset
+        needed = _min_data_bytes(header)
+        if needed > available:
+            counts = ", ".join(f"{e.count} {e.name}" for e in header.elements)
+            raise _fail(name, f"truncated data: the header declares {counts}, which needs at "
+                              f"least {needed} bytes of data, but the file holds {available}")
+        buf = handle.read()
+
+    parsed = {}
+    if header.encoding == "ascii":
+        tokens = np.array(buf.split(), dtype=bytes)
+        pos = 0
+        for element in header.elements:
+            pos, parsed[element.name] = _parse_ascii_element(tokens, pos, element, name)
+        if pos != len(tokens):
+            raise _fail(name, f"{len(tokens) - pos} values after the last element: the "
+                              "header's counts do not match the data")
+    else:
+        order = _BYTE_ORDER[header.encoding]
+        pos = 0
+        for element in header.elements:
+            pos, parsed[element.name] = _parse_binary_element(buf, pos, element, order, name)
+        if pos != len(buf):
+            raise _fail(name, f"{len(buf) - pos} bytes after the last element: the header's "
+                              "counts do not match the data")
+
+    scalars, _ = parsed["vertex"]
+    with np.errstate(invalid="ignore"):  # a signalling NaN; reported just below
+        vertices = np.column_stack([scalars[a].astype(np.float64) for a in "xyz"])
+    vertices = vertices.reshape(-1, 3)
+    bad = np.flatnonzero(~np.all(np.isfinite(vertices), axis=1))
+    if bad.size:
+        raise _fail(name, f"vertex {bad[0]} has a NaN or infinite coordinate "
+                          f"{vertices[bad[0]].tolist()}")
+    faces = np.empty((0, 3), dtype=np.int64)
+    if "face" in parsed:
+        face = next(e for e in header.elements if e.name == "face")
+        lengths, items = parsed["face"][1][_face_list(face).name]
+        faces = _triangulate(lengths, items, vertices.shape[0], name)
+    return PlyMesh(vertices, faces)
