@@ -21,8 +21,9 @@ from kinect_model.errors import FloorbenchError  # noqa: E402
 
 __all__ = ["main", "build_parser"]
 
-#: Sub-commands in the order ``--help`` lists them; any other module of ``eval.commands`` with an
-#: ``add_parser(sub)`` function is added after them, so a new command is a new file there.
+#: Sub-commands in the order ``--help`` lists them; any other module of ``eval.commands`` (but
+#: ``common`` and ``*_options``, which hold shared options) is added after them, so a new command
+#: is a new file there with ``add_parser(sub)`` and ``run(args)``.
 COMMAND_ORDER = ["run", "scenes", "capture", "import_depth", "map", "score", "sweep", "regress",
                  "bench"]
 
@@ -56,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _command_modules() -> list[str]:
     found = [m.name for m in pkgutil.iter_modules(eval.commands.__path__)
-             if m.name not in ("common",) and not m.name.startswith("_")]
+             if not m.name.startswith("_") and not m.name.endswith("_options")
+             and m.name != "common"]
     ordered = [name for name in COMMAND_ORDER if name in found]
     return ordered + sorted(set(found) - set(ordered))
 

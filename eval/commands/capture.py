@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from eval.commands.common import (add_sensor_options, console, load_scene, noise_from_args,
-                                  progress_bar, spec_from_args)
+from eval.commands.common import console, load_scene, progress_bar
+from eval.commands.sensor_options import add_sensor_options, noise_from_args, spec_from_args
+
 
 def do_capture(scene, out: Path, args, *, sensor: dict | None = None, quiet: bool = False):
     from sim.capture import write_capture

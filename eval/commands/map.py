@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from eval.commands.common import (add_map_options, console, err_console, map_params_from_args,
-                                  progress_bar)
+from eval.commands.common import console, err_console, progress_bar
+from eval.commands.map_options import add_map_options, map_params_from_args
 
 def do_map(capture: Path, out: Path, params, *, quiet: bool = False):
     from mapping.pipeline import map_capture, write_map

@@ -8,8 +8,9 @@ from pathlib import Path
 from rich.table import Table
 
 from eval.commands.capture import do_capture
-from eval.commands.common import (add_map_options, add_sensor_options, console, fmt,
-                                  map_params_from_args)
+from eval.commands.common import console, fmt
+from eval.commands.map_options import add_map_options, map_params_from_args
+from eval.commands.sensor_options import add_sensor_options
 from eval.commands.map import do_map
 
 
