@@ -1,0 +1,299 @@
+"""The ``fast`` mode of the pipeline: the same floor as the thesis's method, at the sensor's rate.
+
+Where the ``faithful`` pipeline decimates every frame to a few thousand triangles and grows the
+floor triangle by triangle (thesis 2.2-2.4), this mode keeps the full-resolution frame and works
+on whole arrays:
+
+1. RANSAC for the floor only, with hypotheses scored in one batch on a random subsample of the
+   vertices and restricted to floor-like planes (normal within ``max_tilt_deg`` of the camera's
+   up axis, below the sensor); the best is refit by least squares on all of its inliers.
+2. Floor faces: the faces whose three vertices lie within the plane distance of the floor
+   plane (such a face's normal is the floor's, up to the threshold).
+3. Levelling and merging (thesis 2.5) of the floor vertices into the common map frame.
+4. The floor raster of the frame (thesis 2.6: a pixel is floor when a floor point falls in it),
+   and the connected component of it that holds the seed (the pixel of the floor point nearest
+   the consensus centroid, as in 2.4.1): the region growing of 2.4 done on the raster.
+5. An incremental map (:class:`IncrementalFloorMap`): each frame's component is OR-ed into one
+   raster that grows as needed, so a capture costs linearly in its frames (the thesis's step 2.8
+   recomputes the contour over all earlier frames and grows quadratically).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from kinect_model.errors import NoFloorFound
+from mapping.contour import Raster
+from mapping.floor import levelling_rotation
+from mapping.merge import rotation_z
+
+__all__ = ["FastParams", "FastFrameResult", "IncrementalFloorMap", "fit_floor_fast",
+           "map_frame_fast"]
+
+
+@dataclass(frozen=True)
+class FastParams:
+    """Parameters of the fast mode.
+
+    Parameters
+    ----------
+    distance_threshold_m : float
+        RANSAC inlier distance and floor-face distance (the thesis's RANSAC threshold).
+    subsample : int
+        Vertices the hypotheses are scored on.
+    hypotheses : int
+        RANSAC hypotheses drawn, scored in one batch.
+    refits : int
+        Least-squares refits of the best hypothesis on all of its inliers.
+    max_tilt_deg : float
+        A floor's normal lies within this angle of the camera's up axis (+y).
+    min_floor_fraction : float
+        The floor's consensus on the subsample must be at least this share.
+    pixel_size_m : float
+        Raster pixel (thesis 2.6).
+    connectivity : {4, 8}
+        Pixel connectivity of the region kept around the seed.
+    """
+
+    distance_threshold_m: float = 0.015
+    subsample: int = 4000
+    hypotheses: int = 200
+    refits: int = 2
+    max_tilt_deg: float = 45.0
+    min_floor_fraction: float = 0.02
+    pixel_size_m: float = 0.05
+    connectivity: int = 8
+
+    def __post_init__(self) -> None:
+        positive = ("distance_threshold_m", "pixel_size_m", "max_tilt_deg")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"FastParams.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("subsample", "hypotheses"):
+            if int(getattr(self, name)) < 3:
+                raise ValueError(f"FastParams.{name} must be >= 3, got {getattr(self, name)!r}")
+        if not 0 <= self.min_floor_fraction < 1:
+            raise ValueError("FastParams.min_floor_fraction must be in [0, 1), got "
+                             f"{self.min_floor_fraction!r}")
+        if self.connectivity not in (4, 8):
+            raise ValueError(f"FastParams.connectivity must be 4 or 8, got {self.connectivity!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True, eq=False)
+class FastFrameResult:
+    """One frame mapped in fast mode.
+
+    Attributes
+    ----------
+    floor_plane : (4,) float
+        ``[A, B, C, D]`` in the camera frame, unit normal towards the sensor (D > 0).
+    n_floor_faces : int
+    floor_xy : (k, 2) float32, metres
+        The floor points of the kept region, map frame.
+    cells : (c, 2) int64
+        ``(ix, iy)`` map cells of the kept region: ``x in [ix p, (ix + 1) p)``.
+    """
+
+    floor_plane: np.ndarray
+    n_floor_faces: int
+    floor_xy: np.ndarray
+    cells: np.ndarray
+
+
+def _plane_from_triples(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals ``(k, 3)`` and offsets ``(k,)`` of the planes through point triples."""
+    normals = np.cross(points[:, 1] - points[:, 0], points[:, 2] - points[:, 0])
+    norms = np.linalg.norm(normals, axis=1)
+    norms[norms == 0] = np.inf  # degenerate triples get a zero normal and never win
+    normals /= norms[:, None]
+    offsets = -np.einsum("ij,ij->i", normals, points[:, 0])
+    flip = offsets < 0  # normal towards the sensor at the origin: D >= 0
+    normals[flip] *= -1
+    offsets[flip] *= -1
+    return normals, offsets
+
+
+def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares plane of ``points`` (n, 3): the normal of least variance."""
+    centroid = points.mean(axis=0)
+    centred = points - centroid
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    normal = vectors[:, 0]
+    offset = -float(normal @ centroid)
+    if offset < 0:
+        normal, offset = -normal, -offset
+    return normal, offset
+
+
+def fit_floor_fast(vertices: np.ndarray, params: FastParams, rng) -> tuple[np.ndarray, np.ndarray]:
+    """The floor plane of a frame by batched RANSAC over floor-like hypotheses.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, camera frame, metres
+    params : FastParams
+    rng : Generator or int
+
+    Returns
+    -------
+    plane : (4,) float64
+        ``[A, B, C, D]``, unit normal towards the sensor.
+    inliers : (n,) bool
+        Vertices within ``distance_threshold_m`` of the plane.
+
+    Raises
+    ------
+    NoFloorFound
+        When no floor-like plane gathers ``min_floor_fraction`` of the subsample.
+    """
+    rng = np.random.default_rng(rng)
+    vertices = np.asarray(vertices)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must be (n, 3), got shape {vertices.shape}")
+    if len(vertices) < 3:
+        raise NoFloorFound(f"a frame of {len(vertices)} points has no floor")
+    sample = vertices[rng.integers(0, len(vertices), size=min(params.subsample, len(vertices)))]
+    sample = sample.astype(np.float64)
+    triples = sample[rng.integers(0, len(sample), size=(params.hypotheses, 3))]
+    normals, offsets = _plane_from_triples(triples)
+    # floor-like: the normal close to the camera's up axis (+y) and the plane below the sensor
+    floor_like = normals[:, 1] >= math.cos(math.radians(params.max_tilt_deg))
+    if not floor_like.any():
+        raise NoFloorFound("no floor-like plane among the RANSAC hypotheses")
+    normals, offsets = normals[floor_like], offsets[floor_like]
+    distances = np.abs(sample @ normals.T + offsets)               # (s, h)
+    support = (distances < params.distance_threshold_m).sum(axis=0)
+    best = int(np.argmax(support))
+    if support[best] < params.min_floor_fraction * len(sample):
+        raise NoFloorFound(f"the best floor-like plane holds {support[best]} of {len(sample)} "
+                           "sampled points")
+    normal, offset = normals[best], float(offsets[best])
+    points = vertices.astype(np.float64, copy=False)
+    for _ in range(params.refits):
+        inliers = np.abs(points @ normal + offset) < params.distance_threshold_m
+        normal, offset = _refit(points[inliers])
+    inliers = np.abs(points @ normal + offset) < params.distance_threshold_m
+    return np.append(normal, offset), inliers
+
+
+def _cells_of(xy: np.ndarray, pixel_size_m: float) -> np.ndarray:
+    return np.floor(xy / pixel_size_m).astype(np.int64)
+
+
+def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotation_deg: float,
+                   params: FastParams, rng) -> FastFrameResult:
+    """Map one frame in fast mode: its floor region in the common map frame.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, camera frame, metres
+    faces : (m, 3) int
+    translation_m : (2,) float
+        The frame's odometry translation into the map frame (thesis 2.5).
+    rotation_deg : float
+        The frame's rotation about z into the map frame.
+    params : FastParams
+    rng : Generator or int
+
+    Raises
+    ------
+    NoFloorFound
+    """
+    plane, inliers = fit_floor_fast(vertices, params, rng)
+    faces = np.asarray(faces)
+    on_floor = inliers[faces].all(axis=1) if len(faces) else np.zeros(0, bool)
+    n_floor_faces = int(on_floor.sum())
+    if n_floor_faces == 0:
+        raise NoFloorFound("no face lies on the floor plane")
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces[on_floor].ravel()] = True
+    floor_cam = np.asarray(vertices)[used].astype(np.float64, copy=False)
+
+    to_map = rotation_z(rotation_deg) @ levelling_rotation(plane[:3])
+    xy = floor_cam @ to_map[:2].T + np.asarray(translation_m, dtype=np.float64)
+    cells = _cells_of(xy, params.pixel_size_m)
+
+    # the region of 2.4 on the raster: the connected component holding the seed, the floor
+    # point nearest the centroid of the consensus (2.4.1)
+    lo = cells.min(axis=0)
+    shape = cells.max(axis=0) - lo + 1
+    local = np.zeros(shape, dtype=bool)
+    local[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] = True
+    structure = ndimage.generate_binary_structure(2, 1 if params.connectivity == 4 else 2)
+    labels, _ = ndimage.label(local, structure=structure)
+    centroid = floor_cam.mean(axis=0)
+    seed = int(np.argmin(np.einsum("ij,ij->i", floor_cam - centroid, floor_cam - centroid)))
+    seed_label = labels[cells[seed, 0] - lo[0], cells[seed, 1] - lo[1]]
+    keep = labels[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] == seed_label
+    kept_cells = np.argwhere(labels == seed_label) + lo
+    return FastFrameResult(plane, n_floor_faces, xy[keep].astype(np.float32), kept_cells)
+
+
+class IncrementalFloorMap:
+    """A floor raster in the map frame that grows as frames are added.
+
+    Cell ``(ix, iy)`` covers ``x in [ix p, (ix + 1) p)``, ``y in [iy p, (iy + 1) p)``. Adding a
+    frame costs in proportion to its own cells (plus an amortised reallocation when the map
+    grows), not to the frames before it.
+
+    Parameters
+    ----------
+    pixel_size_m : float
+    """
+
+    def __init__(self, pixel_size_m: float) -> None:
+        if not pixel_size_m > 0:
+            raise ValueError(f"pixel_size_m must be > 0, got {pixel_size_m!r}")
+        self.pixel_size_m = float(pixel_size_m)
+        self._grid = np.zeros((0, 0), dtype=bool)   # indexed [ix - x0, iy - y0]
+        self._lo = np.zeros(2, dtype=np.int64)
+        self.n_frames = 0
+
+    def add(self, cells: np.ndarray) -> None:
+        """Mark ``cells`` ``(c, 2)`` int ``(ix, iy)`` as floor."""
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        self.n_frames += 1
+        if len(cells) == 0:
+            return
+        self._ensure(cells.min(axis=0), cells.max(axis=0))
+        self._grid[cells[:, 0] - self._lo[0], cells[:, 1] - self._lo[1]] = True
+
+    def _ensure(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        size = np.array(self._grid.shape, dtype=np.int64)
+        if self._grid.size and np.all(lo >= self._lo) and np.all(hi < self._lo + size):
+            return
+        if self._grid.size:
+            new_lo = np.minimum(lo, self._lo)
+            new_hi = np.maximum(hi, self._lo + size - 1)
+        else:
+            new_lo, new_hi = lo, hi
+        margin = np.maximum((new_hi - new_lo + 1) // 2, 8)     # grow by half: amortised O(1)
+        new_lo, new_hi = new_lo - margin, new_hi + margin
+        grid = np.zeros(new_hi - new_lo + 1, dtype=bool)
+        if self._grid.size:
+            offset = self._lo - new_lo
+            grid[offset[0]:offset[0] + size[0], offset[1]:offset[1] + size[1]] = self._grid
+        self._grid, self._lo = grid, new_lo
+
+    @property
+    def area_m2(self) -> float:
+        return float(self._grid.sum()) * self.pixel_size_m ** 2
+
+    def to_raster(self) -> Raster:
+        """The map as a :class:`~mapping.contour.Raster` (row 0 at the largest y), cropped."""
+        if not self._grid.any():
+            raise NoFloorFound("the map holds no floor")
+        xs, ys = np.nonzero(self._grid)
+        x0, x1, y0, y1 = xs.min(), xs.max(), ys.min(), ys.max()
+        crop = self._grid[x0:x1 + 1, y0:y1 + 1]
+        mask = np.ascontiguousarray(crop.T[::-1])               # rows: y descending; cols: x
+        p = self.pixel_size_m
+        origin = (float((self._lo[0] + x0) * p), float((self._lo[1] + y1 + 1) * p))
+        return Raster(mask, origin, p)

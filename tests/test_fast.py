@@ -1,0 +1,120 @@
+"""The fast mode of the pipeline (mapping.fast) against known answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from kinect_model.errors import NoFloorFound
+from mapping.fast import FastParams, IncrementalFloorMap, fit_floor_fast, map_frame_fast
+from mapping.synthetic import grid_mesh, weld_meshes
+
+H = 0.62  # sensor height, metres
+
+
+def tilt_about_x(points: np.ndarray, tilt_deg: float) -> np.ndarray:
+    """Camera-frame coordinates of level-camera points when the camera pitches by tilt_deg."""
+    t = math.radians(tilt_deg)
+    # a camera pitched up by t sees a level point p at R_x(-t) p
+    rot = np.array([[1, 0, 0], [0, math.cos(t), math.sin(t)], [0, -math.sin(t), math.cos(t)]])
+    return points @ rot.T
+
+
+def floor_and_wall(tilt_deg: float = 0.0, *, gap: bool = False):
+    """Camera-frame mesh: floor at y = -H for x in [-0.98, 1.01], z in [-3.02, -1.03], a wall
+    at z = -3.02; optionally a separate floor patch 1 m to the side of the main one."""
+    floor = grid_mesh(np.array([-0.98, -H, -1.03]), np.array([1.99, 0, 0]),
+                      np.array([0, 0, -1.99]), 80, 80)
+    wall = grid_mesh(np.array([-0.98, -H, -3.02]), np.array([1.99, 0, 0]),
+                     np.array([0, 1.6, 0]), 80, 60)
+    parts = [floor, wall]
+    if gap:
+        parts.append(grid_mesh(np.array([2.0, -H, -1.5]), np.array([0.5, 0, 0]),
+                               np.array([0, 0, -0.5]), 10, 10))
+    vertices, faces = weld_meshes(*parts)
+    return tilt_about_x(vertices, tilt_deg), faces
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, -15.0, -27.0])
+def test_floor_plane_recovered_with_clutter(tilt_deg):
+    vertices, _ = floor_and_wall(tilt_deg)
+    rng = np.random.default_rng(1)
+    clutter = rng.uniform([-2, -1, -4], [2, 1, -0.5], size=(len(vertices) * 3 // 7, 3))
+    noisy = vertices + rng.normal(0, 0.002, vertices.shape)
+    plane, inliers = fit_floor_fast(np.vstack([noisy, clutter]), FastParams(), rng=0)
+    true_normal = tilt_about_x(np.array([[0.0, 1.0, 0.0]]), tilt_deg)[0]
+    angle = math.degrees(math.acos(min(1.0, float(plane[:3] @ true_normal))))
+    assert angle < 0.5
+    assert plane[3] == pytest.approx(H, abs=0.005)
+    assert inliers[: len(vertices)].sum() > 0.4 * len(vertices)
+
+
+def test_walls_only_has_no_floor():
+    wall = grid_mesh(np.array([-1.0, -0.5, -2.0]), np.array([2.0, 0, 0]), np.array([0, 1.5, 0]),
+                     40, 30)
+    with pytest.raises(NoFloorFound, match="floor-like"):
+        fit_floor_fast(wall[0], FastParams(), rng=0)
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, -20.0])
+def test_frame_floor_area_and_place_in_the_map(tilt_deg):
+    vertices, faces = floor_and_wall(tilt_deg)
+    result = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(), rng=0)
+    floor_map = IncrementalFloorMap(0.05)
+    floor_map.add(result.cells)
+    # the floor's points fall in cells -61..-21 along x (back) and -20..20 along y (right)
+    assert floor_map.area_m2 == pytest.approx(41 * 41 * 0.05 ** 2)
+    # levelled map frame: x = back (camera +z), y = right (camera +x)
+    xy = result.floor_xy
+    assert xy[:, 0].min() == pytest.approx(-3.02, abs=0.02)
+    assert xy[:, 0].max() == pytest.approx(-1.03, abs=0.02)
+    assert xy[:, 1].min() == pytest.approx(-0.98, abs=0.02)
+    assert result.floor_plane[3] == pytest.approx(H, abs=1e-3)
+
+
+def test_odometry_moves_and_turns_the_frame():
+    vertices, faces = floor_and_wall()
+    result = map_frame_fast(vertices, faces, [-0.7, -1.4], 90.0, FastParams(), rng=0)
+    # rotated by +90 deg about z: (x, y) -> (-y, x), then translated
+    assert result.floor_xy[:, 0].min() == pytest.approx(-1.01 - 0.7, abs=0.02)
+    assert result.floor_xy[:, 1].max() == pytest.approx(-1.03 - 1.4, abs=0.02)
+
+
+def test_only_the_seed_region_is_kept():
+    vertices, faces = floor_and_wall(gap=True)
+    result = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(), rng=0)
+    assert result.floor_xy[:, 1].max() < 1.1  # the patch at camera x >= 2 m is left out
+
+
+def test_same_seed_same_result():
+    vertices, faces = floor_and_wall(-10.0)
+    vertices = vertices + np.random.default_rng(3).normal(0, 0.003, vertices.shape)
+    a = map_frame_fast(vertices, faces, [0, 0], 0, FastParams(), rng=7)
+    b = map_frame_fast(vertices, faces, [0, 0], 0, FastParams(), rng=7)
+    np.testing.assert_array_equal(a.floor_plane, b.floor_plane)
+    np.testing.assert_array_equal(a.cells, b.cells)
+
+
+def test_incremental_map_grows_and_keeps_earlier_frames():
+    floor_map = IncrementalFloorMap(0.1)
+    floor_map.add(np.array([[0, 0], [1, 0], [1, 1]]))
+    floor_map.add(np.array([[-50, 30]]))
+    floor_map.add(np.array([[200, -7]]))
+    raster = floor_map.to_raster()
+    assert floor_map.area_m2 == pytest.approx(5 * 0.01)
+    assert raster.mask.sum() == 5
+    assert raster.origin == pytest.approx((-5.0, 3.1))
+    assert raster.mask.shape == (30 + 7 + 1, 250 + 1)
+    # cell (1, 1): x in [0.1, 0.2), y in [0.1, 0.2): row from the top, column from the left
+    row, col = int(round((3.1 - 0.2) / 0.1)), int(round((0.1 + 5.0) / 0.1))
+    assert raster.mask[row, col]
+    assert floor_map.n_frames == 3
+
+
+def test_empty_map_and_bad_parameters():
+    with pytest.raises(NoFloorFound, match="no floor"):
+        IncrementalFloorMap(0.05).to_raster()
+    with pytest.raises(ValueError, match="pixel_size_m"):
+        IncrementalFloorMap(0.0)
+    with pytest.raises(ValueError, match="connectivity"):
+        FastParams(connectivity=6)
