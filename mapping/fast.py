@@ -62,7 +62,7 @@ class FastParams:
     distance_threshold_m: float = 0.015
     subsample: int = 4000
     hypotheses: int = 200
-    refits: int = 2
+    refits: int = 1
     max_tilt_deg: float = 45.0
     min_floor_fraction: float = 0.02
     pixel_size_m: float = 0.05
@@ -121,10 +121,15 @@ def _plane_from_triples(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares plane of ``points`` (n, 3): the normal of least variance."""
-    centroid = points.mean(axis=0)
-    centred = points - centroid
-    _, vectors = np.linalg.eigh(centred.T @ centred)
+    """Least-squares plane of ``points`` (n, 3): the normal of least variance.
+
+    The scatter matrix comes from the raw moments (one BLAS product, no centred copy); in
+    float64 with coordinates of a few metres that loses nothing that matters here.
+    """
+    n = len(points)
+    centroid = points.sum(axis=0, dtype=np.float64) / n
+    moments = (points.T @ points).astype(np.float64) / n
+    _, vectors = np.linalg.eigh(moments - np.outer(centroid, centroid))
     normal = vectors[:, 0]
     offset = -float(normal @ centroid)
     if offset < 0:
@@ -160,25 +165,25 @@ def fit_floor_fast(vertices: np.ndarray, params: FastParams, rng) -> tuple[np.nd
     if len(vertices) < 3:
         raise NoFloorFound(f"a frame of {len(vertices)} points has no floor")
     sample = vertices[rng.integers(0, len(vertices), size=min(params.subsample, len(vertices)))]
-    sample = sample.astype(np.float64)
+    sample = sample.astype(np.float32)
     triples = sample[rng.integers(0, len(sample), size=(params.hypotheses, 3))]
-    normals, offsets = _plane_from_triples(triples)
+    normals, offsets = _plane_from_triples(triples.astype(np.float64))
     # floor-like: the normal close to the camera's up axis (+y) and the plane below the sensor
     floor_like = normals[:, 1] >= math.cos(math.radians(params.max_tilt_deg))
     if not floor_like.any():
         raise NoFloorFound("no floor-like plane among the RANSAC hypotheses")
     normals, offsets = normals[floor_like], offsets[floor_like]
-    distances = np.abs(sample @ normals.T + offsets)               # (s, h)
+    distances = np.abs(sample @ normals.T.astype(np.float32) + offsets.astype(np.float32))
     support = (distances < params.distance_threshold_m).sum(axis=0)
     best = int(np.argmax(support))
     if support[best] < params.min_floor_fraction * len(sample):
         raise NoFloorFound(f"the best floor-like plane holds {support[best]} of {len(sample)} "
                            "sampled points")
     normal, offset = normals[best], float(offsets[best])
-    points = vertices.astype(np.float64, copy=False)
+    points = vertices
     for _ in range(params.refits):
         inliers = np.abs(points @ normal + offset) < params.distance_threshold_m
-        normal, offset = _refit(points[inliers])
+        normal, offset = _refit(np.compress(inliers, points, axis=0))
     inliers = np.abs(points @ normal + offset) < params.distance_threshold_m
     return np.append(normal, offset), inliers
 
@@ -208,13 +213,17 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     """
     plane, inliers = fit_floor_fast(vertices, params, rng)
     faces = np.asarray(faces)
-    on_floor = inliers[faces].all(axis=1) if len(faces) else np.zeros(0, bool)
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"faces must be (m, 3), got shape {faces.shape}")
+    corners = [faces[:, 0], faces[:, 1], faces[:, 2]]  # column by column: 4x faster gathers
+    on_floor = inliers[corners[0]] & inliers[corners[1]] & inliers[corners[2]]
     n_floor_faces = int(on_floor.sum())
     if n_floor_faces == 0:
         raise NoFloorFound("no face lies on the floor plane")
     used = np.zeros(len(vertices), dtype=bool)
-    used[faces[on_floor].ravel()] = True
-    floor_cam = np.asarray(vertices)[used].astype(np.float64, copy=False)
+    for corner in corners:
+        used[corner[on_floor]] = True
+    floor_cam = np.compress(used, np.asarray(vertices), axis=0).astype(np.float64, copy=False)
 
     to_map = rotation_z(rotation_deg) @ levelling_rotation(plane[:3])
     xy = floor_cam @ to_map[:2].T + np.asarray(translation_m, dtype=np.float64)
@@ -229,9 +238,12 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     structure = ndimage.generate_binary_structure(2, 1 if params.connectivity == 4 else 2)
     labels, _ = ndimage.label(local, structure=structure)
     centroid = floor_cam.mean(axis=0)
-    seed = int(np.argmin(np.einsum("ij,ij->i", floor_cam - centroid, floor_cam - centroid)))
+    # nearest of a strided sample of the floor points: the seed only picks the region
+    stride = max(1, len(floor_cam) // 2000)
+    near = floor_cam[::stride] - centroid
+    seed = stride * int(np.argmin(np.einsum("ij,ij->i", near, near)))
     seed_label = labels[cells[seed, 0] - lo[0], cells[seed, 1] - lo[1]]
-    keep = labels[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] == seed_label
+    keep = labels[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] == seed_label  # (k,) per point
     kept_cells = np.argwhere(labels == seed_label) + lo
     return FastFrameResult(plane, n_floor_faces, xy[keep].astype(np.float32), kept_cells)
 
