@@ -8,8 +8,9 @@ on whole arrays:
    vertices and restricted to floor-like planes (normal within ``max_tilt_deg`` of the camera's
    up axis, below the sensor); the best is refit by least squares on all of its inliers.
 2. Floor faces: the faces whose three vertices lie within the plane distance of the floor
-   plane (such a face's normal is the floor's, up to the threshold).
-3. Levelling and merging (thesis 2.5) of the floor vertices into the common map frame.
+   plane (such a face's normal is the floor's, up to the threshold); the floor points are the
+   vertices on the plane.
+3. Levelling and merging (thesis 2.5) of the floor points into the common map frame.
 4. The floor raster of the frame (thesis 2.6: a pixel is floor when a floor point falls in it),
    and the connected component of it that holds the seed (the pixel of the floor point nearest
    the consensus centroid, as in 2.4.1): the region growing of 2.4 done on the raster.
@@ -174,7 +175,7 @@ def fit_floor_fast(vertices: np.ndarray, params: FastParams, rng) -> tuple[np.nd
         raise NoFloorFound("no floor-like plane among the RANSAC hypotheses")
     normals, offsets = normals[floor_like], offsets[floor_like]
     distances = np.abs(sample @ normals.T.astype(np.float32) + offsets.astype(np.float32))
-    support = (distances < params.distance_threshold_m).sum(axis=0)
+    support = np.count_nonzero(distances < params.distance_threshold_m, axis=0)
     best = int(np.argmax(support))
     if support[best] < params.min_floor_fraction * len(sample):
         raise NoFloorFound(f"the best floor-like plane holds {support[best]} of {len(sample)} "
@@ -186,10 +187,6 @@ def fit_floor_fast(vertices: np.ndarray, params: FastParams, rng) -> tuple[np.nd
         normal, offset = _refit(np.compress(inliers, points, axis=0))
     inliers = np.abs(points @ normal + offset) < params.distance_threshold_m
     return np.append(normal, offset), inliers
-
-
-def _cells_of(xy: np.ndarray, pixel_size_m: float) -> np.ndarray:
-    return np.floor(xy / pixel_size_m).astype(np.int64)
 
 
 def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotation_deg: float,
@@ -215,26 +212,28 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     faces = np.asarray(faces)
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces must be (m, 3), got shape {faces.shape}")
-    corners = [faces[:, 0], faces[:, 1], faces[:, 2]]  # column by column: 4x faster gathers
-    on_floor = inliers[corners[0]] & inliers[corners[1]] & inliers[corners[2]]
-    n_floor_faces = int(on_floor.sum())
+    # a floor face has its three corners on the floor plane (so its normal is the floor's)
+    on_floor = inliers[faces[:, 0]] & inliers[faces[:, 1]] & inliers[faces[:, 2]]
+    n_floor_faces = int(np.count_nonzero(on_floor))
     if n_floor_faces == 0:
         raise NoFloorFound("no face lies on the floor plane")
-    used = np.zeros(len(vertices), dtype=bool)
-    for corner in corners:
-        used[corner[on_floor]] = True
-    floor_cam = np.compress(used, np.asarray(vertices), axis=0).astype(np.float64, copy=False)
+    # the floor points: every vertex on the floor plane (each is a corner of some face; those
+    # whose faces all reach off the plane sit on the floor's edge, still floor)
+    floor_cam = np.compress(inliers, np.asarray(vertices), axis=0)
 
     to_map = rotation_z(rotation_deg) @ levelling_rotation(plane[:3])
-    xy = floor_cam @ to_map[:2].T + np.asarray(translation_m, dtype=np.float64)
-    cells = _cells_of(xy, params.pixel_size_m)
+    x = floor_cam @ to_map[0] + float(translation_m[0])       # 1-D arrays: fast reductions
+    y = floor_cam @ to_map[1] + float(translation_m[1])
+    ix = np.floor(x / params.pixel_size_m).astype(np.int64)
+    iy = np.floor(y / params.pixel_size_m).astype(np.int64)
 
     # the region of 2.4 on the raster: the connected component holding the seed, the floor
     # point nearest the centroid of the consensus (2.4.1)
-    lo = cells.min(axis=0)
-    shape = cells.max(axis=0) - lo + 1
+    x0, y0 = int(ix.min()), int(iy.min())
+    shape = (int(ix.max()) - x0 + 1, int(iy.max()) - y0 + 1)
+    flat = (ix - x0) * shape[1] + (iy - y0)
     local = np.zeros(shape, dtype=bool)
-    local[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] = True
+    local.flat[flat] = True
     structure = ndimage.generate_binary_structure(2, 1 if params.connectivity == 4 else 2)
     labels, _ = ndimage.label(local, structure=structure)
     centroid = floor_cam.mean(axis=0)
@@ -242,10 +241,11 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     stride = max(1, len(floor_cam) // 2000)
     near = floor_cam[::stride] - centroid
     seed = stride * int(np.argmin(np.einsum("ij,ij->i", near, near)))
-    seed_label = labels[cells[seed, 0] - lo[0], cells[seed, 1] - lo[1]]
-    keep = labels[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] == seed_label  # (k,) per point
-    kept_cells = np.argwhere(labels == seed_label) + lo
-    return FastFrameResult(plane, n_floor_faces, xy[keep].astype(np.float32), kept_cells)
+    seed_label = labels.flat[flat[seed]]
+    keep = labels.flat[flat] == seed_label                       # (k,) per floor point
+    kept_cells = np.argwhere(labels == seed_label) + np.array([x0, y0])
+    floor_xy = np.column_stack([x[keep], y[keep]]).astype(np.float32)
+    return FastFrameResult(plane, n_floor_faces, floor_xy, kept_cells)
 
 
 class IncrementalFloorMap:
