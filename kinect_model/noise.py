@@ -1,9 +1,27 @@
 """Depth noise models: what the sensor adds to an ideal (ray-cast) depth image.
 
-Every model is a frozen dataclass with ``apply(depth, rng, *, spec)`` returning a new image:
+Every model is a frozen dataclass with
+``apply(depth, rng, *, spec, normals=None, projector_visible=None)`` returning a new image:
 pixels without a reading (0) stay 0, and readings that the noise pushes outside the sensor's
 range become 0, as the Kinect reports them. Randomness comes only from ``rng`` (a
-``numpy.random.Generator`` or a seed), so the same seed gives the same image bit for bit.
+``numpy.random.Generator`` or a seed), so the same seed gives the same image bit for bit; every
+random model draws one value per pixel whatever the scene, so the stream never depends on what
+the sensor sees.
+
+The models of the Kinect v1 (each usable on its own, and composed by :class:`KinectNoise`):
+
+- :class:`ProjectorShadow`: no reading where the IR projector cannot see the surface;
+- :class:`LateralNoise`: each pixel reads the depth of a neighbour ``sigma_L`` pixels away,
+  ``sigma_L = 0.8 + 0.035 theta / (pi/2 - theta)`` pixels (Nguyen, Izadi & Lovell 2012);
+- :class:`Dropout`: no reading at grazing incidence and (at random) at depth edges;
+- :class:`AxialNoise`: ``sigma_z = 0.0012 + 0.0019 (z - 0.4)^2`` metres, plus
+  ``0.0001 / sqrt(z) * theta^2 / (pi/2 - theta)^2`` above 60° (Nguyen et al. 2012);
+- :class:`DisparityQuantisation`: disparity ``fx * b / z`` in steps of 1/8 pixel, so the depth
+  step is ``z^2 / (8 fx b)``: 2.8 mm at 1 m, 35 mm at 3.5 m (Khoshelham & Oude Elberink 2012).
+
+``theta`` is the incidence angle: between the surface normal and the pixel's viewing ray (at
+the image centre this is Nguyen's angle to the optical axis; elsewhere it is the angle the
+measurement physically depends on; a floor seen by a level sensor is not at 90°).
 """
 
 from __future__ import annotations
@@ -16,16 +34,138 @@ import numpy as np
 
 from kinect_model.spec import KINECT_V1, KinectSpec
 
-__all__ = ["NoiseModel", "NoNoise", "GaussianNoise", "noise_from_name", "NOISE_MODELS"]
+__all__ = ["NoiseModel", "NoNoise", "GaussianNoise", "AxialNoise", "LateralNoise",
+           "DisparityQuantisation", "ProjectorShadow", "Dropout", "ComposedNoise", "KinectNoise",
+           "incidence_angle", "axial_sigma", "lateral_sigma_px", "quantisation_step",
+           "noise_from_name", "noise_from_dict", "NOISE_MODELS"]
+
+_HALF_PI = math.pi / 2.0
+#: Keeps ``pi/2 - theta`` away from 0 at exactly grazing incidence (radians).
+_MIN_GRAZE = 1e-3
+
+
+# --------------------------------------------------------------------------------------------
+# The published formulas, as plain functions
+
+
+def incidence_angle(normals: np.ndarray, spec: KinectSpec) -> np.ndarray:
+    """Angle between the surface normal and the viewing ray of every pixel.
+
+    Parameters
+    ----------
+    normals : (H, W, 3) float, camera frame
+        Surface normals (any length; the sign does not matter). A zero vector gives ``pi/2``.
+    spec : KinectSpec
+        ``(H, W) = (spec.height, spec.width)``.
+
+    Returns
+    -------
+    theta : (H, W) float64, radians in ``[0, pi/2]``
+    """
+    normals = np.asarray(normals, dtype=np.float64)
+    if normals.shape != (spec.height, spec.width, 3):
+        raise ValueError(f"normals must have shape ({spec.height}, {spec.width}, 3), got "
+                         f"{normals.shape}")
+    rays = spec.pixel_rays()
+    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    length = np.linalg.norm(normals, axis=-1)
+    dot = np.abs(np.einsum("vuk,vuk->vu", normals, rays))
+    cos = np.divide(dot, length, out=np.zeros_like(dot), where=length > 0)
+    return np.arccos(np.clip(cos, 0.0, 1.0))
+
+
+def axial_sigma(z: np.ndarray, theta: np.ndarray | float = 0.0) -> np.ndarray:
+    """Axial noise of the Kinect v1 (Nguyen, Izadi & Lovell 2012, eq. 2).
+
+    Parameters
+    ----------
+    z : array of float, metres along the optical axis
+    theta : array of float, radians, incidence angle (broadcast against ``z``)
+
+    Returns
+    -------
+    sigma_z : array of float64, metres
+        ``0.0012 + 0.0019 (z - 0.4)^2``, plus ``0.0001 / sqrt(z) * theta^2 / (pi/2 - theta)^2``
+        where ``theta > 60°``.
+    """
+    return AxialNoise().sigma(np.asarray(z, dtype=np.float64), np.asarray(theta, np.float64))
+
+
+def lateral_sigma_px(theta: np.ndarray | float) -> np.ndarray:
+    """Lateral noise ``0.8 + 0.035 theta / (pi/2 - theta)`` pixels (Nguyen et al. 2012)."""
+    return LateralNoise().sigma_px(np.asarray(theta, dtype=np.float64))
+
+
+def quantisation_step(z: np.ndarray | float, spec: KinectSpec = KINECT_V1, *,
+                      step_px: float = 0.125) -> np.ndarray:
+    """Depth step of 1/8-pixel disparity quantisation at depth ``z``: ``z^2 step / (fx b)``.
+
+    Parameters
+    ----------
+    z : array of float, metres
+    spec : KinectSpec
+        Its ``fx`` and ``baseline_m``.
+    step_px : float, pixels
+
+    Returns
+    -------
+    step : array of float64, metres (first order in the step)
+    """
+    z = np.asarray(z, dtype=np.float64)
+    return z ** 2 * step_px / (spec.fx * spec.baseline_m)
+
+
+# --------------------------------------------------------------------------------------------
+# The base class
+
+
+@dataclass
+class _Frame:
+    """What one ``apply`` call knows besides the depth."""
+
+    spec: KinectSpec
+    normals: np.ndarray | None
+    projector_visible: np.ndarray | None
+    _theta: np.ndarray | None = None
+
+    @property
+    def theta(self) -> np.ndarray:
+        if self._theta is None:
+            self._theta = incidence_angle(self.normals, self.spec)
+        return self._theta
+
+
+def _check_number(name: str, value, *, low: float = 0.0, high: float = math.inf,
+                  strict: bool = False) -> None:
+    try:
+        ok = math.isfinite(value) and not isinstance(value, bool)
+        ok = ok and (value > low if strict else value >= low) and value <= high
+    except TypeError:
+        ok = False
+    if not ok:
+        bound = f"> {low:g}" if strict else f">= {low:g}"
+        extra = f" and <= {high:g}" if math.isfinite(high) else ""
+        raise ValueError(f"{name} must be a finite number {bound}{extra}, got {value!r}")
 
 
 @dataclass(frozen=True)
 class NoiseModel:
-    """Base of the depth noise models; ``name`` identifies the model in capture.json."""
+    """Base of the depth noise models; ``name`` identifies the model in capture.json.
+
+    Subclasses set ``needs`` to the inputs they cannot work without (``"normals"``,
+    ``"projector_visible"``); :meth:`apply` refuses to run without them.
+    """
 
     name: ClassVar[str] = ""
+    needs: ClassVar[frozenset[str]] = frozenset()
 
-    def apply(self, depth: np.ndarray, rng=None, *, spec: KinectSpec = KINECT_V1) -> np.ndarray:
+    def required_inputs(self) -> frozenset[str]:
+        """The keyword inputs of :meth:`apply` this model needs (besides depth and spec)."""
+        return self.needs
+
+    def apply(self, depth: np.ndarray, rng=None, *, spec: KinectSpec = KINECT_V1,
+              normals: np.ndarray | None = None,
+              projector_visible: np.ndarray | None = None) -> np.ndarray:
         """Return a noisy copy of ``depth``.
 
         Parameters
@@ -34,28 +174,73 @@ class NoiseModel:
         rng : numpy.random.Generator, int or None
             Passed to ``numpy.random.default_rng``.
         spec : KinectSpec
-            Its ``[min_range_m, max_range_m]`` is the range a noisy reading must stay in.
+            Its ``[min_range_m, max_range_m]`` is the range a noisy reading must stay in; its
+            focal length and baseline set the quantisation. Models that use the geometry need
+            ``(H, W) = (spec.height, spec.width)``.
+        normals : (H, W, 3) float, camera frame, optional
+            Surface normal at every reading (``DepthRenderer.render_with_normals``); needed by
+            the models using the incidence angle (axial, lateral, grazing dropout).
+        projector_visible : (H, W) bool, optional
+            Whether the projector sees each pixel's surface point
+            (``DepthRenderer.projector_visibility``); needed by :class:`ProjectorShadow`.
 
         Returns
         -------
         noisy : (H, W) array of the same dtype as ``depth`` (float64 for integer input)
+
+        Raises
+        ------
+        ValueError
+            A bad array, or an input the model needs is missing.
         """
         depth = np.asarray(depth)
         if depth.ndim != 2:
             raise ValueError(f"depth must be a 2-D image, got shape {depth.shape}")
+        needs = self.required_inputs()
+        if needs and depth.shape != (spec.height, spec.width):
+            raise ValueError(f"depth must have shape (spec.height, spec.width) = ({spec.height}, "
+                             f"{spec.width}) for noise {self.name!r}, got {depth.shape}")
+        given = {"normals": normals, "projector_visible": projector_visible}
+        for key in sorted(needs):
+            if given[key] is None:
+                raise ValueError(f"noise {self.name!r} needs {key}=... (from the renderer: "
+                                 f"{_SOURCE[key]}), got None")
+        if normals is not None:
+            normals = np.asarray(normals, dtype=np.float64)
+            if normals.shape != depth.shape + (3,):
+                raise ValueError(f"normals must have shape {depth.shape + (3,)}, got "
+                                 f"{normals.shape}")
+        if projector_visible is not None:
+            projector_visible = np.asarray(projector_visible)
+            if projector_visible.shape != depth.shape or projector_visible.dtype != bool:
+                raise ValueError(f"projector_visible must be a bool array of shape "
+                                 f"{depth.shape}, got {projector_visible.dtype} "
+                                 f"{projector_visible.shape}")
         dtype = depth.dtype if depth.dtype.kind == "f" else np.dtype(np.float64)
-        valid = depth > 0
-        noisy = self._perturb(depth.astype(np.float64), valid, np.random.default_rng(rng))
-        in_range = valid & (noisy >= spec.min_range_m) & (noisy <= spec.max_range_m)
+        source = depth.astype(np.float64)
+        valid = source > 0
+        frame = _Frame(spec, normals, projector_visible)
+        noisy = self._perturb(np.where(valid, source, 0.0), valid, np.random.default_rng(rng),
+                              frame)
+        in_range = (noisy > 0) & (noisy >= spec.min_range_m) & (noisy <= spec.max_range_m)
         return np.where(in_range, noisy, 0.0).astype(dtype)
 
-    def _perturb(self, depth: np.ndarray, valid: np.ndarray,
-                 rng: np.random.Generator) -> np.ndarray:
+    def _perturb(self, depth: np.ndarray, valid: np.ndarray, rng: np.random.Generator,
+                 frame: _Frame) -> np.ndarray:
+        """The noisy depth (float64, 0 = dropped) from the ideal one (0 where not ``valid``)."""
         raise NotImplementedError
 
     def to_dict(self) -> dict:
-        """``{"name": ..., <parameters>}``; ``noise_from_name(**d)`` rebuilds the model."""
+        """``{"name": ..., <parameters>}``; ``noise_from_dict(d)`` rebuilds the model."""
         return {"name": self.name, **asdict(self)}
+
+
+_SOURCE = {"normals": "DepthRenderer.render_with_normals",
+           "projector_visible": "DepthRenderer.projector_visibility"}
+
+
+# --------------------------------------------------------------------------------------------
+# Simple models
 
 
 @dataclass(frozen=True)
@@ -64,7 +249,7 @@ class NoNoise(NoiseModel):
 
     name: ClassVar[str] = "none"
 
-    def _perturb(self, depth, valid, rng):
+    def _perturb(self, depth, valid, rng, frame):
         return depth
 
 
@@ -82,20 +267,315 @@ class GaussianNoise(NoiseModel):
     sigma_m: float = 0.002
 
     def __post_init__(self) -> None:
-        try:
-            ok = math.isfinite(self.sigma_m) and self.sigma_m >= 0
-        except TypeError:
-            ok = False
-        if not ok:
-            raise ValueError(f"sigma_m must be a finite number >= 0, got {self.sigma_m!r}")
+        _check_number("sigma_m", self.sigma_m)
 
-    def _perturb(self, depth, valid, rng):
+    def _perturb(self, depth, valid, rng, frame):
         # draw for every pixel (not only valid ones) so the stream does not depend on the scene
-        return depth + self.sigma_m * rng.standard_normal(depth.shape)
+        return np.where(valid, depth + self.sigma_m * rng.standard_normal(depth.shape), 0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# The Kinect v1 models
+
+
+@dataclass(frozen=True)
+class AxialNoise(NoiseModel):
+    """Depth noise along the ray, growing with depth and incidence (Nguyen et al. 2012).
+
+    ``sigma_z = a_m + b_m (z - z0_m)^2`` for incidence ``theta <= angle_deg``, plus
+    ``c_m / sqrt(z) * theta^2 / (pi/2 - theta)^2`` above it. Needs ``normals``.
+
+    Parameters
+    ----------
+    a_m, b_m, z0_m, c_m : float
+        The published fit: 0.0012 m, 0.0019 m^-1, 0.4 m, 0.0001 m^1.5.
+    angle_deg : float, degrees
+        Incidence angle above which the angular term applies (60).
+    """
+
+    name: ClassVar[str] = "axial"
+    needs: ClassVar[frozenset[str]] = frozenset({"normals"})
+    a_m: float = 0.0012
+    b_m: float = 0.0019
+    z0_m: float = 0.4
+    c_m: float = 0.0001
+    angle_deg: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name in ("a_m", "b_m", "z0_m", "c_m"):
+            _check_number(name, getattr(self, name))
+        _check_number("angle_deg", self.angle_deg, high=90.0)
+
+    def sigma(self, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """``sigma_z`` (metres) at depth ``z`` (metres) and incidence ``theta`` (radians)."""
+        z, theta = np.broadcast_arrays(np.asarray(z, np.float64), np.asarray(theta, np.float64))
+        sigma = self.a_m + self.b_m * (z - self.z0_m) ** 2
+        steep = theta > math.radians(self.angle_deg)
+        graze = np.maximum(_HALF_PI - theta, _MIN_GRAZE)
+        angular = self.c_m / np.sqrt(np.maximum(z, 1e-6)) * theta ** 2 / graze ** 2
+        return sigma + np.where(steep, angular, 0.0)
+
+    def _perturb(self, depth, valid, rng, frame):
+        draw = rng.standard_normal(depth.shape)
+        sigma = self.sigma(depth, frame.theta)
+        return np.where(valid, depth + sigma * draw, 0.0)
+
+
+@dataclass(frozen=True)
+class LateralNoise(NoiseModel):
+    """Pixel-position noise: each pixel reads a neighbour's depth (Nguyen et al. 2012).
+
+    Offsets along rows and columns are drawn from ``N(0, sigma_L)``, ``sigma_L = sigma0_px +
+    k_px * theta / (pi/2 - theta)``, and rounded to whole pixels; what moves is where depth
+    edges (silhouettes, shadows) fall. A flat wall facing the sensor is left unchanged. Needs
+    ``normals`` (for pixels without a reading, ``theta = 0``).
+
+    Parameters
+    ----------
+    sigma0_px, k_px : float, pixels
+        The published fit: 0.8 and 0.035.
+    """
+
+    name: ClassVar[str] = "lateral"
+    needs: ClassVar[frozenset[str]] = frozenset({"normals"})
+    sigma0_px: float = 0.8
+    k_px: float = 0.035
+
+    def __post_init__(self) -> None:
+        _check_number("sigma0_px", self.sigma0_px)
+        _check_number("k_px", self.k_px)
+
+    def sigma_px(self, theta: np.ndarray) -> np.ndarray:
+        """``sigma_L`` (pixels) at incidence ``theta`` (radians)."""
+        theta = np.asarray(theta, dtype=np.float64)
+        return self.sigma0_px + self.k_px * theta / np.maximum(_HALF_PI - theta, _MIN_GRAZE)
+
+    def _perturb(self, depth, valid, rng, frame):
+        height, width = depth.shape
+        draw = rng.standard_normal((2, height, width))
+        sigma = self.sigma_px(np.where(valid, frame.theta, 0.0))
+        dv = np.rint(sigma * draw[0]).astype(np.int64)
+        du = np.rint(sigma * draw[1]).astype(np.int64)
+        rows = np.clip(np.arange(height)[:, None] + dv, 0, height - 1)
+        cols = np.clip(np.arange(width)[None, :] + du, 0, width - 1)
+        return depth[rows, cols]
+
+
+@dataclass(frozen=True)
+class DisparityQuantisation(NoiseModel):
+    """Structured-light depth steps: disparity rounded to ``step_px`` pixels.
+
+    ``d = f b / z`` is rounded to a multiple of ``step_px``, and ``z = f b / d`` recomputed, so
+    distinct depths are spaced by ``z^2 step_px / (f b)``. Deterministic.
+
+    Parameters
+    ----------
+    step_px : float, pixels, > 0
+        1/8 pixel on the Kinect v1 (Khoshelham & Oude Elberink 2012).
+    focal_px : float, pixels, optional
+        ``f``; the spec's ``fx`` by default.
+    baseline_m : float, metres, optional
+        ``b``; the spec's ``baseline_m`` (0.075) by default.
+    """
+
+    name: ClassVar[str] = "quantisation"
+    step_px: float = 0.125
+    focal_px: float | None = None
+    baseline_m: float | None = None
+
+    def __post_init__(self) -> None:
+        _check_number("step_px", self.step_px, strict=True)
+        for name in ("focal_px", "baseline_m"):
+            if getattr(self, name) is not None:
+                _check_number(name, getattr(self, name), strict=True)
+
+    def fb(self, spec: KinectSpec) -> float:
+        """``f * b`` in pixel-metres."""
+        focal = spec.fx if self.focal_px is None else self.focal_px
+        baseline = spec.baseline_m if self.baseline_m is None else self.baseline_m
+        return focal * baseline
+
+    def _perturb(self, depth, valid, rng, frame):
+        fb = self.fb(frame.spec)
+        with np.errstate(divide="ignore"):
+            disparity = np.where(valid & (depth > 0), fb / np.where(depth > 0, depth, 1.0), 0.0)
+        levels = np.rint(disparity / self.step_px) * self.step_px
+        ok = valid & (levels > 0)
+        return np.where(ok, fb / np.where(ok, levels, 1.0), 0.0)
+
+
+@dataclass(frozen=True)
+class ProjectorShadow(NoiseModel):
+    """No reading where the IR projector cannot see the surface point (its shadow).
+
+    The pattern the camera decodes comes from the projector ``spec.baseline_m`` to the side; a
+    surface point hidden from it has no pattern and no depth. The visibility comes from the
+    renderer's second ray cast (``projector_visible``), which this model needs.
+    """
+
+    name: ClassVar[str] = "shadow"
+    needs: ClassVar[frozenset[str]] = frozenset({"projector_visible"})
+
+    def _perturb(self, depth, valid, rng, frame):
+        return np.where(frame.projector_visible, depth, 0.0)
+
+
+@dataclass(frozen=True)
+class Dropout(NoiseModel):
+    """Missing readings at grazing incidence and at depth edges.
+
+    Parameters
+    ----------
+    max_incidence_deg : float or None, degrees
+        Readings whose incidence angle exceeds this are dropped (the pattern smears out);
+        ``None`` turns it off. Needs ``normals`` when set.
+    edge_jump_ratio : float, > 0
+        A pixel is on a depth edge when a 4-neighbour's reading differs from its own by more
+        than this share of its depth, or when a neighbour has no reading.
+    edge_probability : float in [0, 1]
+        Chance that an edge pixel is dropped (drawn per pixel).
+    """
+
+    name: ClassVar[str] = "dropout"
+    max_incidence_deg: float | None = 80.0
+    edge_jump_ratio: float = 0.05
+    edge_probability: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.max_incidence_deg is not None:
+            _check_number("max_incidence_deg", self.max_incidence_deg, high=90.0)
+        _check_number("edge_jump_ratio", self.edge_jump_ratio, strict=True)
+        _check_number("edge_probability", self.edge_probability, high=1.0)
+
+    def required_inputs(self) -> frozenset[str]:
+        return frozenset({"normals"}) if self.max_incidence_deg is not None else frozenset()
+
+    def _perturb(self, depth, valid, rng, frame):
+        draw = rng.random(depth.shape)
+        edge = depth_edges(depth, self.edge_jump_ratio)
+        keep = valid & ~(edge & (draw < self.edge_probability))
+        if self.max_incidence_deg is not None:
+            keep &= frame.theta <= math.radians(self.max_incidence_deg)
+        return np.where(keep, depth, 0.0)
+
+
+def depth_edges(depth: np.ndarray, jump_ratio: float) -> np.ndarray:
+    """Readings next to a depth discontinuity or a missing reading (4-neighbourhood).
+
+    Parameters
+    ----------
+    depth : (H, W) float, metres, 0 = no reading
+    jump_ratio : float
+        A neighbour differing by more than ``jump_ratio * depth`` makes an edge.
+
+    Returns
+    -------
+    edge : (H, W) bool, False where ``depth == 0``
+    """
+    depth = np.asarray(depth, dtype=np.float64)
+    padded = np.pad(depth, 1, mode="edge")
+    centre = padded[1:-1, 1:-1]
+    edge = np.zeros(depth.shape, dtype=bool)
+    for neighbour in (padded[:-2, 1:-1], padded[2:, 1:-1], padded[1:-1, :-2], padded[1:-1, 2:]):
+        edge |= (neighbour <= 0) | (np.abs(neighbour - centre) > jump_ratio * centre)
+    return edge & (depth > 0)
+
+
+# --------------------------------------------------------------------------------------------
+# Composition
+
+
+@dataclass(frozen=True)
+class ComposedNoise(NoiseModel):
+    """Models applied one after the other, in order, all drawing from the same ``rng``.
+
+    Parameters
+    ----------
+    steps : tuple of NoiseModel
+    """
+
+    name: ClassVar[str] = "composed"
+    steps: tuple = ()
+
+    def __post_init__(self) -> None:
+        steps = tuple(self.steps)
+        for i, step in enumerate(steps):
+            if not isinstance(step, NoiseModel):
+                raise ValueError(f"steps[{i}] must be a NoiseModel, got {step!r}")
+        object.__setattr__(self, "steps", steps)
+
+    def required_inputs(self) -> frozenset[str]:
+        return frozenset().union(*(s.required_inputs() for s in self.steps))
+
+    def _perturb(self, depth, valid, rng, frame):
+        for step in self.steps:
+            depth = step._perturb(depth, valid, rng, frame)
+            valid = depth > 0
+        return depth
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "steps": [s.to_dict() for s in self.steps]}
+
+
+@dataclass(frozen=True)
+class KinectNoise(NoiseModel):
+    """The Kinect v1: shadow, lateral noise, dropout, axial noise, quantisation, in that order.
+
+    The order follows the measurement: the projector's shadow and the decoded pattern's
+    position come first, then missing readings, then the depth error; quantisation of the
+    disparity is last. Any part can be switched off with ``None``.
+
+    Parameters
+    ----------
+    shadow : ProjectorShadow or None
+    lateral : LateralNoise or None
+    dropout : Dropout or None
+    axial : AxialNoise or None
+    quantisation : DisparityQuantisation or None
+    """
+
+    name: ClassVar[str] = "kinect"
+    shadow: ProjectorShadow | None = ProjectorShadow()
+    lateral: LateralNoise | None = LateralNoise()
+    dropout: Dropout | None = Dropout()
+    axial: AxialNoise | None = AxialNoise()
+    quantisation: DisparityQuantisation | None = DisparityQuantisation()
+
+    _PARTS: ClassVar[dict] = {}  # filled below: field -> class
+
+    def __post_init__(self) -> None:
+        for name, cls in self._PARTS.items():
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                value = noise_from_dict({"name": cls.name, **value})
+                object.__setattr__(self, name, value)
+            if value is not None and not isinstance(value, cls):
+                raise ValueError(f"{name} must be a {cls.__name__} or None, got {value!r}")
+
+    def steps(self) -> tuple[NoiseModel, ...]:
+        """The parts switched on, in the order they are applied."""
+        return tuple(p for p in (getattr(self, n) for n in self._PARTS) if p is not None)
+
+    def required_inputs(self) -> frozenset[str]:
+        return frozenset().union(*(s.required_inputs() for s in self.steps()))
+
+    def _perturb(self, depth, valid, rng, frame):
+        return ComposedNoise(self.steps())._perturb(depth, valid, rng, frame)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name,
+                **{n: (None if getattr(self, n) is None else getattr(self, n).to_dict())
+                   for n in self._PARTS}}
+
+
+KinectNoise._PARTS.update(shadow=ProjectorShadow, lateral=LateralNoise, dropout=Dropout,
+                          axial=AxialNoise, quantisation=DisparityQuantisation)
 
 
 #: Registered models by name.
-NOISE_MODELS: dict[str, type[NoiseModel]] = {cls.name: cls for cls in (NoNoise, GaussianNoise)}
+NOISE_MODELS: dict[str, type[NoiseModel]] = {
+    cls.name: cls for cls in (NoNoise, GaussianNoise, KinectNoise, AxialNoise, LateralNoise,
+                              DisparityQuantisation, ProjectorShadow, Dropout, ComposedNoise)}
 
 
 def noise_from_name(name: str, **params) -> NoiseModel:
@@ -103,9 +583,11 @@ def noise_from_name(name: str, **params) -> NoiseModel:
 
     Parameters
     ----------
-    name : {"none", "gaussian"}
+    name : {"none", "gaussian", "kinect", "axial", "lateral", "quantisation", "shadow", \
+"dropout", "composed"}
     **params
-        The model's fields, e.g. ``sigma_m=0.004`` for ``"gaussian"``.
+        The model's fields, e.g. ``sigma_m=0.004`` for ``"gaussian"``, ``quantisation=None``
+        for ``"kinect"``. Nested models may be given as their ``to_dict()``.
     """
     try:
         cls = NOISE_MODELS[name]
@@ -116,4 +598,15 @@ def noise_from_name(name: str, **params) -> NoiseModel:
     if unknown:
         raise ValueError(f"noise {name!r} has no parameter {unknown[0]!r} "
                          f"(parameters: {sorted(known) or 'none'})")
+    if cls is ComposedNoise and "steps" in params:
+        params["steps"] = tuple(s if isinstance(s, NoiseModel) else noise_from_dict(s)
+                                for s in params["steps"])
     return cls(**params)
+
+
+def noise_from_dict(data: dict) -> NoiseModel:
+    """Rebuild a model from its ``to_dict()`` (as capture.json's ``"noise"`` holds it)."""
+    if not isinstance(data, dict) or "name" not in data:
+        raise ValueError(f"data must be a dict with a 'name', got {data!r:.80}")
+    params = {k: v for k, v in data.items() if k != "name"}
+    return noise_from_name(data["name"], **params)

@@ -4,6 +4,6 @@ See DESIGN.md: ``sim`` uses ``scenes`` and ``kinect_model``; nothing below it im
 """
 
 from sim.mjcf import scene_to_mjcf
-from sim.render import DepthRenderer
+from sim.render import RENDERERS, DepthRenderer, make_renderer
 
-__all__ = ["scene_to_mjcf", "DepthRenderer"]
+__all__ = ["scene_to_mjcf", "DepthRenderer", "make_renderer", "RENDERERS"]

@@ -16,16 +16,21 @@ from typing import Callable, Literal
 
 import numpy as np
 
+from kinect_model.fusion import FusionParams, fusion_mesh
 from kinect_model.mesh import organized_mesh
-from kinect_model.noise import NoNoise
+from kinect_model.noise import NoiseModel, NoNoise
 from kinect_model.ply import write_ply
 from kinect_model.spec import KinectSpec
 from scenes.ground_truth import ground_truth_geojson
 from scenes.io import scene_to_dict
 from scenes.model import Scene, odometry_of
-from sim.render import DepthRenderer
 
-__all__ = ["CAPTURE_SCHEMA_VERSION", "CaptureSummary", "write_capture"]
+__all__ = ["CAPTURE_SCHEMA_VERSION", "CaptureSummary", "write_capture", "frame_mesh",
+           "MESH_MODES"]
+
+#: How a frame's depth becomes its mesh: the organized pixel grid, or a TSDF volume (Kinect
+#: Fusion Explorer's "Create Mesh").
+MESH_MODES = ("grid", "fusion")
 
 CAPTURE_SCHEMA_VERSION = 1
 
@@ -40,11 +45,44 @@ class CaptureSummary:
     n_faces: tuple[int, ...]
 
 
+def frame_mesh(depth: np.ndarray, spec: KinectSpec, *, mesh: str = "grid",
+               max_jump_ratio: float = 0.05,
+               fusion: FusionParams | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh of one depth frame, by ``mesh`` mode.
+
+    Parameters
+    ----------
+    depth : (H, W) float, metres, 0 = no reading
+    spec : KinectSpec
+    mesh : {"grid", "fusion"}
+        ``grid``: :func:`kinect_model.mesh.organized_mesh`; ``fusion``:
+        :func:`kinect_model.fusion.fusion_mesh`.
+    max_jump_ratio : float
+        For ``grid``.
+    fusion : FusionParams, optional
+        For ``fusion`` (Kinect Fusion Explorer's defaults when None).
+
+    Returns
+    -------
+    vertices : (n, 3) float64, metres, camera frame
+    faces : (m, 3) int64
+    """
+    if mesh == "grid":
+        return organized_mesh(depth, spec, max_jump_ratio=max_jump_ratio)
+    if mesh == "fusion":
+        return fusion_mesh(depth, spec, FusionParams() if fusion is None else fusion)
+    raise ValueError(f"mesh must be one of {MESH_MODES}, got {mesh!r}")
+
+
 def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec = KinectSpec(),
                   trajectory: str | None = None, noise=None, seed: int = 0,
-                  encoding: Literal["binary_little_endian", "ascii"] = "binary_little_endian",
+                  encoding: Literal["binary_little_endian", "binary_big_endian",
+                                    "ascii"] = "binary_little_endian",
                   max_jump_ratio: float = 0.05,
-                  progress: Callable[[int, int], None] | None = None) -> CaptureSummary:
+                  progress: Callable[[int, int], None] | None = None,
+                  mesh: Literal["grid", "fusion"] = "grid",
+                  fusion: FusionParams | None = None,
+                  renderer: str = "raycast") -> CaptureSummary:
     """Render every pose of a trajectory and write the capture folder.
 
     Parameters
@@ -57,28 +95,46 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         Name of the scene's trajectory; its first one by default.
     noise : NoiseModel, optional
         ``NoNoise()`` by default. Frame k draws from ``default_rng([seed, k])``, so a capture is
-        the same bit for bit for the same seed.
+        the same bit for bit for the same seed. The renderer supplies the normals and the
+        projector's visibility the model needs.
     seed : int
-    encoding : {"binary_little_endian", "ascii"}
+    encoding : {"binary_little_endian", "binary_big_endian", "ascii"}
     max_jump_ratio : float
-        Triangles whose depth spread exceeds this share of their nearest depth are dropped.
+        Triangles whose depth spread exceeds this share of their nearest depth are dropped
+        (``mesh="grid"``).
     progress : callable(done, total), optional
+    mesh : {"grid", "fusion"}
+        How each frame is meshed (see :func:`frame_mesh`); recorded in capture.json ``mesh``.
+    fusion : FusionParams, optional
+        The TSDF volume of ``mesh="fusion"``.
+    renderer : {"raycast", "gl"}
+        The depth backend (:func:`sim.render.make_renderer`).
     """
+    from sim.render import make_renderer
+
     noise = NoNoise() if noise is None else noise
+    if not isinstance(noise, NoiseModel):
+        raise ValueError(f"noise must be a NoiseModel, got {noise!r:.60}")
+    if mesh not in MESH_MODES:
+        raise ValueError(f"mesh must be one of {MESH_MODES}, got {mesh!r}")
+    fusion = FusionParams() if (fusion is None and mesh == "fusion") else fusion
     traj = scene.trajectory(trajectory)
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    renderer = DepthRenderer(scene, spec)
+    depth_renderer = make_renderer(scene, spec, backend=renderer)
     odometry = odometry_of(traj.poses)
+    mesh_info = {"mode": mesh, "max_jump_ratio": max_jump_ratio, "encoding": encoding}
+    if mesh == "fusion":
+        mesh_info["fusion"] = fusion.to_dict()
 
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
     try:
         (tmp / "frames").mkdir()
         frames, n_vertices, n_faces = [], [], []
         for k, pose in enumerate(traj.poses):
-            depth = renderer.render(pose)
-            depth = noise.apply(depth, np.random.default_rng([seed, k]), spec=spec)
-            vertices, faces = organized_mesh(depth, spec, max_jump_ratio=max_jump_ratio)
+            depth = depth_renderer.render_noisy(pose, noise, np.random.default_rng([seed, k]))
+            vertices, faces = frame_mesh(depth, spec, mesh=mesh, max_jump_ratio=max_jump_ratio,
+                                         fusion=fusion)
             name = f"frames/frame_{k:03d}.ply"
             write_ply(tmp / name, vertices, faces, encoding=encoding)
             n_vertices.append(len(vertices))
@@ -97,7 +153,8 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
             "sensor": spec.to_dict(),
             "noise": noise.to_dict(),
             "seed": int(seed),
-            "mesh": {"mode": "grid", "max_jump_ratio": max_jump_ratio, "encoding": encoding},
+            "mesh": mesh_info,
+            "renderer": renderer,
             "scene": scene_to_dict(scene),
             "trajectory": traj.name,
             "frames": frames,

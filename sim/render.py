@@ -3,6 +3,12 @@
 No OpenGL is needed. One ray goes through every pixel centre (``KinectSpec.pixel_rays``); the
 distance to the first surface is turned into depth along the optical axis, and readings outside
 the sensor's range become 0, as the Kinect reports them.
+
+For the structured-light effects of :mod:`kinect_model.noise` the renderer also gives the
+surface normals (``render_with_normals``) and, by a second ray cast from the IR projector
+``spec.baseline_m`` to the camera's right, which surface points the projector lights
+(``projector_visibility``). :meth:`DepthRenderer.render_noisy` feeds a noise model what it
+needs.
 """
 
 from __future__ import annotations
@@ -16,7 +22,14 @@ from kinect_model.spec import KINECT_V1, TILT_LIMIT_DEG, KinectSpec
 from scenes.model import Pose, Scene
 from sim.mjcf import scene_to_mjcf
 
-__all__ = ["DepthRenderer"]
+__all__ = ["DepthRenderer", "PROJECTOR_TOLERANCE_M", "RENDERERS", "make_renderer"]
+
+#: The depth backends by name.
+RENDERERS = ("raycast",)
+
+#: A projector ray that stops this much (plus 0.1 % of its length) short of the surface point it
+#: was cast at has hit something else first: the point is in the projector's shadow.
+PROJECTOR_TOLERANCE_M = 1e-3
 
 
 class DepthRenderer:
@@ -49,6 +62,7 @@ class DepthRenderer:
         rays = spec.pixel_rays().reshape(-1, 3)             # depth-1 rays, camera frame
         self._ray_length = np.linalg.norm(rays, axis=1)      # metres along a ray per metre of depth
         self._unit_rays = rays / self._ray_length[:, None]
+        self._rays = rays
         # nothing beyond the farthest in-range reading (at the image corner) matters
         self._cutoff = float(spec.max_range_m * self._ray_length.max() * 1.01)
         n = rays.shape[0]
@@ -83,6 +97,74 @@ class DepthRenderer:
         """
         return self._cast(pose, with_normals=True)
 
+    def projector_visibility(self, pose: Pose, depth: np.ndarray) -> np.ndarray:
+        """Which readings of ``depth`` the IR projector lights (a second ray cast).
+
+        The projector sits ``spec.baseline_m`` along the camera's +x. A ray is cast from it to
+        the surface point of every reading; the point is lit when the ray reaches it (within
+        :data:`PROJECTOR_TOLERANCE_M` plus 0.1 % of the ray's length) before hitting anything.
+
+        Parameters
+        ----------
+        pose : Pose
+            The pose ``depth`` was rendered from.
+        depth : (H, W) float, metres, 0 = no reading
+            As returned by :meth:`render`.
+
+        Returns
+        -------
+        visible : (H, W) bool
+            True where the projector sees the reading's surface point; False where it does not
+            and where ``depth == 0``.
+        """
+        _check_pose(pose)
+        depth = np.asarray(depth)
+        shape = (self.spec.height, self.spec.width)
+        if depth.shape != shape:
+            raise ValueError(f"depth must have shape {shape}, got {depth.shape}")
+        valid = (depth > 0).reshape(-1)
+        visible = np.zeros(valid.shape, dtype=bool)
+        n = int(valid.sum())
+        if n == 0:
+            return visible.reshape(shape)
+        rotation = pose.camera_to_world()
+        projector = pose.position + rotation[:, 0] * self.spec.baseline_m
+        points = depth.reshape(-1)[valid, None].astype(np.float64) * self._rays[valid]
+        offsets = points @ rotation.T + (pose.position - projector)   # projector -> point, world
+        length = np.linalg.norm(offsets, axis=1)
+        vec = np.ascontiguousarray(offsets / length[:, None]).reshape(-1)
+        geomid = np.empty(n, dtype=np.int32)
+        dist = np.empty(n, dtype=np.float64)
+        mujoco.mj_multiRay(self.model, self.data, projector, vec, None, 1, -1, geomid, dist,
+                           None, n, float(length.max() * 1.01 + PROJECTOR_TOLERANCE_M))
+        blocked = (geomid >= 0) & (dist < length * (1.0 - 1e-3) - PROJECTOR_TOLERANCE_M)
+        visible[valid] = ~blocked
+        return visible.reshape(shape)
+
+    def render_noisy(self, pose: Pose, noise, rng=None) -> np.ndarray:
+        """Depth seen from ``pose`` through a noise model, rendering only what it needs.
+
+        Parameters
+        ----------
+        pose : Pose
+        noise : kinect_model.noise.NoiseModel
+            Its ``required_inputs()`` decide whether normals and the projector's visibility
+            are rendered.
+        rng : numpy.random.Generator, int or None
+
+        Returns
+        -------
+        depth : (H, W) float32, metres, 0 = no reading
+        """
+        needs = noise.required_inputs()
+        normals = None
+        if "normals" in needs:
+            depth, normals = self.render_with_normals(pose)
+        else:
+            depth = self.render(pose)
+        visible = self.projector_visibility(pose, depth) if "projector_visible" in needs else None
+        return noise.apply(depth, rng, spec=self.spec, normals=normals, projector_visible=visible)
+
     def _cast(self, pose: Pose, *, with_normals: bool):
         _check_pose(pose)
         rotation = pose.camera_to_world()
@@ -101,6 +183,22 @@ class DepthRenderer:
         normals = self._normal.reshape(-1, 3) @ rotation   # world -> camera: R.T @ n per row
         normals[~valid] = 0.0
         return depth, normals.reshape(*shape, 3)
+
+
+def make_renderer(scene: Scene, spec: KinectSpec = KINECT_V1, *,
+                  backend: str = "raycast") -> DepthRenderer:
+    """A depth renderer of ``scene`` by backend name (see :data:`RENDERERS`).
+
+    Parameters
+    ----------
+    scene : Scene
+    spec : KinectSpec
+    backend : {"raycast"}
+        ``raycast``: :class:`DepthRenderer` (``mujoco.mj_multiRay``, no OpenGL).
+    """
+    if backend == "raycast":
+        return DepthRenderer(scene, spec)
+    raise ValueError(f"backend must be one of {RENDERERS}, got {backend!r}")
 
 
 def _check_pose(pose: Pose) -> None:

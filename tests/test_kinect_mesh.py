@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -113,15 +112,11 @@ def test_normals_face_the_sensor_on_an_uneven_surface():
     assert np.all(np.einsum("ij,ij->i", face_normals(vertices, faces), -centroids) > 0)
 
 
-def test_full_frame_is_fast():
+def test_full_frame_meshes_every_valid_block():
+    # speed is measured by `floorbench bench`, never in a timed test
     depth = np.full((480, 640), 2.5, dtype=np.float32)
     depth[::7, ::5] = 0.0
-    best = math.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        vertices, faces = organized_mesh(depth, SPEC)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.5
+    vertices, faces = organized_mesh(depth, SPEC)
     assert len(faces) > 500_000
 
 
@@ -172,7 +167,7 @@ def test_noise_from_name_round_trips_to_dict():
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda: noise_from_name("perlin"), r"name must be one of \['gaussian', 'none'\]"),
+    (lambda: noise_from_name("perlin"), r"name must be one of \[.*'gaussian'.*'kinect'.*'none'"),
     (lambda: noise_from_name("none", sigma_m=0.1), "has no parameter 'sigma_m'"),
     (lambda: GaussianNoise(sigma_m=-0.1), "sigma_m must be a finite number >= 0"),
     (lambda: GaussianNoise(sigma_m=math.nan), "sigma_m must be"),

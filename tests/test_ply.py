@@ -52,6 +52,36 @@ def test_round_trip(tmp_path, encoding):
     np.testing.assert_array_equal(mesh.faces, FACES)
 
 
+@pytest.mark.parametrize("encoding", ["binary_little_endian", "binary_big_endian", "ascii"])
+def test_trimesh_reads_what_we_write_and_we_read_what_trimesh_writes(tmp_path, encoding):
+    import trimesh
+
+    ours = tmp_path / "ours.ply"
+    write_ply(ours, VERTICES, FACES, encoding=encoding)
+    loaded = trimesh.load(ours, file_type="ply", process=False, force="mesh")
+    np.testing.assert_array_equal(loaded.vertices, VERTICES.astype(np.float32))
+    np.testing.assert_array_equal(loaded.faces, FACES)
+    # and back: trimesh's writer (its own header, doubles or floats) through our reader
+    theirs = tmp_path / "theirs.ply"
+    theirs.write_bytes(trimesh.exchange.ply.export_ply(
+        trimesh.Trimesh(VERTICES, FACES, process=False),
+        encoding="ascii" if encoding == "ascii" else "binary"))
+    mesh = read_ply(theirs)
+    np.testing.assert_allclose(mesh.vertices, VERTICES, atol=1e-6)
+    np.testing.assert_array_equal(mesh.faces, FACES)
+
+
+@pytest.mark.parametrize("encoding", ["binary_little_endian", "binary_big_endian", "ascii"])
+def test_thesis_header_in_every_encoding(tmp_path, encoding):
+    path = tmp_path / "mesh.ply"
+    write_ply(path, VERTICES, FACES, encoding=encoding)
+    header = path.read_bytes().split(b"end_header\n")[0].decode().splitlines()
+    assert header[:2] == ["ply", f"format {encoding} 1.0"]
+    assert header[2:] == ["element vertex 5", "property float x", "property float y",
+                          "property float z", "element face 3",
+                          "property list uchar int vertex_indices"]
+
+
 def test_ascii_and_binary_read_identically(tmp_path):
     rng = np.random.default_rng(3)
     vertices = rng.uniform(-3.5, 3.5, (200, 3))

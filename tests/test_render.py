@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 import xml.etree.ElementTree as ET
 
 import mujoco
@@ -145,10 +144,3 @@ def test_clockwise_outline_renders_the_same(room):
     np.testing.assert_allclose(clockwise.render(pose), room.render(pose), atol=1e-6)
 
 
-def test_full_frame_render_is_fast(room):
-    best = math.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        room.render(Pose(0.0, 0.0, yaw_deg=10.0, height_m=0.64, tilt_deg=-10.0))
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.5

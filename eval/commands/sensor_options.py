@@ -1,10 +1,14 @@
-"""Sensor options shared by ``capture`` and ``run``: resolution, noise, trajectory, PLY encoding."""
+"""Sensor options shared by ``capture`` and ``run``: preset, resolution, noise, mesh, encoding."""
 
 from __future__ import annotations
 
 import argparse
 
-__all__ = ["parse_resolution", "noise_from_args", "spec_from_args", "add_sensor_options"]
+__all__ = ["parse_resolution", "noise_from_args", "spec_from_args", "mesh_from_args",
+           "encoding_from_args", "add_sensor_options"]
+
+_PRESETS = ("kinect-v1", "kinect-v1-near", "kinect-v1-fusion", "320x240", "80x60")
+_ENCODINGS = ("binary_little_endian", "binary_big_endian", "ascii")
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -20,27 +24,63 @@ def parse_resolution(text: str) -> tuple[int, int]:
 def noise_from_args(args):
     from kinect_model.noise import noise_from_name
 
-    if args.noise == "gaussian":
+    name = getattr(args, "noise", "none")
+    if name == "gaussian":
         return noise_from_name("gaussian", sigma_m=args.noise_sigma)
-    return noise_from_name(args.noise)
+    return noise_from_name(name)
 
 
 def spec_from_args(args, overrides: dict | None = None):
+    """The sensor: ``--sensor`` preset, ``--resolution`` if given, then ``overrides``."""
     from dataclasses import replace
 
-    from kinect_model.spec import KinectSpec
+    from kinect_model.spec import spec_from_preset
 
-    width, height = args.resolution
-    return replace(KinectSpec().with_resolution(width, height), **(overrides or {}))
+    spec = spec_from_preset(getattr(args, "sensor", None) or "kinect-v1")
+    resolution = getattr(args, "resolution", None)
+    if resolution is not None:
+        spec = spec.with_resolution(*resolution)
+    return replace(spec, **(overrides or {}))
+
+
+def mesh_from_args(args) -> tuple[str, object]:
+    """``(mode, FusionParams or None)`` from ``--mesh`` and ``--voxels-per-metre``."""
+    from kinect_model.fusion import FusionParams
+
+    mode = getattr(args, "mesh", "grid")
+    if mode != "fusion":
+        return mode, None
+    vpm = getattr(args, "voxels_per_metre", None)
+    return mode, FusionParams() if vpm is None else FusionParams(voxels_per_metre=vpm)
+
+
+def encoding_from_args(args) -> str:
+    if getattr(args, "ascii", False):
+        return "ascii"
+    return getattr(args, "ply_encoding", None) or "binary_little_endian"
 
 
 def add_sensor_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("sensor")
-    group.add_argument("--resolution", type=parse_resolution, default=(640, 480), metavar="WxH",
-                       help="depth image size (default 640x480, the Kinect v1's)")
-    group.add_argument("--noise", choices=["none", "gaussian"], default="none",
-                       help="depth noise model (default none)")
+    group.add_argument("--sensor", choices=_PRESETS, default="kinect-v1", metavar="PRESET",
+                       help="sensor preset: kinect-v1 (640x480, 0.8-3.5 m; default), "
+                            "kinect-v1-near (0.4-3.0 m), kinect-v1-fusion (0.35-8 m, Kinect "
+                            "Fusion Explorer), 320x240, 80x60")
+    group.add_argument("--resolution", type=parse_resolution, default=None, metavar="WxH",
+                       help="depth image size, overriding the preset's (default 640x480)")
+    group.add_argument("--noise", choices=["none", "gaussian", "kinect"], default="none",
+                       help="depth noise model (default none); kinect = projector shadow, "
+                            "lateral and axial noise (Nguyen 2012), dropout, 1/8 px disparity "
+                            "quantisation")
     group.add_argument("--noise-sigma", type=float, default=0.002, metavar="M",
                        help="sigma of the gaussian noise, metres (default 0.002)")
+    group.add_argument("--mesh", choices=["grid", "fusion"], default="grid",
+                       help="frame mesh: grid (organized pixel triangulation; default) or fusion "
+                            "(TSDF volume + marching cubes, as Kinect Fusion Explorer)")
+    group.add_argument("--voxels-per-metre", type=float, default=None, metavar="N",
+                       help="TSDF voxels per metre for --mesh fusion (default 256, the "
+                            "Explorer's; its 512x384x512 volume then spans 2 x 1.5 x 2 m)")
     group.add_argument("--trajectory", default=None, help="the scene's trajectory (default its first)")
-    group.add_argument("--ascii", action="store_true", help="write ASCII PLY (default binary)")
+    group.add_argument("--ply-encoding", choices=_ENCODINGS, default="binary_little_endian",
+                       help="PLY encoding of the frames (default binary_little_endian)")
+    group.add_argument("--ascii", action="store_true", help="write ASCII PLY (= --ply-encoding ascii)")

@@ -1,0 +1,188 @@
+"""``floorbench bench``: benchmarks written to BENCHMARKS.md (+ JSON). Not timed tests.
+
+Suites:
+
+- ``sensor``: one 640x480 frame of the classroom with the full ``kinect`` noise model, from the
+  pose to the PLY file on disk (ray cast with normals, projector ray cast, noise, ``grid`` mesh,
+  binary PLY); the median over ``--repeats`` runs, the stages, and the PLY's size. Goal: median
+  < 100 ms on a 2-core machine, PLY < 30 MB. The ``fusion`` mesh of the same frame is timed
+  once beside it.
+
+Each suite owns one section of BENCHMARKS.md (between ``<!-- bench:NAME -->`` markers), so
+suites can be re-run one at a time without losing the others' results.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import re
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from eval.commands.common import console
+
+SUITES = ("sensor",)
+
+
+def machine_info() -> dict:
+    """nproc, CPU model, Python and platform of this machine."""
+    model = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        load = [round(v, 2) for v in os.getloadavg()]
+    except OSError:
+        load = None
+    return {"nproc": os.cpu_count(), "cpu_model": model, "python": platform.python_version(),
+            "platform": platform.platform(), "load_average_1_5_15": load}
+
+
+def bench_sensor(repeats: int, seed: int) -> dict:
+    """Time the sensor path of one frame; returns the JSON-ready result."""
+    import numpy as np
+
+    from kinect_model.fusion import fusion_mesh
+    from kinect_model.mesh import organized_mesh
+    from kinect_model.noise import KinectNoise
+    from kinect_model.ply import write_ply
+    from kinect_model.spec import KINECT_V1
+    from scenes.builtin import get_scene
+    from sim.render import DepthRenderer
+
+    scene = get_scene("classroom")
+    pose = scene.trajectory(None).poses[0]
+    renderer = DepthRenderer(scene, KINECT_V1)
+    noise = KinectNoise()
+    stages = {k: [] for k in ("render_with_normals", "projector_visibility", "noise",
+                              "grid_mesh", "write_ply", "total")}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "frame.ply"
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            depth, normals = renderer.render_with_normals(pose)
+            t1 = time.perf_counter()
+            visible = renderer.projector_visibility(pose, depth)
+            t2 = time.perf_counter()
+            noisy = noise.apply(depth, np.random.default_rng(seed), spec=KINECT_V1,
+                                normals=normals, projector_visible=visible)
+            t3 = time.perf_counter()
+            vertices, faces = organized_mesh(noisy, KINECT_V1)
+            t4 = time.perf_counter()
+            write_ply(path, vertices, faces)
+            t5 = time.perf_counter()
+            for key, value in zip(stages, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4,
+                                           t5 - t0)):
+                stages[key].append(value)
+        ply_bytes = path.stat().st_size
+        t0 = time.perf_counter()
+        fusion_vertices, fusion_faces = fusion_mesh(noisy, KINECT_V1)
+        fusion_s = time.perf_counter() - t0
+    median = {k: statistics.median(v) for k, v in stages.items()}
+    return {
+        "suite": "sensor",
+        "what": "one 640x480 classroom frame, kinect noise, pose -> grid PLY on disk",
+        "repeats": repeats,
+        "median_s": median,
+        "all_total_s": stages["total"],
+        "ply_bytes": ply_bytes,
+        "n_vertices": int(len(vertices)), "n_faces": int(len(faces)),
+        "fusion_mesh_s": fusion_s,
+        "fusion_faces": int(len(fusion_faces)), "fusion_vertices": int(len(fusion_vertices)),
+        "goals": {"median_total_s": 0.100, "ply_bytes": 30 * 10 ** 6},
+        "met": {"median_total_s": median["total"] < 0.100, "ply_bytes": ply_bytes < 30 * 10 ** 6},
+    }
+
+
+def sensor_markdown(result: dict, info: dict) -> str:
+    m = result["median_s"]
+    ms = {k: f"{1000 * v:.1f}" for k, v in m.items()}
+    met = result["met"]
+    lines = [
+        "## Sensor: one Kinect frame, pose to PLY",
+        "",
+        f"Command: `{info['command']}`  ",
+        f"Date: {info['date']}  ",
+        f"Machine: {info['machine']['nproc']} cores (nproc), {info['machine']['cpu_model']}, "
+        f"Python {info['machine']['python']}; load average "
+        f"{info['machine']['load_average_1_5_15']} when it started (a shared machine inflates "
+        "every stage)",
+        "",
+        f"{result['what']}; median of {result['repeats']} runs.",
+        "",
+        "| stage | median ms |",
+        "|---|---|",
+        *(f"| {k} | {ms[k]} |" for k in m if k != "total"),
+        f"| **total** | **{ms['total']}** (goal < 100: {'met' if met['median_total_s'] else 'NOT met'}) |",
+        "",
+        f"Grid PLY: {result['ply_bytes'] / 1e6:.1f} MB ({result['n_vertices']} vertices, "
+        f"{result['n_faces']} faces; goal < 30 MB: {'met' if met['ply_bytes'] else 'NOT met'}).",
+        "",
+        f"The `fusion` mesh of the same frame (TSDF, Kinect Fusion Explorer's 256 voxels/m, "
+        f"512x384x512): {result['fusion_mesh_s']:.2f} s, {result['fusion_faces']} faces.",
+    ]
+    return "\n".join(lines)
+
+
+def _replace_section(text: str, suite: str, body: str) -> str:
+    start, end = f"<!-- bench:{suite} -->", f"<!-- /bench:{suite} -->"
+    block = f"{start}\n{body}\n{end}"
+    pattern = re.compile(re.escape(start) + r".*?" + re.escape(end), re.S)
+    if pattern.search(text):
+        return pattern.sub(lambda _: block, text)
+    if not text.strip():
+        text = ("# Benchmarks\n\nWritten by `floorbench bench`; each suite owns its section. "
+                "These are measurements, not timed tests.\n")
+    return text.rstrip("\n") + "\n\n" + block + "\n"
+
+
+def run(args) -> int:
+    from eval.atomic import write_json_atomic, write_text_atomic
+
+    if args.repeats < 1:
+        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    info = {"command": "floorbench " + " ".join(sys.argv[1:]) if sys.argv[1:] else
+            "floorbench bench --suite sensor",
+            "date": datetime.date.today().isoformat(), "machine": machine_info()}
+    md_path, json_path = Path(args.out), Path(args.json)
+    results = json.loads(json_path.read_text()) if json_path.is_file() else {}
+    text = md_path.read_text() if md_path.is_file() else ""
+    for suite in args.suite:
+        result = bench_sensor(args.repeats, args.seed)
+        results[suite] = {**info, **result}
+        text = _replace_section(text, suite, sensor_markdown(result, info))
+        console.print(f"{suite}: median {1000 * result['median_s']['total']:.1f} ms per frame, "
+                      f"PLY {result['ply_bytes'] / 1e6:.1f} MB")
+    write_text_atomic(md_path, text)
+    write_json_atomic(json_path, results)
+    console.print(f"wrote {md_path} and {json_path}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("bench", help="run benchmarks and write BENCHMARKS.md",
+                       description="Run benchmark suites and write their results into a "
+                                   "section of BENCHMARKS.md and into a JSON file.")
+    p.add_argument("--suite", action="append", choices=SUITES, default=None,
+                   help="suite to run (repeatable; default all: sensor)")
+    p.add_argument("--repeats", type=int, default=7, help="runs per measurement (default 7)")
+    p.add_argument("--out", default="BENCHMARKS.md", help="markdown file (default BENCHMARKS.md)")
+    p.add_argument("--json", default="benchmarks.json",
+                   help="JSON results (default benchmarks.json)")
+    p.set_defaults(func=_run_with_default_suites)
+
+
+def _run_with_default_suites(args) -> int:
+    if not args.suite:
+        args.suite = list(SUITES)
+    return run(args)
