@@ -13,7 +13,7 @@ from pathlib import Path
 
 from kinect_model.errors import CaptureError
 
-__all__ = ["FrameInput", "read_capture", "MANIFEST_NAME", "SUPPORTED_SCHEMA_VERSIONS"]
+__all__ = ["MANIFEST_NAME", "SUPPORTED_SCHEMA_VERSIONS", "FrameInput", "read_capture"]
 
 MANIFEST_NAME = "capture.json"
 SUPPORTED_SCHEMA_VERSIONS = (1,)
@@ -33,12 +33,21 @@ class FrameInput:
         ``[tx, ty]`` of the sensor in the map frame (odometry).
     rotation_deg : float, degrees
         Heading relative to the first frame, counter-clockwise about z (odometry).
+    tilt_deg : float or None, degrees
+        Optional ``frames[k].tilt_deg``: the sensor's tilt about its right axis, positive up
+        (real captures from the importer). Used to level the frame when no plane qualifies as
+        the floor.
+    height_m : float or None, metres
+        Optional ``frames[k].height_m``: the sensor's height above the floor, for the same
+        fallback.
     """
 
     file: str
     path: Path
     translation_m: tuple[float, float]
     rotation_deg: float
+    tilt_deg: float | None = None
+    height_m: float | None = None
 
 
 def _is_number(value: object) -> bool:
@@ -137,6 +146,16 @@ def _read_frame(entry: object, where: str, folder: Path, root: Path) -> FrameInp
     if not _is_number(rotation):
         raise CaptureError(f"{where}.odometry.rotation_deg must be a finite number, "
                            f"got {rotation!r:.60}")
+    optional = {}
+    for name, check, requirement in (("tilt_deg", lambda v: -90 < v < 90, "in (-90, 90)"),
+                                     ("height_m", lambda v: v > 0, "> 0")):
+        value = entry.get(name)
+        if value is None:
+            continue
+        if not _is_number(value) or not check(value):
+            raise CaptureError(f"{where}.{name} must be a finite number {requirement}, "
+                               f"got {value!r:.60}")
+        optional[name] = float(value)
     return FrameInput(file=file, path=path,
                       translation_m=(float(translation[0]), float(translation[1])),
-                      rotation_deg=float(rotation))
+                      rotation_deg=float(rotation), **optional)

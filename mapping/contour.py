@@ -1,10 +1,16 @@
 """Contour of the merged floor through a binary image (thesis 2.6).
 
-Raster convention (the thesis's, 0-based): ``rows = ceil((max y - min y) / pixel)``,
-``cols = ceil((max x - min x) / pixel)`` (at least 1 each); pixel ``(i, j)`` covers
-``x in [x_min + j p, x_min + (j + 1) p]`` and ``y in [y_max - (i + 1) p, y_max - i p]``, so
+Raster convention (the thesis's formulas with 0-based indices): ``rows = ceil(|max y - min y| /
+pixel)``, ``cols = ceil(|max x - min x| / pixel)`` (at least 1 each); pixel ``(i, j)`` covers
+``x in [x_min + j p, x_min + (j + 1) p]`` and ``y in [y_max - (i + 1) p, y_max - i p]`` (the
+thesis's ``x0 = min(x) + (j - 1) p``, ``y0 = max(y) - (i - 1) p`` with 1-based ``i, j``), so
 row 0 is at the largest y and column 0 at the smallest x. Back to coordinates, the pixel centre
-is ``x = x_min + (j + 1/2) p``, ``y = y_max - (i + 1/2) p``.
+is ``x = x_min + (j + 1/2) p``, ``y = y_max - (i + 1/2) p``; the thesis's own back conversion,
+``x = min(x) + p j``, ``y = max(y) - p i`` (1-based), is the pixel's corner at (max x, min y)
+and is available as ``pixel_to_world="thesis"``.
+
+The outer boundary is traced as MATLAB's ``bwtraceboundary`` does (:func:`trace_boundary`,
+Moore-neighbour tracing); the holes are traced the same way on the hole's pixels.
 """
 
 from __future__ import annotations
@@ -14,11 +20,24 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from scipy import ndimage
 from shapely.geometry import MultiPolygon, Polygon
 from skimage.draw import polygon as draw_polygon
 from skimage.measure import find_contours
 
-__all__ = ["Raster", "rasterise", "trace_outer_contour", "floor_geometry", "signed_area"]
+__all__ = [
+    "DIRECTIONS",
+    "Contours",
+    "Raster",
+    "contour_polygon",
+    "floor_geometry",
+    "rasterise",
+    "signed_area",
+    "subpixel_contour",
+    "trace_boundary",
+    "trace_contours",
+    "trace_outer_contour",
+]
 
 # Extents within this fraction of a pixel of a whole number of pixels are not rounded up.
 _EXTENT_SLACK = 1e-9
@@ -114,8 +133,13 @@ def rasterise(geometry_xy: np.ndarray, pixel_size_m: float) -> Raster:
     x_min, y_min = flat.min(axis=0)
     x_max, y_max = flat.max(axis=0)
     shape = (_pixel_count(y_max - y_min, pixel_size_m), _pixel_count(x_max - x_min, pixel_size_m))
-    raster = Raster(mask=np.zeros(shape, dtype=bool), origin=(float(x_min), float(y_max)),
-                    pixel_size_m=float(pixel_size_m))
+    return _rasterise_on(data, (float(x_min), float(y_max)), shape, float(pixel_size_m))
+
+
+def _rasterise_on(data: np.ndarray, origin: tuple[float, float], shape: tuple[int, int],
+                  pixel_size_m: float) -> Raster:
+    raster = Raster(mask=np.zeros(shape, dtype=bool), origin=origin, pixel_size_m=pixel_size_m)
+    is_triangles = data.ndim == 3
     points = data.mean(axis=1) if is_triangles else data
     _mark_points(raster, points)
     if is_triangles:
@@ -140,26 +164,258 @@ def signed_area(ring: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
-def trace_outer_contour(raster: Raster) -> np.ndarray:
-    """Extract the binary image's contour and convert it back to coordinates (thesis 2.6).
+#: The eight neighbours clockwise from north, as ``(name, d_row, d_col)``; row 0 is the top.
+DIRECTIONS = (("N", -1, 0), ("NE", -1, 1), ("E", 0, 1), ("SE", 1, 1),
+              ("S", 1, 0), ("SW", 1, -1), ("W", 0, -1), ("NW", -1, -1))
 
-    The thesis traced it with MatLab's ``bwtraceboundary``; here ``skimage.measure.find_contours``
-    runs on the mask padded with one empty pixel all round, at level 0.5 (the pixel edges, with
-    corners cut by half a pixel), and the longest closed contour is kept.
+
+def trace_boundary(mask: np.ndarray, start: tuple[int, int], first_step: str = "W",
+                   connectivity: int = 8, max_points: int | None = None,
+                   direction: str = "clockwise") -> np.ndarray:
+    """Trace the boundary of a region as MATLAB's ``bwtraceboundary(BW, P, fstep, conn, N, dir)``.
+
+    Moore-neighbour tracing. From the start pixel the neighbours are examined in the tracing
+    direction beginning with ``first_step``; the first region pixel found is the next boundary
+    pixel. After each move the search starts again just past the last background neighbour
+    examined (8-connectivity: two steps back from the move's direction for a move along an
+    axis, three for a diagonal one; 4-connectivity: one step back, i.e. turn away from the
+    region first). Pixels outside the image are background. Tracing stops when the start pixel
+    is reached and the next move would repeat the first one (Jacob's criterion, so a start on a
+    one-pixel-wide part is passed through rather than ending the trace), or after
+    ``max_points`` pixels.
+
+    Parameters
+    ----------
+    mask : (rows, cols) bool
+    start : (row, col) int
+        A region pixel on the boundary (it must have a background 4-neighbour or lie on the
+        image's edge).
+    first_step : {"N", "NE", "E", "SE", "S", "SW", "W", "NW"}
+        ``fstep``; with 4-connectivity one of N, E, S, W. For the usual trace it is a
+        background neighbour (e.g. ``"W"`` for the leftmost pixel of a row).
+    connectivity : {4, 8}
+    max_points : int, optional
+        MATLAB's ``N`` (default ``Inf``).
+    direction : {"clockwise", "counterclockwise"}
+        On the image as displayed (row 0 at the top).
+
+    Returns
+    -------
+    (k, 2) int64
+        ``(row, col)`` of the boundary pixels in tracing order; a closed boundary ends with the
+        start pixel again (``k >= 2``), a single isolated pixel gives ``[start]``.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ValueError(f"mask must be 2-D, got shape {mask.shape}")
+    if connectivity not in (4, 8):
+        raise ValueError(f"connectivity must be 4 or 8, got {connectivity!r}")
+    if direction not in ("clockwise", "counterclockwise"):
+        raise ValueError(f"direction must be 'clockwise' or 'counterclockwise', got {direction!r}")
+    names = [d[0] for d in DIRECTIONS]
+    if first_step not in names or (connectivity == 4 and first_step not in ("N", "E", "S", "W")):
+        raise ValueError(f"first_step must be one of "
+                         f"{names if connectivity == 8 else ['N', 'E', 'S', 'W']} for "
+                         f"connectivity {connectivity}, got {first_step!r}")
+    if max_points is not None and (isinstance(max_points, bool) or
+                                   not isinstance(max_points, (int, np.integer)) or
+                                   max_points < 1):
+        raise ValueError(f"max_points must be an integer >= 1, got {max_points!r}")
+    r0, c0 = (int(v) for v in start)
+    rows, cols = mask.shape
+    if not (0 <= r0 < rows and 0 <= c0 < cols) or not mask[r0, c0]:
+        raise ValueError(f"start must be a region pixel of mask, got {start!r}")
+
+    def inside(r: int, c: int) -> bool:
+        return 0 <= r < rows and 0 <= c < cols and bool(mask[r, c])
+
+    if all(inside(r0 + dr, c0 + dc) for _, dr, dc in DIRECTIONS[::2]):
+        raise ValueError(f"start {start!r} is not on the boundary (all four neighbours are "
+                         "region pixels)")
+    steps = [d for d in DIRECTIONS if connectivity == 8 or d[0] in ("N", "E", "S", "W")]
+    if direction == "counterclockwise":
+        steps = [steps[0]] + steps[:0:-1]
+    n = len(steps)
+    limit = max_points if max_points is not None else 4 * mask.size + 4
+
+    def next_move(r: int, c: int, search: int) -> int | None:
+        for k in range(n):
+            d = (search + k) % n
+            if inside(r + steps[d][1], c + steps[d][2]):
+                return d
+        return None
+
+    def search_after(d: int) -> int:
+        if n == 4:
+            return (d + 3) % 4
+        return (d + 7) % 8 if d % 2 == 0 else (d + 6) % 8
+
+    first = next_move(r0, c0, [s[0] for s in steps].index(first_step))
+    trace = [(r0, c0)]
+    if first is None:
+        return np.array(trace, dtype=np.int64)
+    r, c, d = r0, c0, first
+    while len(trace) < limit:
+        r, c = r + steps[d][1], c + steps[d][2]
+        trace.append((r, c))
+        d = next_move(r, c, search_after(d))
+        if (r, c) == (r0, c0) and d == first:
+            break
+    return np.array(trace, dtype=np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class Contours:
+    """The traced contour of a raster (thesis 2.6), in pixels and in metres.
+
+    Attributes
+    ----------
+    outer_px : (k, 2) int64
+        ``(row, col)`` of the outer boundary as :func:`trace_boundary` returns it.
+    holes_px : list of (h, 2) int64
+        Each hole's boundary (the hole's own pixels), traced the same way.
+    outer_m : (k, 2) float64, metres
+        Closed, counter-clockwise.
+    holes_m : list of (h, 2) float64, metres
+        Each closed, clockwise.
+    """
+
+    outer_px: np.ndarray
+    holes_px: list[np.ndarray]
+    outer_m: np.ndarray
+    holes_m: list[np.ndarray]
+
+
+def _start_pixel(component: np.ndarray) -> tuple[int, int]:
+    """MATLAB's ``find(BW, 1)``: the first pixel in column-major order (leftmost column, top)."""
+    cols_any = np.flatnonzero(component.any(axis=0))
+    col = int(cols_any[0])
+    return int(np.flatnonzero(component[:, col])[0]), col
+
+
+def _to_world(raster: Raster, px: np.ndarray, pixel_to_world: str) -> np.ndarray:
+    rows, cols = px[:, 0].astype(np.float64), px[:, 1].astype(np.float64)
+    if pixel_to_world == "thesis":       # x = min(x) + p j, y = max(y) - p i, 1-based i, j
+        rows, cols = rows + 0.5, cols + 0.5
+    elif pixel_to_world != "centre":
+        raise ValueError(f"pixel_to_world must be 'centre' or 'thesis', got {pixel_to_world!r}")
+    return raster.pixel_to_xy(rows, cols)
+
+
+def _closed(ring: np.ndarray) -> np.ndarray:
+    return ring if len(ring) > 1 and np.array_equal(ring[0], ring[-1]) else \
+        np.vstack([ring, ring[:1]])
+
+
+def trace_contours(raster: Raster, *, connectivity: int = 8, first_step: str = "W",
+                   direction: str = "counterclockwise", pixel_to_world: str = "centre",
+                   min_hole_pixels: int = 1) -> Contours:
+    """Trace the outer boundary and the holes of the raster's largest floor region (thesis 2.6).
+
+    The region is the largest ``connectivity``-connected component of floor pixels; its
+    boundary is traced by :func:`trace_boundary` from MATLAB's ``find(BW, 1)`` pixel (leftmost
+    column, topmost pixel in it) with ``first_step`` and ``direction``. Holes are the
+    background components (connected the other way: 4 for an 8-connected floor) enclosed by
+    the region, each of at least ``min_hole_pixels``; each is traced on its own pixels. The
+    pixels go back to metres by ``pixel_to_world`` (see the module docstring).
 
     Parameters
     ----------
     raster : Raster
+    connectivity : {4, 8}
+    first_step, direction : str
+        See :func:`trace_boundary`.
+    pixel_to_world : {"centre", "thesis"}
+    min_hole_pixels : int
+
+    Returns
+    -------
+    Contours
+    """
+    if not raster.mask.any():
+        raise ValueError("raster is empty: no floor pixel to trace")
+    full = np.ones((3, 3), dtype=bool)
+    cross = ndimage.generate_binary_structure(2, 1)
+    labels, _ = ndimage.label(raster.mask, structure=full if connectivity == 8 else cross)
+    sizes = np.bincount(labels.ravel())[1:]
+    component = labels == (int(np.argmax(sizes)) + 1)
+    outer_px = trace_boundary(component, _start_pixel(component), first_step, connectivity,
+                              direction=direction)
+    outer_m = _closed(_to_world(raster, outer_px, pixel_to_world))
+    if signed_area(outer_m) < 0:
+        outer_m = outer_m[::-1].copy()
+
+    filled = ndimage.binary_fill_holes(component, structure=cross if connectivity == 8 else full)
+    hole_labels, n_holes = ndimage.label(filled & ~component,
+                                         structure=cross if connectivity == 8 else full)
+    holes_px, holes_m = [], []
+    for k in range(1, n_holes + 1):
+        hole = hole_labels == k
+        if hole.sum() < min_hole_pixels:
+            continue
+        px = trace_boundary(hole, _start_pixel(hole), first_step, 8, direction=direction)
+        ring = _closed(_to_world(raster, px, pixel_to_world))
+        if signed_area(ring) > 0:
+            ring = ring[::-1].copy()
+        holes_px.append(px)
+        holes_m.append(ring)
+    return Contours(outer_px=outer_px, holes_px=holes_px, outer_m=outer_m, holes_m=holes_m)
+
+
+def trace_outer_contour(raster: Raster, **options) -> np.ndarray:
+    """The outer contour of :func:`trace_contours`, in metres: (k, 2) float64, closed,
+    counter-clockwise. Keyword options as :func:`trace_contours`."""
+    return trace_contours(raster, **options).outer_m
+
+
+def contour_polygon(outer_m: np.ndarray, holes_m: list[np.ndarray] | None = None
+                    ) -> Polygon | MultiPolygon:
+    """The polygon of a traced contour (holes as interiors), made valid (spurs, touching
+    rings); an empty Polygon when the contour has no area."""
+    outer = np.asarray(outer_m, dtype=np.float64)
+    if len(outer) < 4:
+        return Polygon()
+    polygon = shapely.make_valid(Polygon(outer, [np.asarray(h) for h in holes_m or []
+                                                 if len(h) >= 4]))
+    if isinstance(polygon, (Polygon, MultiPolygon)):
+        return polygon
+    parts = [g for g in getattr(polygon, "geoms", []) if isinstance(g, (Polygon, MultiPolygon))]
+    return shapely.union_all(parts) if parts else Polygon()
+
+
+def subpixel_contour(geometry_xy: np.ndarray, raster: Raster, supersample: int = 5
+                     ) -> np.ndarray:
+    """A sub-pixel outer contour: marching squares at 0.5 on a floor-coverage raster.
+
+    The floor (the same triangles or points as ``raster``) is rasterised on the same origin at
+    ``pixel / supersample``; each pixel's coverage is the share of its fine pixels that are
+    floor, and ``skimage.measure.find_contours`` runs at level 0.5 on the coverage padded with
+    an empty border. The longest closed ring is kept.
+
+    Parameters
+    ----------
+    geometry_xy : (m, 3, 2) or (n, 2) float, metres
+    raster : Raster
+        The thesis's raster of the same geometry (its origin and shape are reused).
+    supersample : int >= 1
 
     Returns
     -------
     (k, 2) float64, metres, map frame
-        Closed ring (the last row repeats the first), counter-clockwise.
+        Closed, counter-clockwise.
     """
-    if not raster.mask.any():
-        raise ValueError("raster is empty: no floor pixel to trace")
-    padded = np.pad(raster.mask, 1).astype(np.float64)
+    if isinstance(supersample, bool) or not isinstance(supersample, (int, np.integer)) or \
+            supersample < 1:
+        raise ValueError(f"supersample must be an integer >= 1, got {supersample!r}")
+    data = np.asarray(geometry_xy, dtype=np.float64)
+    rows, cols = raster.shape
+    fine = _rasterise_on(data, raster.origin, (rows * supersample, cols * supersample),
+                         raster.pixel_size_m / supersample)
+    coverage = fine.mask.reshape(rows, supersample, cols, supersample).mean(axis=(1, 3))
+    padded = np.pad(coverage, 1)
     contours = [c for c in find_contours(padded, 0.5) if np.allclose(c[0], c[-1])]
+    if not contours:
+        raise ValueError("no closed sub-pixel contour: the floor covers no pixel by half")
     longest = max(contours, key=lambda c: float(np.linalg.norm(np.diff(c, axis=0), axis=1).sum()))
     ring = raster.pixel_to_xy(longest[:, 0] - 1.0, longest[:, 1] - 1.0)
     if signed_area(ring) < 0:

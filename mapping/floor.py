@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,8 +17,21 @@ from kinect_model.errors import NoFloorFound
 from mapping.params import RegionGrowingParams
 from mapping.ransac import Plane
 
-__all__ = ["CAMERA_UP", "CAMERA_TO_LEVELLED_AXES", "identify_floor", "face_normals",
-           "choose_seed_face", "levelling_rotation", "rotation_between"]
+__all__ = [
+    "CAMERA_TO_LEVELLED_AXES",
+    "CAMERA_UP",
+    "SEED_CASE_AXES",
+    "Seed",
+    "choose_seed_face",
+    "face_normals",
+    "floor_from_tilt",
+    "identify_floor",
+    "levelling_rotation",
+    "rotation_between",
+    "seed_case",
+    "select_seed",
+    "sensor_tilt_deg",
+]
 
 #: The camera's up axis (+y), the floor normal of an untilted sensor.
 CAMERA_UP = np.array([0.0, 1.0, 0.0])
@@ -28,7 +42,7 @@ CAMERA_TO_LEVELLED_AXES = np.array([[0.0, 0.0, 1.0],
                                     [0.0, 1.0, 0.0]])
 
 
-def identify_floor(planes: Sequence[Plane], *, max_tilt_deg: float = 45.0,
+def identify_floor(planes: Sequence[Plane], *, max_tilt_deg: float = 60.0,
                    parallel_tolerance_deg: float = 5.0) -> Plane:
     """Pick the floor among a frame's planes by the orientation of their normals (thesis 2.3.2).
 
@@ -96,15 +110,57 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return out
 
 
-def choose_seed_face(vertices: np.ndarray, faces: np.ndarray, floor: Plane,
-                     params: RegionGrowingParams = RegionGrowingParams()) -> int:
-    """The seed triangle of region growing, near the centre of the floor's points (thesis 2.4.1).
+@dataclass(frozen=True)
+class Seed:
+    """Region growing's seed (thesis 2.4.1).
 
-    Candidates are faces all of whose vertices are floor inliers and whose normal passes the
-    region-growing test against the floor normal. Among them, those whose centroid lies within
-    ``params.seed_box_m`` (the thesis's *value*) of the inliers' centroid along the two axes the
-    plane mostly spans (thesis cases 1-3: drop the axis of the largest normal component) are
-    preferred; the chosen face is the preferred (else any) candidate nearest that centroid.
+    Attributes
+    ----------
+    vertex : int
+        Index of the seed point (a point of the floor's consensus set).
+    face : int
+        Index of the seed triangle, one holding ``vertex``.
+    case : {1, 2, 3}
+        The thesis's case: the plane is defined mostly by axes x and y (``|C|`` largest), x and
+        z (``|B|`` largest) or y and z (``|A|`` largest); the box test uses those two axes.
+    in_box : bool
+        Whether the point lies within *value* of the consensus mean along both axes (False:
+        no consensus point on a floor triangle did, and the nearest to the mean was taken).
+    """
+
+    vertex: int
+    face: int
+    case: int
+    in_box: bool
+
+
+#: Thesis 2.4.1: for each case, the two coordinate axes the box test uses.
+SEED_CASE_AXES = {1: (0, 1), 2: (0, 2), 3: (1, 2)}
+
+
+def seed_case(normal: np.ndarray) -> int:
+    """The thesis's case (2.4.1) of a plane ``[A, B, C]``: 1 if ``|C|`` is largest, 2 if
+    ``|B|``, 3 if ``|A|`` (ties go to the lower case number)."""
+    a, b, c = np.abs(np.asarray(normal, dtype=np.float64))
+    if c >= a and c >= b:
+        return 1
+    if b >= a:
+        return 2
+    return 3
+
+
+def select_seed(vertices: np.ndarray, faces: np.ndarray, floor: Plane,
+                params: RegionGrowingParams = RegionGrowingParams()) -> Seed:
+    """The seed point and seed triangle of region growing (thesis 2.4.1).
+
+    With ``(x_mid, y_mid, z_mid)`` the mean of the floor's consensus set and *value* =
+    ``params.seed_box_m``, the seed point ``(x0, y0, z0)`` is a consensus point with
+    ``|u0 - u_mid| < value`` and ``|v0 - v_mid| < value`` for the two axes ``u, v`` of the
+    plane's case (see :func:`seed_case`). Of those, the point nearest the mean that is a vertex
+    of a floor triangle (all three vertices in the consensus set, normal passing the region
+    growing test against the plane's) is taken, and that triangle (nearest the mean, if several)
+    is the seed triangle. When no point of the box lies on such a triangle, the nearest point to
+    the mean that does is taken (``in_box=False``).
 
     Parameters
     ----------
@@ -116,13 +172,12 @@ def choose_seed_face(vertices: np.ndarray, faces: np.ndarray, floor: Plane,
 
     Returns
     -------
-    int
-        Index into ``faces``.
+    Seed
 
     Raises
     ------
     NoFloorFound
-        When no face lies on the floor plane.
+        When no triangle lies on the floor plane.
     """
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
@@ -130,17 +185,83 @@ def choose_seed_face(vertices: np.ndarray, faces: np.ndarray, floor: Plane,
     is_inlier[floor.inliers] = True
     normals = face_normals(vertices, faces)
     parallel = 1.0 - np.abs(normals @ floor.normal) < params.normal_threshold
-    candidates = np.flatnonzero(is_inlier[faces].all(axis=1) & parallel)
-    if len(candidates) == 0:
+    floor_faces = np.flatnonzero(is_inlier[faces].all(axis=1) & parallel)
+    if len(floor_faces) == 0:
         raise NoFloorFound("no face has all its vertices on the floor plane")
-    centre = vertices[floor.inliers].mean(axis=0)
-    centroids = vertices[faces[candidates]].mean(axis=1)
-    in_plane_axes = [axis for axis in range(3) if axis != int(np.argmax(np.abs(floor.normal)))]
-    in_box = np.all(np.abs(centroids[:, in_plane_axes] - centre[in_plane_axes])
-                    < params.seed_box_m, axis=1)
-    pool = np.flatnonzero(in_box) if in_box.any() else np.arange(len(candidates))
-    distances = np.linalg.norm(centroids[pool] - centre, axis=1)
-    return int(candidates[pool[int(np.argmin(distances))]])
+    mean = vertices[floor.inliers].mean(axis=0)
+    case = seed_case(floor.normal)
+    axes = list(SEED_CASE_AXES[case])
+
+    on_floor_face = np.zeros(len(vertices), dtype=bool)
+    on_floor_face[faces[floor_faces].ravel()] = True
+    points = np.asarray(floor.inliers, dtype=np.int64)
+    points = points[on_floor_face[points]]
+    in_box = np.all(np.abs(vertices[points][:, axes] - mean[axes]) < params.seed_box_m, axis=1)
+    pool = points[in_box] if in_box.any() else points
+    vertex = int(pool[int(np.argmin(np.linalg.norm(vertices[pool] - mean, axis=1)))])
+
+    holding = floor_faces[np.any(faces[floor_faces] == vertex, axis=1)]
+    centroids = vertices[faces[holding]].mean(axis=1)
+    face = int(holding[int(np.argmin(np.linalg.norm(centroids - mean, axis=1)))])
+    return Seed(vertex=vertex, face=face, case=case, in_box=bool(in_box.any()))
+
+
+def choose_seed_face(vertices: np.ndarray, faces: np.ndarray, floor: Plane,
+                     params: RegionGrowingParams = RegionGrowingParams()) -> int:
+    """The seed triangle of :func:`select_seed` (thesis 2.4.1). Returns an index into faces."""
+    return select_seed(vertices, faces, floor, params).face
+
+
+def floor_from_tilt(vertices: np.ndarray, tilt_deg: float, height_m: float | None,
+                    distance_threshold_m: float) -> Plane:
+    """The floor plane of a frame whose sensor tilt (and height) are known (no RANSAC floor).
+
+    The levelling fallback for real captures whose manifest gives ``tilt_deg`` (and
+    ``height_m``): the floor normal in the camera frame is ``[0, cos t, -sin t]`` (tilt ``t``
+    about the camera's right axis, positive up). Without ``height_m``, ``D`` is the most
+    common height among the lowest points (the floor is the lowest surface the sensor sees).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres, camera frame
+    tilt_deg : float, degrees
+    height_m : float or None, metres
+    distance_threshold_m : float, metres
+        Points this close to the plane are its consensus set.
+
+    Returns
+    -------
+    Plane
+
+    Raises
+    ------
+    NoFloorFound
+        When no point lies within the threshold of that plane.
+    """
+    t = math.radians(float(tilt_deg))
+    normal = np.array([0.0, math.cos(t), -math.sin(t)])
+    vertices = np.asarray(vertices, dtype=np.float64)
+    depth_below = -(vertices @ normal)                     # height of the sensor above a point
+    if height_m is None:
+        low = depth_below[depth_below >= np.quantile(depth_below, 0.8)]
+        bins = np.arange(low.min(), low.max() + 2 * distance_threshold_m, distance_threshold_m)
+        counts, edges = np.histogram(low, bins=bins)
+        k = int(np.argmax(counts))
+        near = low[(low >= edges[k] - distance_threshold_m) &
+                   (low <= edges[k + 1] + distance_threshold_m)]
+        height_m = float(np.median(near))
+    inliers = np.flatnonzero(np.abs(depth_below - height_m) < distance_threshold_m)
+    if len(inliers) < 3:
+        raise NoFloorFound(f"no point within {distance_threshold_m} m of the floor given by "
+                           f"tilt_deg={tilt_deg:g}, height_m={height_m:.3f}")
+    return Plane(abcd=np.append(normal, float(height_m)), inliers=inliers.astype(np.int64),
+                 centroid=vertices[inliers].mean(axis=0))
+
+
+def sensor_tilt_deg(floor_normal_cam: np.ndarray) -> float:
+    """The sensor's tilt about its right axis from the floor normal, degrees, positive up."""
+    n = np.asarray(floor_normal_cam, dtype=np.float64)
+    return float(math.degrees(math.atan2(-n[2], n[1])))
 
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -5,7 +5,9 @@ map.json, schema_version 1::
     {"schema_version": 1, "kind": "floorbench-map", "map_frame": "<description>", "units": "m",
      "capture_dir": str | null,
      "params": PipelineParams.to_dict(),
-     "contour_m": [[x, y], ...],                 # closed, counter-clockwise
+     "contour_m": [[x, y], ...],                 # closed, counter-clockwise (thesis 2.6)
+     "contour_holes_m": [[[x, y], ...], ...],    # holes, each closed, clockwise
+     "contour_subpixel_m": [[x, y], ...] | null, # sub-pixel contour, closed, counter-clockwise
      "floor_geometry": GeoJSON Polygon/MultiPolygon dict (shapely.geometry.mapping),
      "floor_area_m2": float,
      "raster": {"origin_m": [x_min, y_max], "pixel_size_m": float, "shape": [rows, cols],
@@ -13,9 +15,12 @@ map.json, schema_version 1::
      "frames": [FrameResult.to_dict(), ...],
      "n_frames": int, "n_frames_used": int,
      "timings_s": {"per_frame": [{stage: s}], "total": {stage: s, "all": s}},
-     "warnings": [str, ...]}
+     "warnings": [str, ...], "notes": [str, ...]}
 
 Both files are written atomically (a temporary file in the same folder, then ``os.replace``).
+With ``write_map(..., artifacts=True)`` a third file, ``artifacts.npz``, holds every used
+frame's :class:`mapping.results.FrameArtifacts` (see :mod:`mapping.results`); read it back with
+:func:`read_artifacts`.
 """
 
 from __future__ import annotations
@@ -31,13 +36,25 @@ import shapely.geometry
 
 from kinect_model.errors import FloorbenchError
 from mapping.contour import Raster
-from mapping.results import MAP_FRAME, MapResult
+from mapping.results import MAP_FRAME, FrameArtifacts, MapResult
 
-__all__ = ["MAP_SCHEMA_VERSION", "MAP_JSON", "MAP_PNG", "map_to_dict", "write_map", "read_map"]
+__all__ = [
+    "ARTIFACTS_NPZ",
+    "MAP_JSON",
+    "MAP_PNG",
+    "MAP_SCHEMA_VERSION",
+    "map_to_dict",
+    "read_artifacts",
+    "read_map",
+    "write_map",
+]
 
 MAP_SCHEMA_VERSION = 1
 MAP_JSON = "map.json"
 MAP_PNG = "map.png"
+ARTIFACTS_NPZ = "artifacts.npz"
+_ARTIFACT_FIELDS = ("vertices", "faces", "plane_labels", "floor_faces",
+                    "kept_after_common_removal")
 RASTER_CONVENTION = ("row 0 at y_max, column 0 at x_min; pixel (i, j) covers "
                      "x in [x_min + j p, x_min + (j+1) p], y in [y_max - (i+1) p, y_max - i p]")
 
@@ -69,6 +86,9 @@ def map_to_dict(result: MapResult, *, capture_dir: str | None = None) -> dict:
         "capture_dir": capture_dir,
         "params": result.params.to_dict(),
         "contour_m": np.asarray(result.contour_m, dtype=float).tolist(),
+        "contour_holes_m": [np.asarray(h, dtype=float).tolist() for h in result.contour_holes_m],
+        "contour_subpixel_m": (None if result.contour_subpixel_m is None else
+                               np.asarray(result.contour_subpixel_m, dtype=float).tolist()),
         "floor_geometry": json.loads(json.dumps(shapely.geometry.mapping(result.floor_geometry))),
         "floor_area_m2": float(result.floor_area_m2),
         "raster": {
@@ -83,6 +103,7 @@ def map_to_dict(result: MapResult, *, capture_dir: str | None = None) -> dict:
         "n_frames_used": sum(1 for f in result.frames if f.skipped is None),
         "timings_s": result.timings_s,
         "warnings": list(result.warnings),
+        "notes": list(result.notes),
     }
 
 
@@ -115,8 +136,25 @@ def _render_png(result: MapResult) -> bytes:
     return buffer.getvalue()
 
 
-def write_map(result: MapResult, out_dir: str | Path, *, capture_dir: str | None = None
-              ) -> tuple[Path, Path]:
+def _artifacts_npz(result: MapResult) -> bytes:
+    arrays = {}
+    for k, frame in enumerate(result.frames):
+        if frame.artifacts is None:
+            continue
+        for name in _ARTIFACT_FIELDS:
+            value = getattr(frame.artifacts, name)
+            if value is not None:
+                arrays[f"frame{k:03d}_{name}"] = value
+    if not arrays:
+        raise ValueError("write_map(..., artifacts=True) needs a result of "
+                         "map_capture(..., keep_artifacts=True); this one has no artifacts")
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def write_map(result: MapResult, out_dir: str | Path, *, capture_dir: str | None = None,
+              artifacts: bool = False) -> tuple[Path, Path]:
     """Write ``map.json`` and ``map.png`` into ``out_dir`` (created if needed), atomically.
 
     Parameters
@@ -125,6 +163,9 @@ def write_map(result: MapResult, out_dir: str | Path, *, capture_dir: str | None
     out_dir : str or Path
     capture_dir : str, optional
         Recorded in ``map.json``.
+    artifacts : bool
+        Also write ``artifacts.npz`` (the frames' :class:`~mapping.results.FrameArtifacts`);
+        needs a result of ``map_capture(..., keep_artifacts=True)``.
 
     Returns
     -------
@@ -138,9 +179,45 @@ def write_map(result: MapResult, out_dir: str | Path, *, capture_dir: str | None
     json_path, png_path = out / MAP_JSON, out / MAP_PNG
     payload = json.dumps(map_to_dict(result, capture_dir=capture_dir), indent=1,
                          allow_nan=False)
+    if artifacts:
+        _write_atomically(out / ARTIFACTS_NPZ, _artifacts_npz(result))
     _write_atomically(png_path, _render_png(result))
     _write_atomically(json_path, (payload + "\n").encode("utf-8"))
     return json_path, png_path
+
+
+def read_artifacts(map_dir: str | Path) -> dict[int, FrameArtifacts]:
+    """Read ``artifacts.npz`` of a map folder.
+
+    Returns
+    -------
+    dict of int to FrameArtifacts
+        Keyed by the frame's index in ``capture.json`` (skipped frames are absent).
+
+    Raises
+    ------
+    FloorbenchError
+        For a missing or malformed file.
+    """
+    path = Path(map_dir) / ARTIFACTS_NPZ
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except FileNotFoundError:
+        raise FloorbenchError(f"{path}: missing (write it with write_map(..., "
+                              "artifacts=True))") from None
+    except (OSError, ValueError) as exc:
+        raise FloorbenchError(f"{path}: cannot read: {exc}") from exc
+    frames: dict[int, dict] = {}
+    for name, value in arrays.items():
+        head, _, field_name = name.partition("_")
+        if not head.startswith("frame") or field_name not in _ARTIFACT_FIELDS:
+            raise FloorbenchError(f"{path}: unexpected array {name!r}")
+        frames.setdefault(int(head[5:]), {})[field_name] = value
+    try:
+        return {k: FrameArtifacts(**fields) for k, fields in sorted(frames.items())}
+    except (TypeError, ValueError) as exc:
+        raise FloorbenchError(f"{path}: malformed artifacts: {exc}") from exc
 
 
 def read_map(map_dir: str | Path) -> dict:
@@ -168,6 +245,11 @@ def read_map(map_dir: str | Path) -> dict:
                               f"got {version!r}")
     try:
         data["contour_m"] = np.asarray(data["contour_m"], dtype=np.float64).reshape(-1, 2)
+        data["contour_holes_m"] = [np.asarray(h, dtype=np.float64).reshape(-1, 2)
+                                   for h in data.get("contour_holes_m", [])]
+        if data.get("contour_subpixel_m") is not None:
+            data["contour_subpixel_m"] = np.asarray(data["contour_subpixel_m"],
+                                                    dtype=np.float64).reshape(-1, 2)
         data["floor_geometry"] = shapely.geometry.shape(data["floor_geometry"])
         raster = data["raster"]
         rows, cols = raster["shape"]

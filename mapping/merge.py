@@ -9,12 +9,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from mapping.ransac import Plane
 
-__all__ = ["rotation_z", "transform_to_map", "vertical_normals", "estimate_rotation_deg"]
+__all__ = [
+    "WallMatch",
+    "estimate_rotation_deg",
+    "match_walls",
+    "rotation_z",
+    "transform_to_map",
+    "vertical_normals",
+]
 
 
 def rotation_z(theta_deg: float) -> np.ndarray:
@@ -89,25 +97,176 @@ def vertical_normals(planes: Sequence[Plane] | np.ndarray, *, max_tilt_deg: floa
     return xy / np.linalg.norm(xy, axis=1, keepdims=True)
 
 
+@dataclass(frozen=True)
+class WallMatch:
+    """One wall seen in two consecutive frames (thesis 2.5, Tables 4 and 7).
+
+    Attributes
+    ----------
+    plane_a, plane_b : int
+        Indices of the wall in the earlier frame's and the later frame's plane lists.
+    angle_deg : float, degrees
+        The thesis's ``acos(n1 . n2)`` with the sign of ``(n_b x n_a)_z``: frame b's heading
+        minus frame a's, counter-clockwise.
+    residual_deg : float, degrees
+        ``|angle_deg - prior|`` (wrapped): how far the match is from the odometry's rotation.
+    offset_residual_m : float or None, metres
+        ``|D_a - D_b|`` once both planes are in the map frame by the odometry (None without
+        translations); separates parallel walls.
+    weight : int
+        ``min`` of the two planes' consensus sizes (1 when sizes are not given).
+    """
+
+    plane_a: int
+    plane_b: int
+    angle_deg: float
+    residual_deg: float
+    offset_residual_m: float | None
+    weight: int
+
+    def to_dict(self, used: bool = False) -> dict:
+        """JSON-ready: ``{"plane_previous", "plane", "angle_deg", "residual_deg", ...}``."""
+        return {"plane_previous": self.plane_a, "plane": self.plane_b,
+                "angle_deg": self.angle_deg, "residual_deg": self.residual_deg,
+                "offset_residual_m": self.offset_residual_m, "used": used}
+
+
+def _wall_indices(abcd: np.ndarray, max_tilt_deg: float) -> np.ndarray:
+    normals = abcd[:, :3] / np.linalg.norm(abcd[:, :3], axis=1, keepdims=True)
+    return np.flatnonzero(np.abs(normals[:, 2]) <= math.sin(math.radians(max_tilt_deg)))
+
+
+def _as_abcd(planes: Sequence[Plane] | np.ndarray) -> np.ndarray:
+    if len(planes) == 0:
+        return np.zeros((0, 4))
+    if isinstance(planes[0], Plane):
+        return np.array([p.abcd for p in planes], dtype=np.float64)
+    array = np.asarray(planes, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] not in (3, 4):
+        raise ValueError(f"planes must have shape (k, 4) or (k, 3), got {array.shape}")
+    return array if array.shape[1] == 4 else np.column_stack([array, np.zeros(len(array))])
+
+
+def _wrap_deg(angle: np.ndarray | float) -> np.ndarray:
+    return (np.asarray(angle) + 180.0) % 360.0 - 180.0
+
+
+def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane] | np.ndarray,
+                *, prior_deg: float = 0.0, gate_deg: float = 10.0, max_tilt_deg: float = 15.0,
+                sizes_a: Sequence[int] | None = None, sizes_b: Sequence[int] | None = None,
+                min_wall_fraction: float = 0.0,
+                translation_a: Sequence[float] | None = None,
+                translation_b: Sequence[float] | None = None,
+                rotation_a_deg: float = 0.0) -> list[WallMatch]:
+    """Match the walls of two consecutive frames by nearest normal given the odometry prior.
+
+    Each wall of frame b is paired with the wall of frame a whose normal is nearest to it once
+    rotated by ``prior_deg`` (the odometry's heading change); pairs further than ``gate_deg``
+    from the prior are not the same wall. Among walls of frame a equally near (parallel walls,
+    within 1 deg), the one nearest in offset (both planes put into the map frame by the
+    odometry) wins. Each wall of frame a is used at most once.
+
+    Parameters
+    ----------
+    planes_a, planes_b : sequence of Plane, or (k, 4) float
+        Planes of the earlier (a) and later (b) frame, each in its own levelled frame, normals
+        towards its sensor.
+    prior_deg : float, degrees
+        Frame b's heading minus frame a's, from the odometry.
+    gate_deg, max_tilt_deg : float, degrees
+    sizes_a, sizes_b : sequence of int, optional
+        Consensus sizes; walls below ``min_wall_fraction`` of their frame's largest wall are
+        left out.
+    min_wall_fraction : float
+    translation_a, translation_b : (2,) float, optional, metres
+        Odometry translations of the two frames (for the offset tie-break).
+    rotation_a_deg : float, degrees
+        Heading used for frame a.
+
+    Returns
+    -------
+    list of WallMatch
+        Largest weight first.
+    """
+    abcd_a, abcd_b = _as_abcd(planes_a), _as_abcd(planes_b)
+    walls_a = _wall_indices(abcd_a, max_tilt_deg) if len(abcd_a) else np.zeros(0, int)
+    walls_b = _wall_indices(abcd_b, max_tilt_deg) if len(abcd_b) else np.zeros(0, int)
+    size_a = np.ones(len(abcd_a), dtype=np.int64) if sizes_a is None else np.asarray(sizes_a)
+    size_b = np.ones(len(abcd_b), dtype=np.int64) if sizes_b is None else np.asarray(sizes_b)
+    if len(walls_a):
+        walls_a = walls_a[size_a[walls_a] >= min_wall_fraction * size_a[walls_a].max()]
+    if len(walls_b):
+        walls_b = walls_b[size_b[walls_b] >= min_wall_fraction * size_b[walls_b].max()]
+    if len(walls_a) == 0 or len(walls_b) == 0:
+        return []
+
+    def horizontal(abcd, index):
+        xy = abcd[index, :2]
+        return xy / np.linalg.norm(xy, axis=1, keepdims=True)
+
+    na, nb = horizontal(abcd_a, walls_a), horizontal(abcd_b, walls_b)
+    dot = np.clip(nb @ na.T, -1.0, 1.0)                                   # (b, a)
+    cross_z = nb[:, None, 0] * na[None, :, 1] - nb[:, None, 1] * na[None, :, 0]
+    angle = np.where(cross_z >= 0, 1.0, -1.0) * np.degrees(np.arccos(dot))
+    residual = np.abs(_wrap_deg(angle - prior_deg))
+
+    offsets = None
+    if translation_a is not None and translation_b is not None:
+        ta = np.asarray(translation_a, dtype=np.float64)
+        tb = np.asarray(translation_b, dtype=np.float64)
+        rot_a, rot_b = rotation_z(rotation_a_deg), rotation_z(rotation_a_deg + prior_deg)
+        na_map = na @ rot_a[:2, :2].T
+        nb_map = nb @ rot_b[:2, :2].T
+        # D_map = D - n_map . T (the plane n . p + D = 0 after p_map = R p + T).
+        d_a = abcd_a[walls_a, 3] / np.linalg.norm(abcd_a[walls_a, :3], axis=1) - na_map @ ta
+        d_b = abcd_b[walls_b, 3] / np.linalg.norm(abcd_b[walls_b, :3], axis=1) - nb_map @ tb
+        offsets = np.abs(d_b[:, None] - d_a[None, :])
+
+    matches, taken = [], set()
+    order = np.argsort(-size_b[walls_b], kind="stable")
+    for jb in order:
+        free = [ia for ia in range(len(walls_a)) if ia not in taken and
+                residual[jb, ia] <= gate_deg]
+        if not free:
+            continue
+        best_residual = min(residual[jb, ia] for ia in free)
+        near = [ia for ia in free if residual[jb, ia] <= best_residual + 1.0]
+        ia = min(near, key=lambda i: (offsets[jb, i] if offsets is not None else 0.0,
+                                      residual[jb, i]))
+        taken.add(ia)
+        matches.append(WallMatch(
+            plane_a=int(walls_a[ia]), plane_b=int(walls_b[jb]),
+            angle_deg=float(angle[jb, ia]), residual_deg=float(residual[jb, ia]),
+            offset_residual_m=None if offsets is None else float(offsets[jb, ia]),
+            weight=int(min(size_a[walls_a[ia]], size_b[walls_b[jb]]))))
+    matches.sort(key=lambda m: -m.weight)
+    return matches
+
+
 def estimate_rotation_deg(planes_a: Sequence[Plane] | np.ndarray,
                           planes_b: Sequence[Plane] | np.ndarray, *,
                           max_tilt_deg: float = 15.0,
-                          max_rotation_deg: float = 90.0) -> float | None:
+                          max_rotation_deg: float = 90.0,
+                          prior_deg: float | None = None,
+                          gate_deg: float = 10.0) -> float | None:
     """Rotation between two frames from the normals of the same wall in both (thesis 2.5).
 
-    The thesis's ``angle = acos(n1 . n2)`` for one wall seen in both frames. The wall is matched
-    as the pair of near-vertical planes, one per frame, with the smallest angle between their
-    normals (the normals point towards each sensor, so the same wall keeps its orientation);
-    the sign comes from the z component of ``n_b x n_a``.
+    The thesis's ``angle = acos(n1 . n2)`` for one wall seen in both frames, with the sign from
+    the z component of ``n_b x n_a``. With ``prior_deg`` (the odometry's heading change) the
+    wall is matched by :func:`match_walls` (nearest normal given the prior, within
+    ``gate_deg``) and the largest match is used; without it, as the pair of walls with the
+    smallest angle between their normals, up to ``max_rotation_deg``.
 
     Parameters
     ----------
     planes_a, planes_b : sequence of Plane, or (k, 4) float
         Planes of the earlier frame (a) and the later frame (b), each in its own levelled frame.
     max_tilt_deg : float, degrees
-        See :func:`vertical_normals`.
+        A plane is a wall when its normal is within this of horizontal.
     max_rotation_deg : float, degrees
-        Matches further apart than this are not the same wall.
+        Without a prior: matches further apart than this are not the same wall.
+    prior_deg : float, optional, degrees
+    gate_deg : float, degrees
 
     Returns
     -------
@@ -115,14 +274,12 @@ def estimate_rotation_deg(planes_a: Sequence[Plane] | np.ndarray,
         ``theta`` in degrees, counter-clockwise, such that ``R(theta) @ n_b = n_a``: frame b's
         heading minus frame a's. None when no wall pair matches.
     """
-    walls_a = vertical_normals(planes_a, max_tilt_deg=max_tilt_deg)
-    walls_b = vertical_normals(planes_b, max_tilt_deg=max_tilt_deg)
-    if len(walls_a) == 0 or len(walls_b) == 0:
+    if prior_deg is not None:
+        matches = match_walls(planes_a, planes_b, prior_deg=prior_deg, gate_deg=gate_deg,
+                              max_tilt_deg=max_tilt_deg)
+        return matches[0].angle_deg if matches else None
+    matches = match_walls(planes_a, planes_b, prior_deg=0.0, gate_deg=max_rotation_deg,
+                          max_tilt_deg=max_tilt_deg)
+    if not matches:
         return None
-    dot = np.clip(walls_b @ walls_a.T, -1.0, 1.0)             # (b, a)
-    cross_z = walls_b[:, None, 0] * walls_a[None, :, 1] - walls_b[:, None, 1] * walls_a[None, :, 0]
-    angle = np.degrees(np.arccos(dot))
-    j, i = np.unravel_index(int(np.argmin(angle)), angle.shape)
-    if angle[j, i] > max_rotation_deg:
-        return None
-    return float(angle[j, i]) if cross_z[j, i] >= 0 else -float(angle[j, i])
+    return min(matches, key=lambda m: m.residual_deg).angle_deg

@@ -14,11 +14,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-__all__ = ["DecimationParams", "RansacParams", "RegionGrowingParams", "RasterParams",
-           "PipelineParams"]
+__all__ = [
+    "EXPERIMENT_PARAMS",
+    "CommonPointsParams",
+    "ContourParams",
+    "DecimationParams",
+    "FloorParams",
+    "MergeParams",
+    "PipelineParams",
+    "RansacParams",
+    "RasterParams",
+    "RegionGrowingParams",
+]
 
 RasterFill = Literal["triangles", "points"]
 RotationSource = Literal["odometry", "planes"]
+LevellingFallback = Literal["manifest", "skip"]
+CommonPolygon = Literal["contour_with_holes", "outer_contour"]
+CommonTest = Literal["all_vertices", "centroid"]
+Direction = Literal["clockwise", "counterclockwise"]
+FirstStep = Literal["N", "NE", "E", "SE", "S", "SW", "W", "NW"]
+PixelToWorld = Literal["centre", "thesis"]
 
 
 def _fail(cls: object, name: str, requirement: str, value: object) -> None:
@@ -30,6 +46,19 @@ def _check_positive(obj: object, name: str) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
             or value <= 0:
         _fail(obj, name, "a finite number > 0", value)
+
+
+def _check_choice(obj: object, name: str, choices: tuple) -> None:
+    value = getattr(obj, name)
+    if value not in choices:
+        _fail(obj, name, " or ".join(repr(c) for c in choices), value)
+
+
+def _check_range(obj: object, name: str, low: float, high: float) -> None:
+    value = getattr(obj, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not low <= value <= high:
+        _fail(obj, name, f"a number in [{low:g}, {high:g}]", value)
 
 
 def _check_int(obj: object, name: str, minimum: int) -> None:
@@ -95,6 +124,35 @@ class RansacParams:
 
 
 @dataclass(frozen=True)
+class FloorParams:
+    """Which plane is the floor (thesis 2.3.2) and how a frame is levelled (2.5).
+
+    Parameters
+    ----------
+    max_tilt_deg : float, degrees
+        A plane is a floor candidate when its normal (towards the sensor) is within this of the
+        camera's up axis. 60 keeps real captures tilted 40-50 deg down; a wall then has its
+        normal at least 90 - 50 = 40 deg *below* the up axis's horizon, so it never qualifies.
+    parallel_tolerance_deg : float, degrees
+        Among candidates within this of the best one, the lowest (largest ``D``) wins: a table
+        top is parallel to the floor but higher.
+    fallback : {"manifest", "skip"}
+        With no floor plane, ``"manifest"`` levels the frame from its ``tilt_deg`` (and
+        ``height_m``) in ``capture.json`` when present (real captures); otherwise, and with
+        ``"skip"``, the frame is skipped.
+    """
+
+    max_tilt_deg: float = 60.0
+    parallel_tolerance_deg: float = 5.0
+    fallback: LevellingFallback = "manifest"
+
+    def __post_init__(self) -> None:
+        _check_range(self, "max_tilt_deg", 1.0, 89.0)
+        _check_range(self, "parallel_tolerance_deg", 0.0, 89.0)
+        _check_choice(self, "fallback", ("manifest", "skip"))
+
+
+@dataclass(frozen=True)
 class RegionGrowingParams:
     """Region growing over triangles seeded on the floor plane (thesis 2.4 and 2.4.1).
 
@@ -107,8 +165,9 @@ class RegionGrowingParams:
         A face whose centroid is further than this from the floor plane is not floor (it keeps
         the region off raised surfaces that happen to be parallel or gently sloped).
     seed_box_m : float, metres
-        The thesis's *value* (2.4.1): the seed face's centroid is preferably within this distance
-        of the floor inliers' centroid along both in-plane axes.
+        The thesis's *value* (2.4.1): the seed point is a point of the floor's consensus set
+        within this distance of the consensus mean along the plane's two dominant axes (cases
+        1-3); the seed triangle is one holding it.
     """
 
     normal_threshold: float = 0.3
@@ -121,6 +180,63 @@ class RegionGrowingParams:
             _fail(self, "normal_threshold", "in (0, 1]", self.normal_threshold)
         _check_positive(self, "max_plane_distance_m")
         _check_positive(self, "seed_box_m")
+
+
+@dataclass(frozen=True)
+class MergeParams:
+    """Rotation between consecutive frames from matched wall normals (thesis 2.5).
+
+    Parameters
+    ----------
+    wall_max_tilt_deg : float, degrees
+        A levelled plane is a wall when its normal is within this of horizontal.
+    match_gate_deg : float, degrees
+        A wall of the new frame matches the previous frame's wall whose normal is nearest once
+        the odometry's rotation is applied; matches further than this from the prediction are
+        not the same wall.
+    min_wall_fraction : float in (0, 1]
+        Walls smaller than this share of their frame's largest wall are not matched.
+    """
+
+    wall_max_tilt_deg: float = 15.0
+    match_gate_deg: float = 10.0
+    min_wall_fraction: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check_range(self, "wall_max_tilt_deg", 0.0, 89.0)
+        _check_range(self, "match_gate_deg", 0.0, 180.0)
+        _check_positive(self, "min_wall_fraction")
+        if self.min_wall_fraction > 1:
+            _fail(self, "min_wall_fraction", "in (0, 1]", self.min_wall_fraction)
+
+
+@dataclass(frozen=True)
+class CommonPointsParams:
+    """Removal of common points between frames (thesis 2.8, MATLAB's ``inpolygon``).
+
+    Parameters
+    ----------
+    enabled : bool
+        Drop the floor of each new frame that lies inside the contour of the frames before it
+        (the contour is recomputed after every frame, the thesis's steps 1-4).
+    polygon : {"contour_with_holes", "outer_contour"}
+        The polygon tested: the traced contour with its holes as interiors (default: floor a
+        new frame sees inside an earlier frame's hole is kept) or the outer contour alone (the
+        thesis's literal reading, which can lose such floor).
+    test : {"all_vertices", "centroid"}
+        A floor triangle is dropped when all three vertices (default: the thesis works on
+        points, and a triangle is gone when its points are) or its centroid are inside.
+    """
+
+    enabled: bool = True
+    polygon: CommonPolygon = "contour_with_holes"
+    test: CommonTest = "all_vertices"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            _fail(self, "enabled", "a bool", self.enabled)
+        _check_choice(self, "polygon", ("contour_with_holes", "outer_contour"))
+        _check_choice(self, "test", ("all_vertices", "centroid"))
 
 
 @dataclass(frozen=True)
@@ -147,13 +263,59 @@ class RasterParams:
 
 
 @dataclass(frozen=True)
+class ContourParams:
+    """Tracing the binary image's contour, as MATLAB's ``bwtraceboundary`` (thesis 2.6).
+
+    Parameters
+    ----------
+    connectivity : {4, 8}
+        Neighbourhood of the Moore tracer.
+    first_step : {"N", "NE", "E", "SE", "S", "SW", "W", "NW"}
+        ``fstep``: the first neighbour examined from the start pixel (the top row's leftmost
+        floor pixel of the largest component, so ``"W"`` is background, as in MATLAB's
+        examples).
+    direction : {"clockwise", "counterclockwise"}
+        Tracing direction on the image (row 0 at the top, which is the map's max y, so it is
+        the direction in the map too). The ring is returned counter-clockwise either way.
+    pixel_to_world : {"centre", "thesis"}
+        Pixel ``(i, j)`` (0-based) to metres: its centre, ``x = x_min + (j + 1/2) p``,
+        ``y = y_max - (i + 1/2) p``; or the thesis's ``x = min(x) + p j``, ``y = max(y) - p i``
+        with its 1-based ``i, j``, the pixel's corner at (max x, min y), half a pixel off.
+    min_hole_pixels : int
+        Holes of fewer pixels are not traced.
+    subpixel : bool
+        Also compute ``contour_subpixel_m``: marching squares at 0.5 on a floor-coverage
+        raster (the floor rasterised at ``pixel / subpixel_supersample``, block-averaged).
+    subpixel_supersample : int
+    """
+
+    connectivity: int = 8
+    first_step: FirstStep = "W"
+    direction: Direction = "counterclockwise"
+    pixel_to_world: PixelToWorld = "centre"
+    min_hole_pixels: int = 1
+    subpixel: bool = True
+    subpixel_supersample: int = 5
+
+    def __post_init__(self) -> None:
+        _check_choice(self, "connectivity", (4, 8))
+        _check_choice(self, "first_step", ("N", "NE", "E", "SE", "S", "SW", "W", "NW"))
+        _check_choice(self, "direction", ("clockwise", "counterclockwise"))
+        _check_choice(self, "pixel_to_world", ("centre", "thesis"))
+        _check_int(self, "min_hole_pixels", 1)
+        if not isinstance(self.subpixel, bool):
+            _fail(self, "subpixel", "a bool", self.subpixel)
+        _check_int(self, "subpixel_supersample", 1)
+
+
+@dataclass(frozen=True)
 class PipelineParams:
     """Everything :func:`mapping.pipeline.map_capture` needs besides the capture.
 
     Parameters
     ----------
-    decimation, ransac, region_growing, raster
-        Parameters of the thesis steps 2.2, 2.3, 2.4 and 2.6.
+    decimation, ransac, floor, region_growing, merge, common_points, raster, contour
+        Parameters of the thesis steps 2.2, 2.3, 2.3.2, 2.4, 2.5, 2.8 and 2.6.
     rotation_source : {"odometry", "planes"}
         Where each frame's rotation about z comes from (thesis 2.5): the odometry, or the
         previous frame's rotation plus the angle between matching walls of the two frames.
@@ -167,9 +329,15 @@ class PipelineParams:
     raster: RasterParams = field(default_factory=RasterParams)
     rotation_source: RotationSource = "odometry"
     seed: int = 0
+    floor: FloorParams = field(default_factory=FloorParams)
+    merge: MergeParams = field(default_factory=MergeParams)
+    common_points: CommonPointsParams = field(default_factory=CommonPointsParams)
+    contour: ContourParams = field(default_factory=ContourParams)
 
     _SECTIONS = {"decimation": DecimationParams, "ransac": RansacParams,
-                 "region_growing": RegionGrowingParams, "raster": RasterParams}
+                 "region_growing": RegionGrowingParams, "raster": RasterParams,
+                 "floor": FloorParams, "merge": MergeParams,
+                 "common_points": CommonPointsParams, "contour": ContourParams}
 
     def __post_init__(self) -> None:
         for name, cls in self._SECTIONS.items():
@@ -184,14 +352,25 @@ class PipelineParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "PipelineParams":
+    def from_dict(cls, data: dict[str, Any], *, where: str | None = None) -> PipelineParams:
         """Build from a (possibly partial) nested dict; missing fields take their defaults.
+
+        Parameters
+        ----------
+        data : dict
+        where : str, optional
+            Prefixed to error messages (the file the values came from).
 
         Raises
         ------
         ValueError
             For an unknown key or a bad value; the message names it.
         """
+        if where is not None:
+            try:
+                return cls.from_dict(data)
+            except (ValueError, TypeError) as exc:
+                raise ValueError(f"{where}: {exc}") from exc
         if not isinstance(data, dict):
             raise ValueError(f"PipelineParams data must be a dict, got {type(data).__name__}")
         top_fields = {f.name for f in dataclasses.fields(cls)}
@@ -214,14 +393,63 @@ class PipelineParams:
         return cls(**kwargs)
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "PipelineParams":
-        """Read a TOML file with optional tables ``[decimation]``, ``[ransac]``, ... ."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"{path}: cannot read parameters: {exc}") from exc
-        try:
-            return cls.from_dict(data)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from exc
+    def from_toml(cls, path: str | Path, base: dict[str, Any] | None = None
+                  ) -> PipelineParams:
+        """Read a TOML file with optional tables ``[decimation]``, ``[ransac]``, ... .
+
+        Parameters
+        ----------
+        path : str or Path
+        base : dict, optional
+            Values (``from_dict`` layout) the file's values override, e.g. an experiment's.
+
+        Raises
+        ------
+        ValueError
+            ``"<path>: <what is wrong>"`` for an unreadable file, bad TOML, an unknown key or a
+            bad value.
+        """
+        return cls.from_dict(merge_params_dicts(base or {}, read_params_toml(path)),
+                             where=str(path))
+
+    @classmethod
+    def for_experiment(cls, name: str) -> PipelineParams:
+        """The thesis's settings for ``"exp1"`` (3.1) or ``"exp2"`` (3.2)."""
+        if name not in EXPERIMENT_PARAMS:
+            raise ValueError(f"name must be one of {', '.join(EXPERIMENT_PARAMS)}, got {name!r}")
+        return cls.from_dict(EXPERIMENT_PARAMS[name])
+
+
+def read_params_toml(path: str | Path) -> dict[str, Any]:
+    """The raw dict of a parameters TOML file; ValueError ``"<path>: ..."`` when unreadable."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read parameters: {exc}") from exc
+
+
+def merge_params_dicts(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``base`` updated by ``override`` one level deep (sections merge key by key)."""
+    merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key].update(value)
+        else:
+            merged[key] = value
+    return merged
+
+
+#: The thesis's settings per experiment (chapter 3): 6000 faces in both (3.1.1, 3.2.1);
+#: RANSAC 0.8 cm / 20 % (exp1) and 1.5 cm / 12 % (exp2); normal threshold 0.3; pixels of
+#: 2.5 cm (exp1) and 5 cm (exp2).
+EXPERIMENT_PARAMS: dict[str, dict[str, Any]] = {
+    "exp1": {"decimation": {"target_faces": 6000},
+             "ransac": {"distance_threshold_m": 0.008, "min_consensus_fraction": 0.20},
+             "region_growing": {"normal_threshold": 0.3},
+             "raster": {"pixel_size_m": 0.025}},
+    "exp2": {"decimation": {"target_faces": 6000},
+             "ransac": {"distance_threshold_m": 0.015, "min_consensus_fraction": 0.12},
+             "region_growing": {"normal_threshold": 0.3},
+             "raster": {"pixel_size_m": 0.05}},
+}

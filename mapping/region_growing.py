@@ -11,11 +11,46 @@ from mapping.floor import face_normals
 from mapping.params import RegionGrowingParams
 from mapping.ransac import Plane
 
-__all__ = ["face_adjacency", "grow_region"]
+__all__ = ["FaceAdjacency", "face_adjacency", "grow_region"]
 
 
-def face_adjacency(faces: np.ndarray) -> list[np.ndarray]:
+class FaceAdjacency:
+    """Edge neighbours of every triangle in compressed rows (CSR), built once per mesh.
+
+    ``adjacency[f]`` is the (k,) int64 array of faces sharing an edge with face ``f``
+    (ascending); ``len(adjacency)`` is the number of faces.
+
+    Attributes
+    ----------
+    indptr : (m + 1,) int64
+    indices : (nnz,) int64
+        Face ``f``'s neighbours are ``indices[indptr[f]:indptr[f + 1]]``.
+    """
+
+    __slots__ = ("indices", "indptr")
+
+    def __init__(self, indptr: np.ndarray, indices: np.ndarray) -> None:
+        self.indptr = indptr
+        self.indices = indices
+
+    def __len__(self) -> int:
+        return len(self.indptr) - 1
+
+    def __getitem__(self, face: int | slice) -> np.ndarray | list[np.ndarray]:
+        if isinstance(face, slice):
+            return [self[f] for f in range(*face.indices(len(self)))]
+        return self.indices[self.indptr[face]:self.indptr[face + 1]]
+
+    def __iter__(self):
+        return (self[f] for f in range(len(self)))
+
+
+def face_adjacency(faces: np.ndarray) -> FaceAdjacency:
     """Edge neighbours of every triangle (thesis 2.4, step 3), computed once for the mesh.
+
+    Pure numpy (no loop over faces or edges): the three edges of every face are sorted into
+    groups of equal vertex pairs, and every two faces of a group become neighbours (at a
+    non-manifold edge, every other face on it).
 
     Parameters
     ----------
@@ -23,37 +58,32 @@ def face_adjacency(faces: np.ndarray) -> list[np.ndarray]:
 
     Returns
     -------
-    list of m int64 arrays
-        ``neighbours[f]``: the faces sharing an edge with face ``f`` (at a non-manifold edge,
-        every other face on that edge).
+    FaceAdjacency
+        ``neighbours[f]``: the faces sharing an edge with face ``f``, ascending.
     """
     faces = np.asarray(faces, dtype=np.int64)
     m = len(faces)
     if m == 0:
-        return []
+        return FaceAdjacency(np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64))
     edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    owner = np.repeat(np.arange(m), 3)
-    _, edge_id = np.unique(edges, axis=0, return_inverse=True)
-    edge_id = edge_id.ravel()
-    order = np.argsort(edge_id, kind="stable")
-    edge_sorted, owner_sorted = edge_id[order], owner[order]
-    starts = np.flatnonzero(np.r_[True, edge_sorted[1:] != edge_sorted[:-1]])
-    sizes = np.diff(np.r_[starts, len(edge_sorted)])
-    pairs = []
-    # Edges shared by exactly two faces (the usual case), vectorised.
-    two = starts[sizes == 2]
-    pairs.append(np.column_stack([owner_sorted[two], owner_sorted[two + 1]]))
-    # Non-manifold edges: every pair of faces on the edge.
-    for start, size in zip(starts[sizes > 2], sizes[sizes > 2]):
-        group = owner_sorted[start:start + size]
-        ii, jj = np.triu_indices(size, k=1)
-        pairs.append(np.column_stack([group[ii], group[jj]]))
-    pairs = np.concatenate(pairs)
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    both = np.concatenate([pairs, pairs[:, ::-1]])
-    both = both[np.lexsort((both[:, 1], both[:, 0]))]
-    split = np.searchsorted(both[:, 0], np.arange(m + 1))
-    return [both[split[f]:split[f + 1], 1] for f in range(m)]
+    key = edges[:, 0] * (int(edges.max()) + 1) + edges[:, 1]
+    owner = np.repeat(np.arange(m, dtype=np.int64), 3)
+    order = np.argsort(key, kind="stable")
+    key_sorted, owner_sorted = key[order], owner[order]
+    starts = np.flatnonzero(np.r_[True, key_sorted[1:] != key_sorted[:-1]])
+    sizes = np.diff(np.r_[starts, len(key_sorted)])
+    # Every (occurrence, other occurrence) pair of a group: occurrence i of a group of size s
+    # pairs with the s occurrences of its group, itself dropped below.
+    group_of = np.repeat(np.arange(len(starts)), sizes)
+    reps = sizes[group_of]
+    first = np.repeat(np.arange(len(key_sorted)), reps)
+    offset = np.arange(len(first)) - np.repeat(np.cumsum(reps) - reps, reps)
+    second = starts[group_of][first] + offset
+    a, b = owner_sorted[first], owner_sorted[second]
+    keep = a != b
+    pairs = np.unique(np.column_stack([a[keep], b[keep]]), axis=0)   # sorted by (a, b)
+    indptr = np.searchsorted(pairs[:, 0], np.arange(m + 1)).astype(np.int64)
+    return FaceAdjacency(indptr, pairs[:, 1].copy())
 
 
 def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
@@ -62,11 +92,16 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
     """The faces connected to ``seed_face`` that lie on the floor (thesis 2.4).
 
     The thesis's queue algorithm. Step 1: the seed's normal is the mean normal and the seed goes
-    into queue Q. Step 2: the head of Q moves to the region (*area*). Steps 3-4: each of its edge
-    neighbours not seen yet joins Q and the region when ``1 - |cos|`` between its normal and the
-    region's mean normal is below ``params.normal_threshold`` (and, when ``floor_plane`` is
-    given, its centroid is within ``params.max_plane_distance_m`` of it); the mean normal is
-    recomputed as each face joins. Step 5: repeat until Q is empty.
+    into queue Q. Step 2: the head of Q is taken out (it is in the region, *area*). Step 3: its
+    edge neighbours (:func:`face_adjacency`, built once). Step 4: each neighbour not seen yet
+    whose normal is parallel enough to the mean normal, ``1 - |cos| < params.normal_threshold``
+    (0 = parallel; 0.3 allows about 45.6 deg), joins *area* and Q (4.b) and the mean normal is
+    recomputed over every face in *area* (4.c; kept as a running sum of the normals, each
+    flipped to the mean's side so that opposite windings do not cancel). A rejected neighbour
+    may still join later through another face, against the mean of that time. Step 5: repeat
+    until Q is empty. With ``floor_plane`` given, a face must also have its centroid within
+    ``params.max_plane_distance_m`` of that plane (not in the thesis; it keeps the region off
+    raised surfaces reached by gentle slopes).
 
     Parameters
     ----------

@@ -1,4 +1,22 @@
-"""Result objects of the pipeline: one per frame, one per capture (thesis chapter 2)."""
+"""Result objects of the pipeline: one per frame, one per capture (thesis chapter 2).
+
+Artifacts for figures
+---------------------
+``map_capture(capture_dir, params, keep_artifacts=True)`` gives every used frame's
+:class:`FrameResult` an ``artifacts`` attribute, a :class:`FrameArtifacts` (None otherwise, and
+None for skipped frames): the decimated mesh in the map frame with the RANSAC label of each
+vertex, the faces grown as floor and which of them survived the removal of common points
+(2.8). ``write_map(result, out, artifacts=True)`` saves them beside ``map.json`` as
+``artifacts.npz`` with keys ``frame{k:03d}_{field}`` (``k`` the frame's index in
+``capture.json``; fields as in :class:`FrameArtifacts`; ``kept_after_common_removal`` absent
+when it is None); :func:`mapping.map_io.read_artifacts` reads it back as
+``{k: FrameArtifacts}``. Example (thesis Figs. 21-44)::
+
+    result = map_capture(capture, params, keep_artifacts=True)
+    art = result.frames[0].artifacts
+    floor = art.faces[art.floor_faces]                       # (f, 3) vertex indices
+    on_wall = art.plane_labels == 1                          # vertices of RANSAC plane 1
+"""
 
 from __future__ import annotations
 
@@ -10,13 +28,65 @@ from shapely.geometry import MultiPolygon, Polygon
 from mapping.contour import Raster
 from mapping.params import PipelineParams
 
-__all__ = ["MAP_FRAME", "STAGES", "FrameResult", "MapResult"]
+__all__ = ["MAP_FRAME", "STAGES", "FrameArtifacts", "FrameResult", "MapResult"]
 
 MAP_FRAME = ("common map frame (thesis 2.5): origin at the first frame's sensor, levelled, z up, "
              "the first sensor's forward along -x and its left along -y; metres")
 
 #: Keys of the per-stage timings.
-STAGES = ("read", "decimate", "ransac", "region_growing", "merge", "contour")
+STAGES = ("read", "decimate", "ransac", "region_growing", "merge", "common_points", "contour")
+
+
+@dataclass(frozen=True, eq=False)
+class FrameArtifacts:
+    """The arrays of one frame behind the thesis's figures (kept on request only).
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64, metres, map frame
+        The decimated mesh's vertices, levelled and merged (``R(theta) p + T``).
+    faces : (m, 3) int64
+        The decimated mesh's triangles (indices into ``vertices``).
+    plane_labels : (n,) int64
+        ``-1`` for a vertex in no RANSAC plane, else the index of its plane in
+        ``FrameResult.planes``.
+    floor_faces : (f,) int64
+        Indices into ``faces`` of the triangles grown as floor (2.4), sorted.
+    kept_after_common_removal : (f,) bool or None
+        Per floor face, True when it survived the removal of common points (2.8); None when
+        that step was off (all True for the first frame, which has no frames before it).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    plane_labels: np.ndarray
+    floor_faces: np.ndarray
+    kept_after_common_removal: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        vertices = np.asarray(self.vertices, dtype=np.float64)
+        faces = np.asarray(self.faces, dtype=np.int64)
+        labels = np.asarray(self.plane_labels, dtype=np.int64)
+        floor = np.asarray(self.floor_faces, dtype=np.int64)
+        if vertices.ndim != 2 or vertices.shape[1] != 3:
+            raise ValueError(f"vertices must have shape (n, 3), got {vertices.shape}")
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise ValueError(f"faces must have shape (m, 3), got {faces.shape}")
+        if labels.shape != (len(vertices),):
+            raise ValueError(f"plane_labels must have shape ({len(vertices)},), "
+                             f"got {labels.shape}")
+        if floor.ndim != 1:
+            raise ValueError(f"floor_faces must be 1-D, got shape {floor.shape}")
+        object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "faces", faces)
+        object.__setattr__(self, "plane_labels", labels)
+        object.__setattr__(self, "floor_faces", floor)
+        if self.kept_after_common_removal is not None:
+            kept = np.asarray(self.kept_after_common_removal, dtype=bool)
+            if kept.shape != floor.shape:
+                raise ValueError(f"kept_after_common_removal must have shape {floor.shape}, "
+                                 f"got {kept.shape}")
+            object.__setattr__(self, "kept_after_common_removal", kept)
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,7 +119,29 @@ class FrameResult:
     skipped : str or None
         Why the frame was left out of the map.
     timings_s : dict of str to float
-        Seconds per stage (``read``, ``decimate``, ``ransac``, ``region_growing``, ``merge``).
+        Seconds per stage (``read``, ``decimate``, ``ransac``, ``region_growing``, ``merge``,
+        ``common_points``).
+    levelling : str or None
+        ``"floor_plane"`` (the floor plane's normal made +z) or ``"manifest_tilt"`` (no plane
+        qualified as floor; the frame's ``tilt_deg`` / ``height_m`` from ``capture.json``).
+    tilt_deg : float or None
+        The sensor's tilt about its right axis measured from the floor normal (positive up,
+        the Kinect motor's convention), degrees.
+    seed : dict or None
+        Region growing's seed (2.4.1): ``{"vertex", "face", "case", "point_m", "in_box"}``;
+        ``case`` is the thesis's 1 (plane mostly along x, y), 2 (x, z) or 3 (y, z), ``in_box``
+        whether a consensus point lay within *value* of the consensus mean.
+    rotation_from : str or None
+        ``"planes"`` when ``rotation_deg`` came from matched wall normals, else ``"odometry"``.
+    rotation_matches : list of dict
+        The wall pairs matched with the previous used frame (thesis Tables 4 and 7):
+        ``{"plane_previous", "plane", "angle_deg", "residual_deg", "used"}`` with plane indices
+        into the two frames' ``planes`` lists, ``angle_deg`` the signed ``acos(n1 . n2)``, and
+        ``residual_deg`` its distance from the odometry prior.
+    n_floor_faces_kept : int or None
+        Floor faces left after the removal of common points (2.8); None when it was off.
+    artifacts : FrameArtifacts or None
+        Only with ``map_capture(..., keep_artifacts=True)``; see the module docstring.
     """
 
     file: str
@@ -65,11 +157,21 @@ class FrameResult:
     translation_m: list[float]
     skipped: str | None
     timings_s: dict[str, float]
-    # Not serialised: the frame's floor triangles in the map frame, (k, 3, 3) metres, and its
-    # planes in its own levelled frame (for the next frame's rotation estimate).
+    levelling: str | None = None
+    tilt_deg: float | None = None
+    seed: dict | None = None
+    rotation_from: str | None = None
+    rotation_matches: list[dict] = field(default_factory=list)
+    n_floor_faces_kept: int | None = None
+    artifacts: FrameArtifacts | None = field(default=None, repr=False)
+    # Not serialised: the frame's floor triangles in the map frame, (k, 3, 3) metres (after the
+    # removal of common points), and its planes in its own levelled frame (for the next frame's
+    # rotation estimate), with each plane's consensus size.
     floor_triangles_map: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)),
                                             repr=False)
     planes_levelled: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)), repr=False)
+    plane_sizes: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64),
+                                    repr=False)
 
     def to_dict(self) -> dict:
         """JSON-ready dict (without the arrays)."""
@@ -80,7 +182,10 @@ class FrameResult:
             "sensor_height_m": self.sensor_height_m, "rotation_deg": self.rotation_deg,
             "estimated_rotation_deg": self.estimated_rotation_deg,
             "translation_m": self.translation_m, "skipped": self.skipped,
-            "timings_s": self.timings_s,
+            "timings_s": self.timings_s, "levelling": self.levelling,
+            "tilt_deg": self.tilt_deg, "seed": self.seed, "rotation_from": self.rotation_from,
+            "rotation_matches": self.rotation_matches,
+            "n_floor_faces_kept": self.n_floor_faces_kept,
         }
 
 
@@ -91,7 +196,14 @@ class MapResult:
     Attributes
     ----------
     contour_m : (k, 2) float64, metres, map frame
-        Outer contour, closed, counter-clockwise (thesis 2.6).
+        Outer contour, closed, counter-clockwise (thesis 2.6): the centres (or, with
+        ``contour.pixel_to_world="thesis"``, the thesis's corners) of the boundary pixels traced
+        by Moore-neighbour tracing as MATLAB's ``bwtraceboundary``.
+    contour_holes_m : list of (h, 2) float64, metres, map frame
+        The holes (obstacles inside the floor) traced the same way, each closed, clockwise.
+    contour_subpixel_m : (k, 2) float64 or None, metres, map frame
+        The sub-pixel contour (marching squares at 0.5 on a floor-coverage raster), closed,
+        counter-clockwise; None when ``contour.subpixel`` is off.
     floor_geometry : Polygon or MultiPolygon, map frame
         Exact union of the floor pixels, with holes.
     floor_area_m2 : float
@@ -102,7 +214,13 @@ class MapResult:
     timings_s : dict
         ``{"per_frame": [{stage: s}], "total": {stage: s, "all": s}}``, seconds.
     warnings : list of str
+        Frames skipped or levelled from the manifest.
     params : PipelineParams
+    contour_holes_m, contour_subpixel_m
+        See above.
+    notes : list of str
+        Expected events worth knowing (a frame merged with the odometry's rotation because it
+        shares no wall with the previous one).
     """
 
     contour_m: np.ndarray
@@ -113,3 +231,6 @@ class MapResult:
     timings_s: dict
     warnings: list[str]
     params: PipelineParams
+    contour_holes_m: list[np.ndarray] = field(default_factory=list)
+    contour_subpixel_m: np.ndarray | None = None
+    notes: list[str] = field(default_factory=list)

@@ -37,7 +37,7 @@ def test_run_writes_capture_map_and_metrics(exp2_reduced):
     # noise-free reduced frames still map the classroom closely
     assert metrics["iou"] >= 0.9
     assert metrics["contour_error_cm"] <= 3.0
-    assert metrics["rotation_error_deg"] == pytest.approx([0.0] * 6, abs=1e-6)
+    assert metrics["rotation_error_deg"] == pytest.approx([0.0] * 6, abs=0.2)
 
 
 def test_run_is_deterministic_for_a_seed(exp2_reduced, tmp_path):

@@ -2,9 +2,19 @@
 
 import numpy as np
 import pytest
+import shapely
 from shapely.geometry import Polygon
 
-from mapping.contour import floor_geometry, rasterise, signed_area, trace_outer_contour
+from mapping.contour import (
+    contour_polygon,
+    floor_geometry,
+    rasterise,
+    signed_area,
+    subpixel_contour,
+    trace_boundary,
+    trace_contours,
+    trace_outer_contour,
+)
 
 
 def _rectangle_triangles(x0, y0, width, height):
@@ -26,10 +36,18 @@ def test_contour_of_the_rectangle_has_its_area_and_place():
     raster = rasterise(_rectangle_triangles(-3.0, -0.5, 2.0, 1.0), 0.05)
     contour = trace_outer_contour(raster)
     np.testing.assert_array_equal(contour[0], contour[-1])
-    assert signed_area(contour) == pytest.approx(2.0, rel=0.03)
+    # The ring joins the centres of the boundary pixels: half a pixel inside the edges.
+    assert signed_area(contour) == pytest.approx(1.95 * 0.95, abs=1e-9)
     assert signed_area(contour) > 0                        # counter-clockwise
-    np.testing.assert_allclose(contour.min(axis=0), [-3.0, -0.5], atol=1e-9)
-    np.testing.assert_allclose(contour.max(axis=0), [-1.0, 0.5], atol=1e-9)
+    np.testing.assert_allclose(contour.min(axis=0), [-2.975, -0.475], atol=1e-9)
+    np.testing.assert_allclose(contour.max(axis=0), [-1.025, 0.475], atol=1e-9)
+    assert len(contour) == 2 * (40 + 20) - 4 + 1           # every boundary pixel, closed
+    # The thesis's back conversion x = min(x) + p j, y = max(y) - p i (1-based): the corner.
+    thesis = trace_outer_contour(raster, pixel_to_world="thesis")
+    np.testing.assert_allclose(thesis.min(axis=0), [-2.95, -0.5], atol=1e-9)
+    np.testing.assert_allclose(thesis.max(axis=0), [-1.0, 0.45], atol=1e-9)
+    subpixel = subpixel_contour(_rectangle_triangles(-3.0, -0.5, 2.0, 1.0), raster)
+    assert signed_area(subpixel) == pytest.approx(2.0, rel=0.01)
     geometry = floor_geometry(raster)
     assert geometry.area == pytest.approx(2.0, abs=1e-9)
     assert geometry.equals(Polygon([(-3, -0.5), (-1, -0.5), (-1, 0.5), (-3, 0.5)]))
@@ -44,7 +62,10 @@ def test_row_zero_is_at_max_y():
     assert raster.mask[0, :5].all() and not raster.mask[0, 5:].any()
     assert raster.mask[-1].all()
     assert floor_geometry(raster).area == pytest.approx(0.75, abs=1e-9)
-    assert signed_area(trace_outer_contour(raster)) == pytest.approx(0.75, rel=0.03)
+    # Centres of the boundary pixels: a 0.9 x 0.4 band and a 0.4 x 0.5 block, plus the half
+    # pixel the 8-connected step from (0.55, 0.45) to (0.45, 0.55) cuts across the inner corner.
+    assert signed_area(trace_outer_contour(raster)) == pytest.approx(
+        0.9 * 0.4 + 0.4 * 0.5 + 0.1 * 0.1 / 2, abs=1e-9)
 
 
 def test_hole_survives_in_the_floor_geometry():
@@ -54,7 +75,17 @@ def test_hole_survives_in_the_floor_geometry():
     geometry = floor_geometry(raster)
     assert len(geometry.interiors) == 1
     assert geometry.area == pytest.approx(4.0 - 0.16, abs=1e-9)
-    assert signed_area(trace_outer_contour(raster)) == pytest.approx(4.0, rel=0.03)
+    contours = trace_contours(raster)
+    assert signed_area(contours.outer_m) == pytest.approx(1.9 ** 2, abs=1e-9)
+    assert len(contours.holes_m) == 1
+    hole = contours.holes_m[0]
+    assert signed_area(hole) == pytest.approx(-0.3 ** 2, abs=1e-9)        # clockwise
+    np.testing.assert_allclose(hole.min(axis=0), [0.85, 0.85], atol=1e-9)
+    np.testing.assert_allclose(hole.max(axis=0), [1.15, 1.15], atol=1e-9)
+    polygon = contour_polygon(contours.outer_m, contours.holes_m)
+    assert polygon.area == pytest.approx(1.9 ** 2 - 0.3 ** 2, abs=1e-9)
+    assert not polygon.contains(shapely.Point(1.0, 1.0))
+    assert len(trace_contours(raster, min_hole_pixels=17).holes_m) == 0
 
 
 def test_points_are_binned_into_their_pixels():
@@ -70,3 +101,75 @@ def test_rasterise_rejects_bad_input():
         rasterise(np.zeros((3, 3)), 0.05)
     with pytest.raises(ValueError, match="pixel_size_m"):
         rasterise(np.zeros((3, 2)), 0.0)
+
+
+# ------------------------------------------------------------- bwtraceboundary, by hand
+
+def _image(rows):
+    return np.array([[c == "1" for c in row] for row in rows], dtype=bool)
+
+
+SQUARE = _image(["00000", "01110", "01110", "01110", "00000"])
+SPUR = _image(["0000000",
+               "0110000",
+               "0111110",          # (2, 3)..(2, 5): a one-pixel-wide spur
+               "0110000",
+               "0000000"])
+STAIRS = _image(["00000", "01000", "01100", "00110", "00000"])
+
+
+def test_square_counterclockwise_and_clockwise():
+    ccw = trace_boundary(SQUARE, (1, 1), "W", 8, direction="counterclockwise")
+    assert ccw.tolist() == [[1, 1], [2, 1], [3, 1], [3, 2], [3, 3], [2, 3], [1, 3], [1, 2],
+                            [1, 1]]
+    cw = trace_boundary(SQUARE, (1, 1), "W", 8, direction="clockwise")
+    assert cw.tolist() == [[1, 1], [1, 2], [1, 3], [2, 3], [3, 3], [3, 2], [3, 1], [2, 1],
+                           [1, 1]]
+    assert trace_boundary(SQUARE, (1, 1), "W", 8, 4).tolist() == cw[:4].tolist()   # N
+
+
+def test_one_pixel_spur_is_walked_out_and_back():
+    trace = trace_boundary(SPUR, (1, 1), "W", 8, direction="counterclockwise")
+    assert trace.tolist() == [[1, 1], [2, 1], [3, 1], [3, 2], [2, 3], [2, 4], [2, 5], [2, 4],
+                              [2, 3], [1, 2], [1, 1]]
+
+
+def test_a_start_on_the_spur_is_passed_through_until_the_first_move_repeats():
+    trace = trace_boundary(SPUR, (2, 4), "N", 8, direction="counterclockwise")
+    assert trace.tolist() == [[2, 4], [2, 3], [1, 2], [1, 1], [2, 1], [3, 1], [3, 2], [2, 3],
+                              [2, 4], [2, 5], [2, 4]]
+
+
+def test_diagonal_step_with_8_and_4_connectivity():
+    diagonal = _image(["0000", "0100", "0010", "0000"])
+    assert trace_boundary(diagonal, (1, 1), "W", 8, direction="counterclockwise").tolist() == \
+        [[1, 1], [2, 2], [1, 1]]
+    assert trace_boundary(STAIRS, (1, 1), "W", 8, direction="counterclockwise").tolist() == \
+        [[1, 1], [2, 1], [3, 2], [3, 3], [2, 2], [1, 1]]
+    assert trace_boundary(STAIRS, (1, 1), "W", 4, direction="counterclockwise").tolist() == \
+        [[1, 1], [2, 1], [2, 2], [3, 2], [3, 3], [3, 2], [2, 2], [2, 1], [1, 1]]
+
+
+def test_isolated_pixel_and_bad_starts():
+    single = _image(["000", "010", "000"])
+    assert trace_boundary(single, (1, 1)).tolist() == [[1, 1]]
+    with pytest.raises(ValueError, match="start must be a region pixel"):
+        trace_boundary(SQUARE, (0, 0))
+    with pytest.raises(ValueError, match="not on the boundary"):
+        trace_boundary(SQUARE, (2, 2))
+    with pytest.raises(ValueError, match="first_step must be one of"):
+        trace_boundary(SQUARE, (1, 1), "NE", 4)
+    with pytest.raises(ValueError, match="connectivity must be 4 or 8"):
+        trace_boundary(SQUARE, (1, 1), "W", 6)
+
+
+def test_trace_contours_starts_where_matlab_find_does_and_keeps_the_largest_region():
+    mask = np.zeros((6, 8), dtype=bool)
+    mask[0, 0] = True                                   # a lone pixel, smaller region
+    mask[2:5, 3:7] = True
+    raster = rasterise(np.zeros((1, 2)), 1.0)
+    raster = type(raster)(mask=mask, origin=(0.0, 6.0), pixel_size_m=1.0)
+    contours = trace_contours(raster)
+    assert contours.outer_px[0].tolist() == [2, 3]      # column-major first pixel of it
+    assert contours.outer_px[1].tolist() == [3, 3]      # counterclockwise: down first
+    np.testing.assert_allclose(contours.outer_m[0], [3.5, 3.5])

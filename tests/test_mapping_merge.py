@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mapping.merge import estimate_rotation_deg, rotation_z, transform_to_map
+from mapping.merge import estimate_rotation_deg, match_walls, rotation_z, transform_to_map
 
 
 def test_rotation_by_90_deg_maps_x_to_y():
@@ -43,3 +43,35 @@ def test_estimate_rotation_recovers_28_deg_from_two_wall_sets():
 def test_estimate_rotation_without_walls_is_none():
     floor_only = np.array([[0.0, 0.0, 1.0, 0.6]])
     assert estimate_rotation_deg(floor_only, _walls(5.0)) is None
+
+
+def test_walls_are_matched_given_the_odometry_prior_not_across_90_deg():
+    # Frame a sees only the side wall, frame b only the wall ahead (the classroom's frames 0
+    # and 1): the nearest normals are 90 deg apart, which the prior of 0 deg rules out.
+    side = np.array([[0.0, -1.0, 0.0, 0.88], [0.0, 0.0, 1.0, 0.64]])
+    ahead = np.array([[1.0, 0.0, 0.0, 3.2], [0.0, 0.0, 1.0, 0.64]])
+    assert match_walls(side, ahead, prior_deg=0.0) == []
+    assert estimate_rotation_deg(side, ahead, prior_deg=0.0) is None
+    # With a prior of -90 deg the same pair is one wall.
+    matches = match_walls(side, ahead, prior_deg=-90.0)
+    assert len(matches) == 1 and matches[0].angle_deg == pytest.approx(-90.0)
+
+
+def test_parallel_walls_are_told_apart_by_their_offsets():
+    # Frame a: two parallel faces 3.2 m and 2.55 m ahead; frame b, 0.7 m further forward
+    # (-x in the map), sees them at 2.5 m and 1.85 m, listed the other way round.
+    a = np.array([[1.0, 0.0, 0.0, 3.2], [1.0, 0.0, 0.0, 2.55]])
+    b = np.array([[1.0, 0.0, 0.0, 1.85], [1.0, 0.0, 0.0, 2.5]])
+    matches = match_walls(a, b, prior_deg=0.0, translation_a=[0.0, 0.0],
+                          translation_b=[-0.7, 0.0], sizes_a=[900, 400], sizes_b=[300, 800])
+    assert [(m.plane_a, m.plane_b) for m in matches] == [(0, 1), (1, 0)]   # largest first
+    assert matches[0].offset_residual_m == pytest.approx(0.0, abs=1e-12)
+
+
+def test_estimated_angle_and_sign_with_a_28_deg_prior():
+    theta = estimate_rotation_deg(_walls(0.0), _walls(28.3), prior_deg=28.0)
+    assert theta == pytest.approx(28.3, abs=1e-9)
+    matches = match_walls(_walls(0.0), _walls(28.3), prior_deg=28.0, gate_deg=1.0)
+    assert {(m.plane_a, m.plane_b) for m in matches} == {(0, 0), (1, 1)}
+    assert all(m.residual_deg == pytest.approx(0.3) for m in matches)
+    assert match_walls(_walls(0.0), _walls(28.3), prior_deg=20.0, gate_deg=5.0) == []

@@ -8,7 +8,8 @@ import pytest
 
 from kinect_model.errors import NoFloorFound
 from kinect_model.ply import write_ply
-from mapping.params import DecimationParams, PipelineParams
+from mapping.map_io import read_artifacts
+from mapping.params import CommonPointsParams, DecimationParams, FloorParams, PipelineParams
 from mapping.pipeline import STAGES, map_capture, read_map, write_map
 from mapping.synthetic import camera_axes_in_levelled, grid_mesh, weld_meshes
 
@@ -97,6 +98,10 @@ def test_map_folder_round_trip(capture, tmp_path):
 def test_rotation_from_planes_agrees_with_odometry(capture):
     result = map_capture(capture, PipelineParams(rotation_source="planes"))
     assert result.frames[1].rotation_deg == pytest.approx(0.0, abs=1.0)
+    assert result.frames[1].rotation_from == "planes" and result.notes == []
+    used = [m for m in result.frames[1].rotation_matches if m["used"]]
+    assert len(used) == 1 and result.frames[1].planes[used[0]["plane"]][2] == pytest.approx(
+        np.cos(np.radians(5.0)), abs=0.01)                 # the far wall, seen at -5 deg tilt
     assert result.floor_area_m2 == pytest.approx(KNOWN_AREA_M2, rel=0.05)
 
 
@@ -113,3 +118,57 @@ def test_walls_only_capture_has_no_floor(tmp_path):
     capture = _write_capture(tmp_path / "walls", wall_only={0, 1})
     with pytest.raises(NoFloorFound, match="no floor found in any of 2 frames"):
         map_capture(capture)
+
+
+def test_artifacts_are_kept_on_request_and_round_trip(capture, tmp_path):
+    result = map_capture(capture, keep_artifacts=True)
+    frame = result.frames[1]
+    art = frame.artifacts
+    assert art.vertices.shape == (len(art.plane_labels), 3)
+    assert art.faces.shape == (frame.n_faces_decimated, 3)
+    assert len(art.floor_faces) == frame.n_floor_faces
+    assert art.kept_after_common_removal.sum() == frame.n_floor_faces_kept
+    # Floor vertices in the map frame sit at z = -height, and the floor faces are the floor.
+    floor_z = art.vertices[art.faces[art.floor_faces]][..., 2]
+    np.testing.assert_allclose(floor_z, -HEIGHT, atol=0.006)
+    assert set(np.unique(art.plane_labels)) <= set(range(-1, len(frame.planes)))
+    write_map(result, tmp_path / "map", artifacts=True)
+    back = read_artifacts(tmp_path / "map")
+    assert sorted(back) == [0, 1]
+    np.testing.assert_array_equal(back[1].floor_faces, art.floor_faces)
+    np.testing.assert_array_equal(back[1].kept_after_common_removal,
+                                  art.kept_after_common_removal)
+    assert map_capture(capture).frames[0].artifacts is None
+    with pytest.raises(ValueError, match="keep_artifacts=True"):
+        write_map(map_capture(capture), tmp_path / "other", artifacts=True)
+
+
+def test_common_points_removal_drops_the_overlap_but_not_the_map(capture, tmp_path):
+    on = map_capture(capture)
+    off = map_capture(capture, PipelineParams(common_points=CommonPointsParams(enabled=False)))
+    # Frame 1 (0.5 m further on) sees only floor frame 0 saw: almost all of it is dropped.
+    assert on.frames[1].n_floor_faces_kept < 0.2 * on.frames[1].n_floor_faces
+    assert off.frames[1].n_floor_faces_kept is None
+    assert on.floor_area_m2 == pytest.approx(off.floor_area_m2, rel=0.01)
+    write_map(on, tmp_path / "map")
+    data = json.loads((tmp_path / "map" / "map.json").read_text())
+    assert data["params"]["common_points"]["enabled"] is True
+    assert data["frames"][1]["n_floor_faces_kept"] == on.frames[1].n_floor_faces_kept
+    assert len(data["contour_subpixel_m"]) > 4 and data["contour_holes_m"] == []
+    assert data["frames"][0]["seed"]["case"] == 2            # camera-frame floor: x and z
+
+
+def test_manifest_tilt_levels_a_frame_without_a_floor_plane(tmp_path):
+    folder = _write_capture(tmp_path / "tilted")
+    manifest = json.loads((folder / "capture.json").read_text())
+    for entry, (_, tilt, _) in zip(manifest["frames"], FRAMES):
+        entry["tilt_deg"], entry["height_m"] = tilt, HEIGHT
+    (folder / "capture.json").write_text(json.dumps(manifest))
+    strict = PipelineParams(floor=FloorParams(max_tilt_deg=1.0))      # no plane qualifies
+    result = map_capture(folder, strict)
+    assert [f.levelling for f in result.frames] == ["manifest_tilt", "manifest_tilt"]
+    assert result.floor_area_m2 == pytest.approx(KNOWN_AREA_M2, rel=0.05)
+    assert len(result.warnings) == 2 and "levelled from the manifest" in result.warnings[0]
+    with pytest.raises(NoFloorFound, match="no floor found"):
+        map_capture(folder, PipelineParams(floor=FloorParams(max_tilt_deg=1.0,
+                                                             fallback="skip")))

@@ -96,3 +96,25 @@ def test_decimate_reduces_and_keeps_a_plane_flat_and_facing_up():
     same_vertices, same_faces = decimate(vertices, faces, 6000)
     assert same_vertices is vertices or np.array_equal(same_vertices, vertices)
     np.testing.assert_array_equal(same_faces, faces)
+
+
+def test_find_planes_recovers_a_corner_under_30_percent_outliers_deterministically():
+    rng = np.random.default_rng(11)
+    truth = [(np.array([0.0, 1.0, 0.0]), 0.64, 700),       # floor
+             (np.array([0.0, 0.0, 1.0]), 2.5, 500),        # wall ahead
+             (np.array([1.0, 0.0, 0.0]), 1.2, 500)]        # wall to the left
+    inliers = np.concatenate([_points_on_plane(n, d, k, rng) for n, d, k in truth])
+    outliers = rng.uniform([-1.2, -0.64, -2.5], [1.5, 1.5, -0.5], size=(730, 3))  # 30 %
+    points = rng.permutation(np.concatenate([inliers, outliers]))
+
+    planes = find_planes(points, RansacParams(distance_threshold_m=0.008,
+                                              min_consensus_fraction=0.12), rng=4)
+
+    assert len(planes) >= 3
+    for normal, offset, _ in truth:
+        best = max(planes, key=lambda p: p.normal @ normal)
+        assert np.degrees(np.arccos(min(1.0, best.normal @ normal))) < 0.5
+        assert best.offset == pytest.approx(offset, abs=0.005)
+    again = find_planes(points, RansacParams(distance_threshold_m=0.008,
+                                             min_consensus_fraction=0.12), rng=4)
+    assert [p.abcd.tolist() for p in again] == [p.abcd.tolist() for p in planes]

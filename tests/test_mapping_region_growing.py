@@ -55,3 +55,41 @@ def test_region_is_connected_to_the_seed_only():
     region = grow_region(vertices, faces, 0, floor_plane=Plane(
         abcd=FLOOR, inliers=np.arange(len(vertices)), centroid=np.zeros(3)))
     np.testing.assert_array_equal(region, np.arange(32))
+
+
+def _floor_and_ramp(angle_deg):
+    """A floor (camera y = -0.6) and, past z = -1, a ramp rising at angle_deg, welded."""
+    floor = grid_mesh([-1, -0.6, 0], [2, 0, 0], [0, 0, -1], 10, 5)
+    t = np.radians(angle_deg)
+    ramp = grid_mesh([-1, -0.6, -1], [2, 0, 0], [0, np.sin(t), -np.cos(t)], 10, 5)
+    return weld_meshes(floor, ramp)
+
+
+def test_growing_stops_at_a_30_deg_crease_and_crosses_a_5_deg_one():
+    # 1 - cos(30 deg) = 0.134 and 1 - cos(5 deg) = 0.0038: a threshold of 0.05 (18.2 deg)
+    # separates them, with the normal test alone (no plane distance).
+    params = RegionGrowingParams(normal_threshold=0.05)
+    vertices, faces = _floor_and_ramp(30.0)
+    np.testing.assert_array_equal(grow_region(vertices, faces, 5, params), np.arange(100))
+    vertices, faces = _floor_and_ramp(5.0)
+    np.testing.assert_array_equal(grow_region(vertices, faces, 5, params), np.arange(200))
+    # The thesis's 0.3 (45.6 deg) crosses 30 deg too.
+    vertices, faces = _floor_and_ramp(30.0)
+    assert len(grow_region(vertices, faces, 5, RegionGrowingParams())) == 200
+
+
+def test_face_adjacency_matches_brute_force_including_a_non_manifold_edge():
+    rng = np.random.default_rng(0)
+    faces = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4], [2, 1, 5], [6, 7, 8]])  # edge 0-1 x3
+    faces = np.concatenate([faces, rng.integers(0, 30, size=(40, 3))])
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
+                  & (faces[:, 0] != faces[:, 2])]
+    adjacency = face_adjacency(faces)
+    edge_sets = [{frozenset(e) for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
+                 for f in faces.tolist()]
+    for f in range(len(faces)):
+        expected = [g for g in range(len(faces)) if g != f and edge_sets[f] & edge_sets[g]]
+        assert adjacency[f].tolist() == expected
+    assert adjacency[0].tolist()[:3] == [1, 2, 3]
+    assert adjacency[4].tolist() == [] or 4 not in adjacency[4].tolist()
+    assert len(face_adjacency(np.zeros((0, 3), dtype=int))) == 0

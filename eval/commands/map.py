@@ -7,21 +7,25 @@ from pathlib import Path
 from eval.commands.common import console, err_console, progress_bar
 from eval.commands.map_options import add_map_options, map_params_from_args
 
-def do_map(capture: Path, out: Path, params, *, quiet: bool = False):
+
+def do_map(capture: Path, out: Path, params, *, quiet: bool = False, artifacts: bool = False):
     from mapping.pipeline import map_capture, write_map
 
     with progress_bar(f"map {capture.name}", 1, enabled=not quiet) as update:
-        result = map_capture(capture, params, progress=update)
-    write_map(result, out)
+        result = map_capture(capture, params, progress=update, keep_artifacts=artifacts)
+    write_map(result, out, artifacts=artifacts)
     return result
 
 
 def run(args) -> int:
-    result = do_map(Path(args.capture), Path(args.out), map_params_from_args(args))
+    result = do_map(Path(args.capture), Path(args.out), map_params_from_args(args),
+                    artifacts=args.artifacts)
     console.print(f"mapped {len(result.frames)} frames: floor area {result.floor_area_m2:.2f} m², "
                   f"contour of {len(result.contour_m)} points -> {args.out}/map.json, map.png")
     for warning in result.warnings:
         err_console.print(f"warning: {warning}")
+    for note in result.notes:
+        err_console.print(f"note: {note}")
     return 0
 
 
@@ -32,5 +36,8 @@ def add_parser(sub) -> None:
                                    "map.png into --out.")
     p.add_argument("capture", help="capture folder (capture.json + frames/)")
     p.add_argument("--out", required=True, help="map folder to write")
+    p.add_argument("--artifacts", action="store_true",
+                   help="also write artifacts.npz: each frame's decimated mesh in the map "
+                        "frame, RANSAC labels, floor faces (for figures)")
     add_map_options(p)
     p.set_defaults(func=run)

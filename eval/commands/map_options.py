@@ -1,18 +1,40 @@
-"""Mapping options shared by ``map`` and ``run``: the thesis's parameters on the command line."""
+"""Mapping options shared by ``map`` and ``run``: the thesis's parameters on the command line.
+
+Precedence, lowest first: the pipeline's defaults, the experiment's settings (``base``, for
+``run``), the TOML file of ``--params``, then the single-value flags (``--faces`` ...).
+"""
 
 from __future__ import annotations
 
 import argparse
 
-__all__ = ["map_params_from_args", "add_map_options"]
+__all__ = ["add_map_options", "map_params_from_args"]
 
 
 def map_params_from_args(args, base: dict | None = None):
-    from mapping.params import PipelineParams
+    """The :class:`mapping.params.PipelineParams` of parsed arguments.
 
-    data = PipelineParams().to_dict()
-    for section, values in (base or {}).items():
-        data[section].update(values)
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From a parser given :func:`add_map_options` (missing attributes count as not given).
+    base : dict, optional
+        Overrides of the defaults in ``PipelineParams.from_dict`` layout (an experiment's).
+
+    Raises
+    ------
+    ValueError
+        For an unreadable or invalid ``--params`` file (``"<file>: <what is wrong>"``) or a bad
+        value.
+    """
+    from mapping.params import PipelineParams, merge_params_dicts, read_params_toml
+
+    data = merge_params_dicts(PipelineParams().to_dict(), base or {})
+    where = None
+    params_file = getattr(args, "params", None)
+    if params_file:
+        data = merge_params_dicts(data, read_params_toml(params_file))
+        where = str(params_file)
     overrides = {
         ("decimation", "target_faces"): getattr(args, "faces", None),
         ("ransac", "distance_threshold_m"): getattr(args, "ransac_threshold", None),
@@ -20,17 +42,26 @@ def map_params_from_args(args, base: dict | None = None):
         ("region_growing", "normal_threshold"): getattr(args, "normal_threshold", None),
         ("raster", "pixel_size_m"): getattr(args, "pixel_size", None),
     }
+    common = getattr(args, "common_points", None)
+    if common is not None:
+        overrides[("common_points", "enabled")] = common == "on"
     for (section, key), value in overrides.items():
         if value is not None:
             data[section][key] = value
     if getattr(args, "rotation", None):
         data["rotation_source"] = args.rotation
-    data["seed"] = args.seed
-    return PipelineParams.from_dict(data)
+    if getattr(args, "seed", None) is not None:
+        data["seed"] = args.seed
+    return PipelineParams.from_dict(data, where=where)
 
 
 def add_map_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("mapping (defaults: the thesis's experiment 2)")
+    group.add_argument("--params", metavar="FILE",
+                       help="TOML file of pipeline parameters, tables [decimation], [ransac], "
+                            "[floor], [region_growing], [merge], [common_points], [raster], "
+                            "[contour] and top-level rotation_source / seed (the flags below "
+                            "override it; every value used is written into map.json)")
     group.add_argument("--faces", type=int, metavar="N",
                        help="decimate each frame to N faces (thesis 2.2; default 6000)")
     group.add_argument("--ransac-threshold", type=float, metavar="M",
@@ -42,5 +73,8 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--pixel-size", type=float, metavar="M",
                        help="raster pixel size, metres (thesis 2.6; default 0.05)")
     group.add_argument("--rotation", choices=["odometry", "planes"],
-                       help="rotation between frames from the odometry or from plane normals "
-                            "(thesis 2.5; default odometry)")
+                       help="rotation between frames from the odometry or from matched wall "
+                            "normals, odometry as the fallback (thesis 2.5; default odometry)")
+    group.add_argument("--common-points", choices=["on", "off"],
+                       help="remove the floor of each frame already inside the contour of the "
+                            "frames before (thesis 2.8; default on)")
