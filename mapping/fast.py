@@ -11,9 +11,12 @@ on whole arrays:
    plane (such a face's normal is the floor's, up to the threshold); the floor points are the
    vertices on the plane.
 3. Levelling and merging (thesis 2.5) of the floor points into the common map frame.
-4. The floor raster of the frame (thesis 2.6: a pixel is floor when a floor point falls in it),
-   and the connected component of it that holds the seed (the pixel of the floor point nearest
-   the consensus centroid, as in 2.4.1): the region growing of 2.4 done on the raster.
+4. The floor raster of the frame, and the connected component of it that holds the seed (the
+   pixel of the floor point nearest the consensus centroid, as in 2.4.1): the region growing of
+   2.4 done on the raster. A pixel is floor when its centre lies in a floor face (the rule the
+   faithful pipeline's triangle fill follows, so both modes draw the same floor), or, with
+   ``raster_rule="points"``, when a floor point falls in it (thesis 2.6 read literally; it
+   widens the floor by up to a pixel along its edge).
 5. An incremental map (:class:`IncrementalFloorMap`): each frame's component is OR-ed into one
    raster that grows as needed, so a capture costs linearly in its frames (the thesis's step 2.8
    recomputes the contour over all earlier frames and grows quadratically).
@@ -58,6 +61,9 @@ class FastParams:
         Raster pixel (thesis 2.6).
     connectivity : {4, 8}
         Pixel connectivity of the region kept around the seed.
+    raster_rule : {"face_centres", "points"}
+        Which pixels a frame's floor marks: those whose centre lies in a floor face, or those
+        holding a floor point.
     """
 
     distance_threshold_m: float = 0.015
@@ -68,6 +74,7 @@ class FastParams:
     min_floor_fraction: float = 0.02
     pixel_size_m: float = 0.05
     connectivity: int = 8
+    raster_rule: str = "face_centres"
 
     def __post_init__(self) -> None:
         positive = ("distance_threshold_m", "pixel_size_m", "max_tilt_deg")
@@ -80,6 +87,9 @@ class FastParams:
         if not 0 <= self.min_floor_fraction < 1:
             raise ValueError("FastParams.min_floor_fraction must be in [0, 1), got "
                              f"{self.min_floor_fraction!r}")
+        if self.raster_rule not in ("face_centres", "points"):
+            raise ValueError("FastParams.raster_rule must be 'face_centres' or 'points', got "
+                             f"{self.raster_rule!r}")
         if self.connectivity not in (4, 8):
             raise ValueError(f"FastParams.connectivity must be 4 or 8, got {self.connectivity!r}")
 
@@ -213,7 +223,8 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces must be (m, 3), got shape {faces.shape}")
     # a floor face has its three corners on the floor plane (so its normal is the floor's)
-    on_floor = inliers[faces[:, 0]] & inliers[faces[:, 1]] & inliers[faces[:, 2]]
+    corners = [faces[:, 0], faces[:, 1], faces[:, 2]]
+    on_floor = inliers[corners[0]] & inliers[corners[1]] & inliers[corners[2]]
     n_floor_faces = int(np.count_nonzero(on_floor))
     if n_floor_faces == 0:
         raise NoFloorFound("no face lies on the floor plane")
@@ -222,10 +233,21 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     floor_cam = np.compress(inliers, np.asarray(vertices), axis=0)
 
     to_map = rotation_z(rotation_deg) @ levelling_rotation(plane[:3])
-    x = floor_cam @ to_map[0] + float(translation_m[0])       # 1-D arrays: fast reductions
-    y = floor_cam @ to_map[1] + float(translation_m[1])
-    ix = np.floor(x / params.pixel_size_m).astype(np.int64)
-    iy = np.floor(y / params.pixel_size_m).astype(np.int64)
+    offset = np.asarray(translation_m, dtype=np.float64)
+    x = floor_cam @ to_map[0] + offset[0]                      # 1-D arrays: fast reductions
+    y = floor_cam @ to_map[1] + offset[1]
+    p = params.pixel_size_m
+    if params.raster_rule == "points":
+        ix = np.floor(x / p).astype(np.int64)
+        iy = np.floor(y / p).astype(np.int64)
+    else:
+        all_x = np.asarray(vertices) @ to_map[0] + offset[0]
+        all_y = np.asarray(vertices) @ to_map[1] + offset[1]
+        floor_corners = [c[on_floor] for c in corners]
+        ix, iy = _cells_with_centre_inside([all_x[c] for c in floor_corners],
+                                           [all_y[c] for c in floor_corners], p)
+        if len(ix) == 0:
+            raise NoFloorFound("the floor faces hold no pixel centre")
 
     # the region of 2.4 on the raster: the connected component holding the seed, the floor
     # point nearest the centroid of the consensus (2.4.1)
@@ -241,11 +263,61 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     stride = max(1, len(floor_cam) // 2000)
     near = floor_cam[::stride] - centroid
     seed = stride * int(np.argmin(np.einsum("ij,ij->i", near, near)))
-    seed_label = labels.flat[flat[seed]]
-    keep = labels.flat[flat] == seed_label                       # (k,) per floor point
+    sx = min(max(int(np.floor(x[seed] / p)) - x0, 0), shape[0] - 1)
+    sy = min(max(int(np.floor(y[seed] / p)) - y0, 0), shape[1] - 1)
+    seed_label = labels[sx, sy]
+    if seed_label == 0:  # the seed point's pixel centre is off the floor: its nearest region
+        _, (nx, ny) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+        seed_label = labels[nx[sx, sy], ny[sx, sy]]
     kept_cells = np.argwhere(labels == seed_label) + np.array([x0, y0])
+    px = np.clip(np.floor(x / p).astype(np.int64) - x0, 0, shape[0] - 1)
+    py = np.clip(np.floor(y / p).astype(np.int64) - y0, 0, shape[1] - 1)
+    keep = labels[px, py] == seed_label                          # (k,) per floor point
     floor_xy = np.column_stack([x[keep], y[keep]]).astype(np.float32)
     return FastFrameResult(plane, n_floor_faces, floor_xy, kept_cells)
+
+
+def _cells_with_centre_inside(xs: list[np.ndarray], ys: list[np.ndarray], pixel_size_m: float
+                              ) -> tuple[np.ndarray, np.ndarray]:
+    """Cells ``(ix, iy)`` whose centre ``((i + 1/2) p)`` lies in one of the triangles.
+
+    Vectorised for the small faces of a full-resolution frame: each triangle is tested against
+    the pixel centres inside its bounding box, faces grouped by how many there are per axis
+    (usually 0 or 1), so a face spanning several pixels is still filled.
+
+    Parameters
+    ----------
+    xs, ys : three (f,) float arrays each, metres
+        The x and y of the triangles' first, second and third corners.
+    pixel_size_m : float
+    """
+    p = pixel_size_m
+    lo = [np.minimum(np.minimum(v[0], v[1]), v[2]) for v in (xs, ys)]
+    hi = [np.maximum(np.maximum(v[0], v[1]), v[2]) for v in (xs, ys)]
+    first = [np.ceil(lo_ / p - 0.5).astype(np.int64) for lo_ in lo]     # first centre inside
+    count = np.maximum(np.floor(hi[0] / p - 0.5).astype(np.int64) - first[0],
+                       np.floor(hi[1] / p - 0.5).astype(np.int64) - first[1]) + 1
+    found_x, found_y = [], []
+    for k in np.unique(count[count > 0]):                        # usually just 1
+        group = np.flatnonzero(count == k)
+        ax, ay = xs[0][group], ys[0][group]
+        e1x, e1y = xs[1][group] - ax, ys[1][group] - ay
+        e2x, e2y = xs[2][group] - ax, ys[2][group] - ay
+        det = e1x * e2y - e1y * e2x
+        det[det == 0] = np.nan                                    # degenerate: never inside
+        fx, fy = first[0][group], first[1][group]
+        for dx in range(int(k)):
+            for dy in range(int(k)):
+                cx = (fx + dx + 0.5) * p - ax
+                cy = (fy + dy + 0.5) * p - ay
+                u = (cx * e2y - cy * e2x) / det
+                v = (e1x * cy - e1y * cx) / det
+                inside = (u >= 0) & (v >= 0) & (u + v <= 1)
+                found_x.append(fx[inside] + dx)
+                found_y.append(fy[inside] + dy)
+    if not found_x:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(found_x), np.concatenate(found_y)
 
 
 class IncrementalFloorMap:
@@ -309,3 +381,101 @@ class IncrementalFloorMap:
         p = self.pixel_size_m
         origin = (float((self._lo[0] + x0) * p), float((self._lo[1] + y1 + 1) * p))
         return Raster(mask, origin, p)
+
+
+def fast_params_from(params) -> FastParams:
+    """The fast mode's parameters from a :class:`~mapping.params.PipelineParams`: the same
+    RANSAC distance, floor tilt limit and pixel size as the faithful pipeline."""
+    return FastParams(distance_threshold_m=params.ransac.distance_threshold_m,
+                      max_tilt_deg=params.floor.max_tilt_deg,
+                      pixel_size_m=params.raster.pixel_size_m)
+
+
+def map_capture_fast(capture_dir, params=None, progress=None):
+    """Map a capture folder in fast mode: the same outputs as :func:`mapping.map_capture`.
+
+    Each frame is read, its floor found and merged (:func:`map_frame_fast`) and OR-ed into an
+    :class:`IncrementalFloorMap`; the contour is traced once, at the end, as in the faithful
+    pipeline (thesis 2.6). No decimation, no removal of common points (the raster union makes
+    it unnecessary), rotation from the odometry.
+
+    Parameters
+    ----------
+    capture_dir : path
+    params : PipelineParams, optional
+        Its RANSAC threshold, floor tilt, raster pixel and contour settings are used.
+    progress : callable(frame_index, n_frames), optional
+
+    Returns
+    -------
+    MapResult
+
+    Raises
+    ------
+    CaptureError, PlyFormatError, NoFloorFound
+    """
+    import time
+
+    from kinect_model.ply import read_ply
+    from mapping.capture_io import read_capture
+    from mapping.contour import floor_geometry, trace_contours
+    from mapping.params import PipelineParams
+    from mapping.results import FrameResult, MapResult
+
+    params = PipelineParams() if params is None else params
+    fast = fast_params_from(params)
+    frames_in = read_capture(capture_dir)
+    floor_map = IncrementalFloorMap(fast.pixel_size_m)
+    results, warnings = [], []
+    for index, frame in enumerate(frames_in):
+        clock = time.perf_counter()
+        mesh = read_ply(frame.path)
+        read_s = time.perf_counter() - clock
+        clock = time.perf_counter()
+        try:
+            mapped = map_frame_fast(mesh.vertices, mesh.faces, frame.translation_m,
+                                    frame.rotation_deg, fast, np.random.default_rng(
+                                        [params.seed, index]))
+        except NoFloorFound as exc:
+            warnings.append(f"frame {index} ({frame.file}) skipped: {exc}")
+            mapped = None
+        map_s = time.perf_counter() - clock
+        clock = time.perf_counter()
+        if mapped is not None:
+            floor_map.add(mapped.cells)
+        add_s = time.perf_counter() - clock
+        plane = None if mapped is None else [float(v) for v in mapped.floor_plane]
+        results.append(FrameResult(
+            file=frame.file, n_vertices=len(mesh.vertices), n_faces=len(mesh.faces),
+            n_faces_decimated=len(mesh.faces), planes=[] if plane is None else [plane],
+            floor_plane=plane, n_floor_faces=0 if mapped is None else mapped.n_floor_faces,
+            sensor_height_m=None if plane is None else plane[3],
+            rotation_deg=None if mapped is None else float(frame.rotation_deg),
+            estimated_rotation_deg=None, translation_m=[float(t) for t in frame.translation_m],
+            skipped=None if mapped is not None else warnings[-1],
+            timings_s={"read": read_s, "ransac_and_floor": map_s, "merge": add_s},
+            levelling=None if mapped is None else "floor_plane",
+            rotation_from=None if mapped is None else "odometry"))
+        if progress is not None:
+            progress(index, len(frames_in))
+    if floor_map.area_m2 == 0:
+        raise NoFloorFound(f"{capture_dir}: no floor found in any of {len(results)} frames")
+    clock = time.perf_counter()
+    raster = floor_map.to_raster()
+    c = params.contour
+    contours = trace_contours(raster, connectivity=c.connectivity, first_step=c.first_step,
+                              direction=c.direction, pixel_to_world=c.pixel_to_world,
+                              min_hole_pixels=c.min_hole_pixels)
+    geometry = floor_geometry(raster)
+    contour_s = time.perf_counter() - clock
+    per_frame = [r.timings_s for r in results]
+    total = {stage: float(sum(t.get(stage, 0.0) for t in per_frame))
+             for stage in ("read", "ransac_and_floor", "merge")}
+    total["contour"] = contour_s
+    total["all"] = float(sum(total.values()))
+    return MapResult(contour_m=contours.outer_m, floor_geometry=geometry,
+                     floor_area_m2=float(geometry.area), raster=raster, frames=results,
+                     timings_s={"per_frame": per_frame, "total": total}, warnings=warnings,
+                     params=params, contour_holes_m=contours.holes_m, contour_subpixel_m=None,
+                     notes=["fast mode: full-resolution frames, no decimation, rotation from "
+                            "the odometry"])

@@ -57,13 +57,20 @@ def test_walls_only_has_no_floor():
 
 
 @pytest.mark.parametrize("tilt_deg", [0.0, -20.0])
-def test_frame_floor_area_and_place_in_the_map(tilt_deg):
+@pytest.mark.parametrize("rule, cells", [
+    # centres (i + 1/2) 0.05 inside x (back) in [-3.02, -1.03]: i = -60..-22 (39 cells);
+    # inside y (right) in [-0.98, 1.01]: i = -20..19 (40)
+    ("face_centres", 39 * 40),
+    # the floor's points fall in cells -61..-21 along x and -20..20 along y
+    ("points", 41 * 41),
+])
+def test_frame_floor_area_and_place_in_the_map(tilt_deg, rule, cells):
     vertices, faces = floor_and_wall(tilt_deg)
-    result = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(), rng=0)
+    result = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(raster_rule=rule),
+                            rng=0)
     floor_map = IncrementalFloorMap(0.05)
     floor_map.add(result.cells)
-    # the floor's points fall in cells -61..-21 along x (back) and -20..20 along y (right)
-    assert floor_map.area_m2 == pytest.approx(41 * 41 * 0.05 ** 2)
+    assert floor_map.area_m2 == pytest.approx(cells * 0.05 ** 2)
     # levelled map frame: x = back (camera +z), y = right (camera +x)
     xy = result.floor_xy
     assert xy[:, 0].min() == pytest.approx(-3.02, abs=0.02)
