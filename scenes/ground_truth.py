@@ -2,15 +2,28 @@
 
 All polygons are in the world frame (x, y on the floor, metres). The observed floor of a frame is
 
-    observed_floor = view_footprint(pose, spec) ∩ free_floor(scene) − shadows(scene, pose)
+    observed_floor = view_footprint(pose, spec) ∩ free_floor(scene)
+                     − shadows(scene, pose) − wall_shadows(scene, pose)
 
-Limitations (deliberate, for now):
+- ``free_floor``: the room outline minus the footprints of the obstacles and of the interior
+  wall pieces that stand on the floor (the floor under a door opening is free).
+- A shadow is the central projection, from the sensor's optical centre, of a solid onto the
+  floor: for an upright convex prism between heights ``z0 < h`` and ``z1`` (``h`` the sensor
+  height) it is the convex hull of its footprint corners projected from ``z0`` and from ``z1``
+  (a point at height ``z`` lands at ``c + (p - c) h / (h - z)``, ``c`` the sensor's floor
+  position); where ``z1 >= h`` the shadow is unbounded and is drawn out to
+  :data:`FAR_SHADOW_M` (every point of the hull's far side is at least that far from the sensor).
+  A prism with ``z0 >= h`` (a lintel above the sensor) hides no floor. Non-convex footprints
+  (extruded polygons) are cut into convex pieces whose shadows are united.
+- Every wall occludes: the outline's walls (so floor behind a re-entrant corner of an L-shaped
+  room is hidden), the interior walls' pieces and the lintels above openings lower than the
+  sensor. The solids are the blocks of :mod:`scenes.geometry`, the same ones ``sim.mjcf``
+  renders.
 
-- Walls are not treated as occluders. Clipping to the room outline is exact for convex rooms
-  (a wall cannot then hide any floor inside the room); in a non-convex room (an L shape) floor
-  behind a re-entrant corner is wrongly counted as observed.
-- Obstacles are boxes; a box's shadow is cast from the sensor's optical centre. Shadows of one
-  box on another box are not needed because the union of all shadows is removed.
+Limitations (deliberate):
+
+- A cylinder's footprint is the inscribed 64-gon (:data:`scenes.model.CYLINDER_SEGMENTS`): the
+  ground truth can count a sliver of 0.12 % of the radius around it as floor, never the reverse.
 - The floor is seen wherever the frustum and depth range allow: no grazing-angle or noise
   dropouts (those belong to the sensor model, not to the ground truth).
 """
@@ -31,9 +44,11 @@ from shapely.ops import unary_union
 
 from kinect_model.errors import CaptureError
 from kinect_model.spec import KinectSpec
-from scenes.model import BoxObstacle, Pose, Scene
+from scenes.geometry import convex_pieces, standing_wall_footprints, wall_blocks
+from scenes.model import BoxObstacle, CylinderObstacle, PolygonObstacle, Pose, Scene
 
-__all__ = ["free_floor", "view_footprint", "shadows", "observed_floor", "ground_truth_geojson",
+__all__ = ["free_floor", "view_footprint", "prism_shadow", "box_shadow", "obstacle_shadow",
+           "shadows", "wall_shadows", "observed_floor", "ground_truth_geojson",
            "load_ground_truth", "FAR_SHADOW_M"]
 
 #: How far (metres from the sensor) the shadow of an obstacle at least as tall as the sensor
@@ -88,7 +103,7 @@ def _room(scene: Scene) -> Polygon:
 # --------------------------------------------------------------------------------------------
 
 def free_floor(scene: Scene) -> Polygon | MultiPolygon:
-    """The navigable floor: the room outline minus every obstacle's footprint.
+    """The navigable floor: the room outline minus the obstacles and the interior walls.
 
     Parameters
     ----------
@@ -98,14 +113,14 @@ def free_floor(scene: Scene) -> Polygon | MultiPolygon:
     -------
     Polygon or MultiPolygon
         World frame, metres; obstacles inside the room become holes (or notches where they
-        touch a wall).
+        touch a wall); interior walls cut the room, their door openings stay floor.
     """
     scene = _check_scene(scene)
     room = _room(scene)
-    if not scene.obstacles:
+    solids = [o.footprint() for o in scene.obstacles] + standing_wall_footprints(scene)
+    if not solids:
         return room
-    footprints = unary_union([Polygon(box.footprint_xy()) for box in scene.obstacles])
-    return _polygonal(room.difference(footprints))
+    return _polygonal(room.difference(unary_union(solids)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -220,14 +235,55 @@ def view_footprint(pose: Pose, spec: KinectSpec) -> Polygon:
 # Shadows of obstacles
 # --------------------------------------------------------------------------------------------
 
+def prism_shadow(footprint: Polygon | np.ndarray, z0: float, z1: float, pose: Pose) -> Polygon:
+    """The floor hidden by an upright convex prism between heights ``z0`` and ``z1``.
+
+    Parameters
+    ----------
+    footprint : Polygon or (n, 2) float
+        Convex footprint, world metres.
+    z0, z1 : float, metres
+        Bottom and top of the prism, ``0 <= z0 < z1``.
+    pose : Pose
+        The sensor's optical centre casts the shadow.
+
+    Returns
+    -------
+    Polygon
+        Convex, world frame, metres; empty if ``z0 >= pose.height_m``. Where the top is at or
+        above the sensor the shadow reaches at least :data:`FAR_SHADOW_M` from the sensor.
+    """
+    pose = _check_pose(pose)
+    if not (0.0 <= z0 < z1):
+        raise ValueError(f"need 0 <= z0 < z1, got z0={z0!r}, z1={z1!r}")
+    h = pose.height_m
+    if z0 >= h:
+        return Polygon()
+    if isinstance(footprint, Polygon):
+        corners = np.asarray(footprint.exterior.coords)[:-1]
+    else:
+        corners = np.asarray(footprint, dtype=float).reshape(-1, 2)
+    sensor = np.array([pose.x, pose.y])
+    offsets = corners - sensor
+    near = sensor + offsets * (h / (h - z0))
+    if z1 < h:
+        far = sensor + offsets * (h / (h - z1))
+    else:
+        # Scaling about the sensor by FAR / (distance to the footprint) puts the whole far side
+        # of the hull at least FAR away (a radial push would bring a wide solid's chord closer).
+        distance = shapely.distance(Polygon(corners), shapely.Point(sensor))
+        far = sensor + offsets * max(FAR_SHADOW_M / max(distance, 1e-9), h / (h - z0))
+    return shapely.MultiPoint(np.vstack([near, far])).convex_hull
+
+
 def box_shadow(box: BoxObstacle, pose: Pose) -> Polygon:
     """The floor hidden by one box, seen from the sensor's optical centre.
 
     The box's projection from the centre onto z = 0 is the convex hull of its footprint and its
     top corners projected by similar triangles: a top corner at ``(x, y, t)`` with ``t`` below
     the sensor height ``h`` lands at ``c + (corner - c) * h / (h - t)`` (``c`` the sensor's
-    floor position). A box whose top is at or above the sensor hides everything behind it: its
-    footprint corners are pushed out radially to :data:`FAR_SHADOW_M` from the sensor.
+    floor position). A box whose top is at or above the sensor hides everything behind it, out
+    to at least :data:`FAR_SHADOW_M` from the sensor (see :func:`prism_shadow`).
 
     Parameters
     ----------
@@ -242,25 +298,42 @@ def box_shadow(box: BoxObstacle, pose: Pose) -> Polygon:
     pose = _check_pose(pose)
     if not isinstance(box, BoxObstacle):
         raise TypeError(f"box must be a BoxObstacle, got {type(box).__name__}")
-    corners = box.footprint_xy()
-    sensor = np.array([pose.x, pose.y])
-    offsets = corners - sensor
-    if box.height_m < pose.height_m:
-        projected = sensor + offsets * (pose.height_m / (pose.height_m - box.height_m))
-    else:
-        distances = np.linalg.norm(offsets, axis=1, keepdims=True)
-        projected = sensor + offsets / np.maximum(distances, 1e-12) * FAR_SHADOW_M
-    return shapely.MultiPoint(np.vstack([corners, projected])).convex_hull
+    return prism_shadow(box.footprint_xy(), 0.0, box.height_m, pose)
+
+
+def obstacle_shadow(obstacle, pose: Pose) -> Polygon | MultiPolygon:
+    """The floor hidden by one obstacle of any type (box, cylinder, extruded polygon).
+
+    Parameters
+    ----------
+    obstacle : BoxObstacle, CylinderObstacle or PolygonObstacle
+    pose : Pose
+
+    Returns
+    -------
+    Polygon or MultiPolygon
+        World frame, metres; includes the obstacle's footprint. A non-convex extruded polygon
+        is the union of the shadows of its convex pieces.
+    """
+    pose = _check_pose(pose)
+    if not isinstance(obstacle, (BoxObstacle, CylinderObstacle, PolygonObstacle)):
+        raise TypeError(f"obstacle must be a BoxObstacle, CylinderObstacle or PolygonObstacle, "
+                        f"got {type(obstacle).__name__}")
+    pieces = convex_pieces(obstacle.footprint())
+    parts = [prism_shadow(piece, 0.0, obstacle.height_m, pose) for piece in pieces]
+    return parts[0] if len(parts) == 1 else _polygonal(unary_union(parts))
 
 
 def shadows(scene: Scene, pose: Pose) -> Polygon | MultiPolygon:
-    """The floor hidden behind the scene's box obstacles from ``pose`` (union over boxes).
+    """The floor hidden behind the scene's obstacles from ``pose`` (union over obstacles).
+
+    Walls are in :func:`wall_shadows`.
 
     Parameters
     ----------
     scene : Scene
     pose : Pose
-        The sensor's optical centre casts the shadows (see :func:`box_shadow`).
+        The sensor's optical centre casts the shadows (see :func:`prism_shadow`).
 
     Returns
     -------
@@ -272,7 +345,27 @@ def shadows(scene: Scene, pose: Pose) -> Polygon | MultiPolygon:
     pose = _check_pose(pose)
     if not scene.obstacles:
         return Polygon()
-    return _polygonal(unary_union([box_shadow(box, pose) for box in scene.obstacles]))
+    return _polygonal(unary_union([obstacle_shadow(o, pose) for o in scene.obstacles]))
+
+
+def wall_shadows(scene: Scene, pose: Pose) -> Polygon | MultiPolygon:
+    """The floor hidden by the walls from ``pose``: outline walls, interior walls and lintels.
+
+    Parameters
+    ----------
+    scene : Scene
+    pose : Pose
+
+    Returns
+    -------
+    Polygon or MultiPolygon
+        World frame, metres; not clipped to the room. In a convex room without interior walls
+        it lies outside the room (it only touches the outline).
+    """
+    scene = _check_scene(scene)
+    pose = _check_pose(pose)
+    parts = [prism_shadow(b.footprint_xy(), b.z0, b.z1, pose) for b in wall_blocks(scene)]
+    return _polygonal(unary_union([p for p in parts if not p.is_empty]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -280,7 +373,7 @@ def shadows(scene: Scene, pose: Pose) -> Polygon | MultiPolygon:
 # --------------------------------------------------------------------------------------------
 
 def observed_floor(scene: Scene, pose: Pose, spec: KinectSpec) -> Polygon | MultiPolygon:
-    """The free floor one frame sees: ``view_footprint ∩ free_floor − shadows``.
+    """The free floor one frame sees: ``view_footprint ∩ free_floor − shadows − wall_shadows``.
 
     Parameters
     ----------
@@ -291,13 +384,17 @@ def observed_floor(scene: Scene, pose: Pose, spec: KinectSpec) -> Polygon | Mult
     Returns
     -------
     Polygon or MultiPolygon
-        World frame, metres; possibly empty. Walls are not occluders (exact in convex rooms,
-        see the module docstring).
+        World frame, metres; possibly empty. Every obstacle and wall occludes (see the module
+        docstring).
     """
     seen = view_footprint(pose, spec).intersection(free_floor(scene))
-    hidden = shadows(scene, pose)
-    if not hidden.is_empty:
-        seen = seen.difference(hidden)
+    if seen.is_empty:
+        return _polygonal(seen)
+    for hidden in (shadows(scene, pose), wall_shadows(scene, pose)):
+        # A shadow that only touches the seen floor (an outline wall of a convex room) is not
+        # subtracted: the difference would only add collinear vertices and float dust.
+        if not hidden.is_empty and seen.intersection(hidden).area > 1e-12:
+            seen = _polygonal(seen.difference(hidden))
     return _polygonal(seen)
 
 

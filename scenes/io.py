@@ -2,19 +2,35 @@
 
 The JSON format (metres and degrees)::
 
-    {"name": "classroom-v1", "description": "...",
+    {"name": "two_rooms-v1", "description": "...",
      "outline": [[x, y], ...],                  # room interior, >= 3 points, simple polygon
-     "wall_height_m": 3.0, "wall_thickness_m": 0.1,
+     "wall_height_m": 2.5, "wall_thickness_m": 0.1,
+     "walls": [{"name": "middle", "start": [x, y], "end": [x, y], "thickness_m": 0.12,
+                "height_m": 2.5,
+                "openings": [{"offset_m": 1.6, "width_m": 0.9, "height_m": 2.0}]}],
      "obstacles": [{"type": "box", "name": "desk-1", "center": [x, y], "size": [sx, sy],
-                    "height_m": 0.75, "yaw_deg": 0.0}],
+                    "height_m": 0.75, "yaw_deg": 0.0},
+                   {"type": "cylinder", "name": "pillar", "center": [x, y], "radius_m": 0.3,
+                    "height_m": 2.5},
+                   {"type": "polygon", "name": "corner-desk", "vertices": [[x, y], ...],
+                    "height_m": 0.74}],
      "trajectories": [{"name": "table5", "poses": [
          {"x": .., "y": .., "yaw_deg": .., "height_m": .., "tilt_deg": ..}]}]}
 
-Required: ``name``, ``outline``, ``wall_height_m``; every obstacle's ``type``, ``center``, ``size``,
-``height_m``; every trajectory's ``name`` and ``poses``; every pose's ``x``, ``y``, ``height_m``.
-Optional (with the dataclass defaults): ``description`` (""), ``wall_thickness_m`` (0.1),
-``obstacles`` ([]), ``trajectories`` ([]), an obstacle's ``name`` ("box-<i>") and ``yaw_deg`` (0),
+Required: ``name``, ``outline``, ``wall_height_m``; every obstacle's ``type`` and ``height_m``,
+a box's ``center`` and ``size``, a cylinder's ``center`` and ``radius_m``, a polygon's
+``vertices``; every wall's ``start`` and ``end``; every opening's ``offset_m`` and
+``width_m``; every trajectory's ``name`` and ``poses``; every pose's ``x``, ``y``,
+``height_m``. Optional (with the dataclass defaults): ``description`` (""),
+``wall_thickness_m`` (0.1), ``walls`` ([]), ``obstacles`` ([]), ``trajectories`` ([]), an
+obstacle's ``name`` ("<type>-<i>") and a box's ``yaw_deg`` (0), a wall's ``name``
+("wall-<j>"), ``thickness_m`` (the scene's ``wall_thickness_m``), ``height_m`` (the scene's
+``wall_height_m``) and ``openings`` ([]), an opening's ``height_m`` (2.0, at most the wall's),
 a pose's ``yaw_deg`` and ``tilt_deg`` (0). Unknown fields are errors (they are usually typos).
+An interior wall's ``openings`` are measured along the wall from ``start``: ``offset_m`` to
+the near edge, ``width_m`` wide; the wall above an opening lower than the wall is its lintel.
+Files without ``walls`` or with box obstacles only (the format before interior walls) load
+unchanged, and :func:`scene_to_dict` writes ``walls`` only when there are some.
 
 Every error is a :class:`~kinect_model.errors.SceneError` whose message names the source (file)
 and the field path, e.g. ``scene.json: obstacles[2].height_m must be > 0, got -1``.
@@ -29,18 +45,36 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from shapely.geometry import Point, Polygon
 from shapely.validation import explain_validity
 
 from kinect_model.errors import SceneError
 from kinect_model.spec import TILT_LIMIT_DEG
-from scenes.model import BoxObstacle, Pose, Scene, Trajectory
+from scenes.geometry import interior_wall_pieces
+from scenes.model import (
+    BoxObstacle,
+    CylinderObstacle,
+    InteriorWall,
+    PolygonObstacle,
+    Pose,
+    Scene,
+    Trajectory,
+    WallOpening,
+)
 
 __all__ = ["scene_to_dict", "scene_from_dict", "load_scene_file", "save_scene_file"]
 
 _SCENE_KEYS = {"name", "description", "outline", "wall_height_m", "wall_thickness_m", "obstacles",
-               "trajectories"}
+               "trajectories", "walls"}
 _BOX_KEYS = {"type", "name", "center", "size", "height_m", "yaw_deg"}
+_CYLINDER_KEYS = {"type", "name", "center", "radius_m", "height_m"}
+_POLYGON_KEYS = {"type", "name", "vertices", "height_m"}
+_OBSTACLE_TYPES = ("box", "cylinder", "polygon")
+_WALL_KEYS = {"name", "start", "end", "thickness_m", "height_m", "openings"}
+_OPENING_KEYS = {"offset_m", "width_m", "height_m"}
+#: Smallest overlap area (m^2) that counts as two solids intersecting (touching is allowed).
+_OVERLAP_M2 = 1e-9
 _TRAJECTORY_KEYS = {"name", "poses"}
 _POSE_KEYS = {"x", "y", "yaw_deg", "height_m", "tilt_deg"}
 
@@ -66,26 +100,49 @@ def scene_to_dict(scene: Scene) -> dict:
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"scene must be a Scene, got {type(scene).__name__}")
-    return {
+    data = {
         "name": scene.name,
         "description": scene.description,
         "outline": [[float(x), float(y)] for x, y in scene.outline],
         "wall_height_m": float(scene.wall_height_m),
         "wall_thickness_m": float(scene.wall_thickness_m),
-        "obstacles": [_box_to_dict(box) for box in scene.obstacles],
-        "trajectories": [
-            {"name": trajectory.name, "poses": [_pose_to_dict(pose) for pose in trajectory.poses]}
-            for trajectory in scene.trajectories
-        ],
     }
+    if scene.walls:
+        data["walls"] = [_wall_to_dict(wall, scene) for wall in scene.walls]
+    data["obstacles"] = [_obstacle_to_dict(obstacle) for obstacle in scene.obstacles]
+    data["trajectories"] = [
+        {"name": trajectory.name, "poses": [_pose_to_dict(pose) for pose in trajectory.poses]}
+        for trajectory in scene.trajectories
+    ]
+    return data
 
 
-def _box_to_dict(box: BoxObstacle) -> dict:
-    if not isinstance(box, BoxObstacle):
-        raise TypeError(f"obstacles must be BoxObstacle, got {type(box).__name__}")
-    return {"type": "box", "name": box.name, "center": [float(v) for v in box.center],
-            "size": [float(v) for v in box.size], "height_m": float(box.height_m),
-            "yaw_deg": float(box.yaw_deg)}
+def _obstacle_to_dict(obstacle) -> dict:
+    if isinstance(obstacle, BoxObstacle):
+        return {"type": "box", "name": obstacle.name,
+                "center": [float(v) for v in obstacle.center],
+                "size": [float(v) for v in obstacle.size], "height_m": float(obstacle.height_m),
+                "yaw_deg": float(obstacle.yaw_deg)}
+    if isinstance(obstacle, CylinderObstacle):
+        return {"type": "cylinder", "name": obstacle.name,
+                "center": [float(v) for v in obstacle.center],
+                "radius_m": float(obstacle.radius_m), "height_m": float(obstacle.height_m)}
+    if isinstance(obstacle, PolygonObstacle):
+        return {"type": "polygon", "name": obstacle.name,
+                "vertices": [[float(x), float(y)] for x, y in obstacle.vertices],
+                "height_m": float(obstacle.height_m)}
+    raise TypeError(f"obstacles must be BoxObstacle, CylinderObstacle or PolygonObstacle, got "
+                    f"{type(obstacle).__name__}")
+
+
+def _wall_to_dict(wall: InteriorWall, scene: Scene) -> dict:
+    if not isinstance(wall, InteriorWall):
+        raise TypeError(f"walls must be InteriorWall, got {type(wall).__name__}")
+    return {"name": wall.name, "start": [float(v) for v in wall.start],
+            "end": [float(v) for v in wall.end], "thickness_m": float(wall.thickness_m),
+            "height_m": scene.wall_height_of(wall),
+            "openings": [{"offset_m": float(o.offset_m), "width_m": float(o.width_m),
+                          "height_m": float(o.height_m)} for o in wall.openings]}
 
 
 def _pose_to_dict(pose: Pose) -> dict:
@@ -186,11 +243,13 @@ def scene_from_dict(data: Any, *, source: str = "<dict>") -> Scene:
     Raises
     ------
     SceneError
-        A missing, unknown or mistyped field; a non-finite number; an outline with fewer than
-        3 points, zero area or self-intersections; a non-positive size, height or wall
-        thickness; an obstacle not inside the room; a duplicate obstacle or trajectory name;
-        a pose outside the room or inside an obstacle, with ``|tilt_deg| > 27`` or a height
-        not in ``(0, wall_height_m)``.
+        A missing, unknown or mistyped field; a non-finite number; an outline or obstacle
+        polygon with fewer than 3 points, zero area or self-intersections; a non-positive size,
+        radius, height or wall thickness; an obstacle or interior wall not inside the room; an
+        obstacle overlapping an interior wall; an opening beyond its wall's length, taller than
+        the wall or overlapping another; a duplicate wall, obstacle or trajectory name; a pose
+        outside the room, inside an obstacle, a wall or a lintel, with ``|tilt_deg| > 27`` or a
+        height not in ``(0, wall_height_m)``.
     """
     r = _Reader(str(source))
     data = r.obj(data, "", _SCENE_KEYS)
@@ -200,48 +259,92 @@ def scene_from_dict(data: Any, *, source: str = "<dict>") -> Scene:
     wall_height = r.positive(r.get(data, "wall_height_m", ""), "wall_height_m")
     wall_thickness = r.positive(r.get(data, "wall_thickness_m", "", 0.1), "wall_thickness_m")
 
+    walls = []
+    for j, item in enumerate(r.array(r.get(data, "walls", "", []), "walls")):
+        walls.append(_read_wall(r, item, f"walls[{j}]", j, room, wall_height, wall_thickness))
+    _check_unique(r, [wall.name for wall in walls], "walls", "name")
+    solids = [(f"walls[{j}]", wall.name, block) for j, wall in enumerate(walls)
+              for block in interior_wall_pieces(wall, wall.height_m, f"inner_{j}")]
+
     obstacles = []
     for i, item in enumerate(r.array(r.get(data, "obstacles", "", []), "obstacles")):
-        obstacles.append(_read_box(r, item, f"obstacles[{i}]", i, room))
-    _check_unique(r, [box.name for box in obstacles], "obstacles", "name")
+        obstacle = _read_obstacle(r, item, f"obstacles[{i}]", i, room)
+        footprint = obstacle.footprint()
+        for _, wall_name, block in solids:
+            if block.z0 == 0.0 and footprint.intersection(block.footprint()).area > _OVERLAP_M2:
+                raise r.fail(f"obstacles[{i}]", f"({obstacle.name!r}) overlaps wall "
+                                                f"{wall_name!r}")
+        obstacles.append(obstacle)
+    _check_unique(r, [o.name for o in obstacles], "obstacles", "name")
 
-    footprints = [Polygon(box.footprint_xy()) for box in obstacles]
     trajectories = []
     for i, item in enumerate(r.array(r.get(data, "trajectories", "", []), "trajectories")):
-        trajectories.append(_read_trajectory(r, item, f"trajectories[{i}]", room, footprints,
-                                             obstacles, wall_height))
+        trajectories.append(_read_trajectory(r, item, f"trajectories[{i}]", room, obstacles,
+                                             solids, wall_height))
     _check_unique(r, [t.name for t in trajectories], "trajectories", "name")
 
     return Scene(name=name, outline=outline, wall_height_m=wall_height,
                  wall_thickness_m=wall_thickness, obstacles=tuple(obstacles),
-                 trajectories=tuple(trajectories), description=description)
+                 trajectories=tuple(trajectories), description=description, walls=tuple(walls))
 
 
-def _read_outline(r: _Reader, value: Any) -> tuple[tuple[tuple[float, float], ...], Polygon]:
-    items = r.array(value, "outline")
-    points = [r.pair(item, f"outline[{i}]") for i, item in enumerate(items)]
+def _read_ring(r: _Reader, value: Any, path: str) -> tuple[tuple[tuple[float, float], ...], Polygon]:
+    """A simple polygon ring (outline or obstacle footprint), made counter-clockwise."""
+    items = r.array(value, path)
+    points = [r.pair(item, f"{path}[{i}]") for i, item in enumerate(items)]
     if len(points) >= 2 and points[0] == points[-1]:
         points = points[:-1]  # an explicitly closed ring
     if len(points) < 3:
-        raise r.fail("outline", f"must have at least 3 points, got {len(points)}")
-    room = Polygon(points)
-    if room.convex_hull.area <= 1e-12:  # all points on one line (a bow tie also has area 0)
-        raise r.fail("outline", f"must enclose a non-zero area, got {room.area!r} m^2")
-    if not room.exterior.is_simple:
-        raise r.fail("outline", f"must not intersect itself ({explain_validity(room)})")
-    if not room.is_valid:
-        raise r.fail("outline", f"is not a valid polygon ({explain_validity(room)})")
-    if not room.exterior.is_ccw:
+        raise r.fail(path, f"must have at least 3 points, got {len(points)}")
+    polygon = Polygon(points)
+    if polygon.convex_hull.area <= 1e-12:  # all points on one line (a bow tie also has area 0)
+        raise r.fail(path, f"must enclose a non-zero area, got {polygon.area!r} m^2")
+    if not polygon.exterior.is_simple:
+        raise r.fail(path, f"must not intersect itself ({explain_validity(polygon)})")
+    if not polygon.is_valid:
+        raise r.fail(path, f"is not a valid polygon ({explain_validity(polygon)})")
+    if not polygon.exterior.is_ccw:
         points = points[::-1]
-        room = Polygon(points)
-    return tuple(points), room
+        polygon = Polygon(points)
+    return tuple(points), polygon
 
 
-def _read_box(r: _Reader, value: Any, path: str, index: int, room: Polygon) -> BoxObstacle:
+def _read_outline(r: _Reader, value: Any) -> tuple[tuple[tuple[float, float], ...], Polygon]:
+    return _read_ring(r, value, "outline")
+
+
+def _read_obstacle(r: _Reader, value: Any, path: str, index: int, room: Polygon):
+    if not isinstance(value, dict):
+        raise r.fail(path, f"must be a JSON object, got {_kind(value)}")
+    kind = r.string(r.get(value, "type", path), f"{path}.type")
+    if kind == "box":
+        obstacle = _read_box(r, value, path, index)
+    elif kind == "cylinder":
+        obj = r.obj(value, path, _CYLINDER_KEYS)
+        name = r.string(r.get(obj, "name", path, f"cylinder-{index}"), f"{path}.name")
+        center = r.pair(r.get(obj, "center", path), f"{path}.center")
+        radius = r.positive(r.get(obj, "radius_m", path), f"{path}.radius_m")
+        height = r.positive(r.get(obj, "height_m", path), f"{path}.height_m")
+        obstacle = CylinderObstacle(name=name, center=center, radius_m=radius, height_m=height)
+    elif kind == "polygon":
+        obj = r.obj(value, path, _POLYGON_KEYS)
+        name = r.string(r.get(obj, "name", path, f"polygon-{index}"), f"{path}.name")
+        vertices, _ = _read_ring(r, r.get(obj, "vertices", path), f"{path}.vertices")
+        height = r.positive(r.get(obj, "height_m", path), f"{path}.height_m")
+        obstacle = PolygonObstacle(name=name, vertices=vertices, height_m=height)
+    else:
+        raise r.fail(f"{path}.type", f"must be one of {', '.join(map(repr, _OBSTACLE_TYPES))}, "
+                                     f"got {kind!r}")
+    if not obstacle.footprint().within(room):
+        corners = obstacle.footprint_xy().round(3).tolist()
+        shown = corners if len(corners) <= 8 else f"{len(corners)} points"
+        raise r.fail(path, f"({obstacle.name!r}) must lie inside the room outline; its "
+                           f"footprint {shown} does not")
+    return obstacle
+
+
+def _read_box(r: _Reader, value: Any, path: str, index: int) -> BoxObstacle:
     obj = r.obj(value, path, _BOX_KEYS)
-    kind = r.string(r.get(obj, "type", path), f"{path}.type")
-    if kind != "box":
-        raise r.fail(f"{path}.type", f"must be 'box' (the only obstacle type), got {kind!r}")
     name = r.string(r.get(obj, "name", path, f"box-{index}"), f"{path}.name")
     center = r.pair(r.get(obj, "center", path), f"{path}.center")
     size_path = f"{path}.size"
@@ -250,16 +353,51 @@ def _read_box(r: _Reader, value: Any, path: str, index: int, room: Polygon) -> B
     r.positive(sy, f"{size_path}[1]")
     height = r.positive(r.get(obj, "height_m", path), f"{path}.height_m")
     yaw = r.number(r.get(obj, "yaw_deg", path, 0.0), f"{path}.yaw_deg")
-    box = BoxObstacle(name=name, center=center, size=(sx, sy), height_m=height, yaw_deg=yaw)
-    footprint = Polygon(box.footprint_xy())
-    if not footprint.within(room):
+    return BoxObstacle(name=name, center=center, size=(sx, sy), height_m=height, yaw_deg=yaw)
+
+
+def _read_wall(r: _Reader, value: Any, path: str, index: int, room: Polygon, wall_height: float,
+               wall_thickness: float) -> InteriorWall:
+    obj = r.obj(value, path, _WALL_KEYS)
+    name = r.string(r.get(obj, "name", path, f"wall-{index}"), f"{path}.name")
+    start = r.pair(r.get(obj, "start", path), f"{path}.start")
+    end = r.pair(r.get(obj, "end", path), f"{path}.end")
+    if start == end:
+        raise r.fail(f"{path}.end", f"must differ from start, got {list(map(_num, end))}")
+    thickness = r.positive(r.get(obj, "thickness_m", path, wall_thickness), f"{path}.thickness_m")
+    height = r.positive(r.get(obj, "height_m", path, wall_height), f"{path}.height_m")
+    length = math.hypot(end[0] - start[0], end[1] - start[1])
+    openings = []
+    for k, item in enumerate(r.array(r.get(obj, "openings", path, []), f"{path}.openings")):
+        where = f"{path}.openings[{k}]"
+        o = r.obj(item, where, _OPENING_KEYS)
+        offset = r.number(r.get(o, "offset_m", where), f"{where}.offset_m")
+        if offset < 0.0:
+            raise r.fail(f"{where}.offset_m", f"must be >= 0, got {_num(offset)}")
+        width = r.positive(r.get(o, "width_m", where), f"{where}.width_m")
+        if offset + width > length + 1e-9:
+            raise r.fail(where, f"offset_m + width_m = {_num(offset + width)} must not exceed the "
+                                f"wall's length {length:.6g}")
+        o_height = r.positive(r.get(o, "height_m", where, min(2.0, height)), f"{where}.height_m")
+        if o_height > height:
+            raise r.fail(f"{where}.height_m", f"must be at most the wall's height "
+                                              f"{_num(height)}, got {_num(o_height)}")
+        openings.append(WallOpening(offset_m=offset, width_m=width, height_m=o_height))
+    ordered = sorted(range(len(openings)), key=lambda k: openings[k].offset_m)
+    for a, b in zip(ordered, ordered[1:]):
+        if openings[a].offset_m + openings[a].width_m > openings[b].offset_m + 1e-9:
+            raise r.fail(f"{path}.openings[{b}]", f"overlaps {path}.openings[{a}]")
+    wall = InteriorWall(name=name, start=start, end=end, thickness_m=thickness, height_m=height,
+                        openings=tuple(openings))
+    if not wall.footprint().within(room.buffer(1e-9)):
         raise r.fail(path, f"({name!r}) must lie inside the room outline; its footprint "
-                           f"{box.footprint_xy().round(3).tolist()} does not")
-    return box
+                           f"{np.asarray(wall.footprint().exterior.coords)[:-1].round(3).tolist()} "
+                           f"does not")
+    return wall
 
 
-def _read_trajectory(r: _Reader, value: Any, path: str, room: Polygon, footprints: list[Polygon],
-                     obstacles: list[BoxObstacle], wall_height: float) -> Trajectory:
+def _read_trajectory(r: _Reader, value: Any, path: str, room: Polygon, obstacles: list,
+                     solids: list, wall_height: float) -> Trajectory:
     obj = r.obj(value, path, _TRAJECTORY_KEYS)
     name = r.string(r.get(obj, "name", path), f"{path}.name")
     items = r.array(r.get(obj, "poses", path), f"{path}.poses")
@@ -268,12 +406,12 @@ def _read_trajectory(r: _Reader, value: Any, path: str, room: Polygon, footprint
     poses = []
     for k, item in enumerate(items):
         pose_path = f"{path}.poses[{k}]"
-        poses.append(_read_pose(r, item, pose_path, room, footprints, obstacles, wall_height))
+        poses.append(_read_pose(r, item, pose_path, room, obstacles, solids, wall_height))
     return Trajectory(name=name, poses=tuple(poses))
 
 
-def _read_pose(r: _Reader, value: Any, path: str, room: Polygon, footprints: list[Polygon],
-               obstacles: list[BoxObstacle], wall_height: float) -> Pose:
+def _read_pose(r: _Reader, value: Any, path: str, room: Polygon, obstacles: list, solids: list,
+               wall_height: float) -> Pose:
     obj = r.obj(value, path, _POSE_KEYS)
     x = r.number(r.get(obj, "x", path), f"{path}.x")
     y = r.number(r.get(obj, "y", path), f"{path}.y")
@@ -289,9 +427,15 @@ def _read_pose(r: _Reader, value: Any, path: str, room: Polygon, footprints: lis
     point = Point(x, y)
     if not room.contains(point):
         raise r.fail(path, f"position ({_num(x)}, {_num(y)}) must be inside the room outline")
-    for box, footprint in zip(obstacles, footprints):
-        if footprint.intersects(point):
-            raise r.fail(path, f"position ({_num(x)}, {_num(y)}) is inside obstacle {box.name!r}")
+    for obstacle in obstacles:
+        if obstacle.footprint().intersects(point):
+            raise r.fail(path, f"position ({_num(x)}, {_num(y)}) is inside obstacle "
+                               f"{obstacle.name!r}")
+    for wall_path, wall_name, block in solids:
+        if block.z0 <= height <= block.z1 and block.footprint().intersects(point):
+            what = "wall" if block.z0 == 0.0 else "the lintel of wall"
+            raise r.fail(path, f"position ({_num(x)}, {_num(y)}) at height_m {_num(height)} is "
+                               f"inside {what} {wall_name!r} ({wall_path})")
     return Pose(x=x, y=y, yaw_deg=yaw, height_m=height, tilt_deg=tilt)
 
 

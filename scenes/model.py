@@ -1,7 +1,11 @@
-"""Floor plans as frozen dataclasses: a room outline, box obstacles and sensor trajectories.
+"""Floor plans as frozen dataclasses: a room outline, interior walls with openings, obstacles
+(boxes, cylinders, extruded polygons) and sensor trajectories.
 
 World frame: right-handed, z up, floor at z = 0, metres. Angles are stored in degrees (as the
 thesis reports them) and named ``*_deg``.
+
+Every obstacle stands on the floor and offers the same interface: ``name``, ``height_m`` and
+``footprint()`` (a shapely polygon, world frame), so the ground truth treats them alike.
 """
 
 from __future__ import annotations
@@ -10,8 +14,16 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from shapely.geometry import Polygon
 
-__all__ = ["BoxObstacle", "Pose", "Trajectory", "Scene", "odometry_of"]
+__all__ = ["BoxObstacle", "CylinderObstacle", "PolygonObstacle", "Obstacle", "WallOpening",
+           "InteriorWall", "Pose", "Trajectory", "Scene", "odometry_of", "CYLINDER_SEGMENTS"]
+
+#: Sides of the regular polygon inscribed in a cylinder's circle that stands for its footprint
+#: in the ground truth (the MuJoCo model keeps the exact cylinder). The polygon lies inside the
+#: circle by at most ``radius * (1 - cos(pi / 64))`` = 0.12 % of the radius, so the ground
+#: truth may count a sliver that thin around a cylinder as floor, never the reverse.
+CYLINDER_SEGMENTS = 64
 
 
 @dataclass(frozen=True)
@@ -44,6 +56,144 @@ class BoxObstacle:
         c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
         rot = np.array([[c, -s], [s, c]])
         return local @ rot.T + np.asarray(self.center, dtype=float)
+
+    def footprint(self) -> Polygon:
+        """The footprint as a shapely polygon (world metres, counter-clockwise)."""
+        return Polygon(self.footprint_xy())
+
+
+@dataclass(frozen=True)
+class CylinderObstacle:
+    """An upright cylinder standing on the floor (a pillar, a bin, a plant pot).
+
+    Parameters
+    ----------
+    name : str
+    center : (2,) float, metres
+        Axis position in the world frame.
+    radius_m : float
+    height_m : float
+        Height of the top face above the floor.
+    """
+
+    name: str
+    center: tuple[float, float]
+    radius_m: float
+    height_m: float
+
+    def footprint_xy(self) -> np.ndarray:
+        """The inscribed regular :data:`CYLINDER_SEGMENTS`-gon, (n, 2) float, counter-clockwise."""
+        angles = np.arange(CYLINDER_SEGMENTS) * (2.0 * math.pi / CYLINDER_SEGMENTS)
+        circle = np.column_stack([np.cos(angles), np.sin(angles)]) * self.radius_m
+        return circle + np.asarray(self.center, dtype=float)
+
+    def footprint(self) -> Polygon:
+        """The footprint as a shapely polygon (the inscribed polygon, see :data:`CYLINDER_SEGMENTS`)."""
+        return Polygon(self.footprint_xy())
+
+
+@dataclass(frozen=True)
+class PolygonObstacle:
+    """A simple polygon extruded upwards from the floor (an L-shaped desk, a triangular shelf).
+
+    Parameters
+    ----------
+    name : str
+    vertices : tuple of (x, y), metres
+        The footprint, world frame, a simple polygon (convex or not), counter-clockwise.
+    height_m : float
+        Height of the top face above the floor.
+    """
+
+    name: str
+    vertices: tuple[tuple[float, float], ...]
+    height_m: float
+
+    def footprint_xy(self) -> np.ndarray:
+        """The vertices, (n, 2) float, world metres."""
+        return np.asarray(self.vertices, dtype=float)
+
+    def footprint(self) -> Polygon:
+        """The footprint as a shapely polygon."""
+        return Polygon(self.vertices)
+
+
+#: Any obstacle type: each has ``name``, ``height_m``, ``footprint_xy()`` and ``footprint()``.
+Obstacle = BoxObstacle | CylinderObstacle | PolygonObstacle
+
+
+@dataclass(frozen=True)
+class WallOpening:
+    """A door opening in an interior wall: a gap from the floor up, with a lintel above it.
+
+    Parameters
+    ----------
+    offset_m : float
+        Distance along the wall from its ``start`` to the near edge of the opening.
+    width_m : float
+        Width of the gap along the wall.
+    height_m : float
+        Height of the gap; the wall above it (up to the wall's height) is the lintel. Equal to
+        the wall's height: no lintel.
+    """
+
+    offset_m: float
+    width_m: float
+    height_m: float = 2.0
+
+
+@dataclass(frozen=True)
+class InteriorWall:
+    """A straight wall inside the room, centred on the segment ``start`` -> ``end``.
+
+    Parameters
+    ----------
+    name : str
+    start, end : (2,) float, metres
+        End points of the wall's centre line, world frame.
+    thickness_m : float
+        The wall's footprint is the rectangle ``thickness_m`` wide around the centre line.
+    height_m : float or None
+        Height of the wall's top; ``None``: the scene's ``wall_height_m`` (a scene file always
+        stores the number).
+    openings : tuple of WallOpening
+        Door openings, not overlapping, within the wall's length.
+    """
+
+    name: str
+    start: tuple[float, float]
+    end: tuple[float, float]
+    thickness_m: float = 0.1
+    height_m: float | None = None
+    openings: tuple[WallOpening, ...] = ()
+
+    @property
+    def length_m(self) -> float:
+        """Length of the centre line, metres."""
+        return float(math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1]))
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vector from ``start`` to ``end``, (2,) float."""
+        d = np.asarray(self.end, dtype=float) - np.asarray(self.start, dtype=float)
+        return d / np.hypot(*d)
+
+    def footprint(self) -> Polygon:
+        """The whole wall's footprint (openings included), a rectangle, world metres."""
+        return _strip(self, 0.0, self.length_m)
+
+    def opening_footprint(self, opening: WallOpening) -> Polygon:
+        """The floor under one opening (the wall's width across, the opening's width along)."""
+        return _strip(self, opening.offset_m, opening.offset_m + opening.width_m)
+
+
+def _strip(wall: InteriorWall, a: float, b: float) -> Polygon:
+    """The part of a wall's footprint between distances ``a`` and ``b`` along it."""
+    d = wall.direction
+    n = np.array([-d[1], d[0]]) * (wall.thickness_m / 2.0)
+    s = np.asarray(wall.start, dtype=float)
+    p, q = s + d * a, s + d * b
+    return Polygon([p - n, q - n, q + n, p + n])
 
 
 @dataclass(frozen=True)
@@ -111,19 +261,27 @@ class Scene:
         The room's interior (the wall faces), a simple polygon, counter-clockwise.
     wall_height_m, wall_thickness_m : float
         Walls are built outside the outline, so the outline is exactly the floor's edge.
-    obstacles : tuple of BoxObstacle
+    obstacles : tuple of Obstacle
+        Boxes, cylinders and extruded polygons standing on the floor.
     trajectories : tuple of Trajectory
         The first is the default.
     description : str
+    walls : tuple of InteriorWall
+        Walls inside the outline (between rooms), with door openings.
     """
 
     name: str
     outline: tuple[tuple[float, float], ...]
     wall_height_m: float = 2.5
     wall_thickness_m: float = 0.1
-    obstacles: tuple[BoxObstacle, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
     trajectories: tuple[Trajectory, ...] = field(default_factory=tuple)
     description: str = ""
+    walls: tuple[InteriorWall, ...] = ()
+
+    def wall_height_of(self, wall: InteriorWall) -> float:
+        """The height of an interior wall (its own, or the scene's ``wall_height_m``)."""
+        return float(self.wall_height_m if wall.height_m is None else wall.height_m)
 
     def trajectory(self, name: str | None = None) -> Trajectory:
         """The trajectory called ``name``, or the first (default) one."""

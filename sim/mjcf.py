@@ -1,23 +1,30 @@
 """A scene's floor plan as a MuJoCo world (MJCF XML).
 
 Everything is a static geom of the world body: the floor plane at z = 0, one box per outline
-edge for the walls, one box per obstacle. Walls are built *outside* the outline, so the outline
-is exactly the edge of the floor that a sensor inside the room can see.
+edge for the walls (built *outside* the outline, so the outline is exactly the edge of the floor
+that a sensor inside the room can see), one geom per obstacle (a box, a cylinder, or a mesh for
+an extruded polygon) and one box per piece of an interior wall (the pieces beside and between
+its openings, and the lintel above each opening lower than the wall). The wall boxes come from
+:mod:`scenes.geometry`, the same solids the ground truth casts shadows of.
 """
 
 from __future__ import annotations
 
-import math
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
 
-from scenes.model import Scene
+from scenes.geometry import Block, interior_wall_blocks, outline_wall_blocks
+from scenes.model import BoxObstacle, CylinderObstacle, PolygonObstacle, Scene
 
-__all__ = ["scene_to_mjcf"]
+__all__ = ["scene_to_mjcf", "prism_mesh"]
 
 _FLOOR_RGBA = "0.55 0.55 0.55 1"
 _WALL_RGBA = "0.85 0.82 0.75 1"
+_INNER_WALL_RGBA = "0.8 0.78 0.7 1"
 _OBSTACLE_RGBA = "0.55 0.35 0.2 1"
 
 
@@ -38,14 +45,16 @@ def scene_to_mjcf(scene: Scene) -> str:
     ----------
     scene : Scene
         Its outline (counter-clockwise; a clockwise one is reversed), wall height and thickness,
-        and box obstacles; metres, world frame (z up, floor at z = 0).
+        interior walls and obstacles; metres, world frame (z up, floor at z = 0).
 
     Returns
     -------
     xml : str
         MJCF with static geoms named ``floor``, ``wall_<i>`` (the wall on the outline edge
-        from point ``i`` to point ``i + 1`` of the counter-clockwise outline) and
-        ``obstacle_<i>`` (``scene.obstacles[i]``).
+        from point ``i`` to point ``i + 1`` of the counter-clockwise outline),
+        ``obstacle_<i>`` (``scene.obstacles[i]``: a box, a cylinder or a mesh) and
+        ``inner_<j>_<k>`` (piece ``k`` of ``scene.walls[j]``, see
+        :func:`scenes.geometry.interior_wall_blocks`).
     """
     outline = np.asarray(scene.outline, dtype=np.float64)
     if outline.ndim != 2 or outline.shape[1] != 2 or len(outline) < 3:
@@ -59,6 +68,7 @@ def scene_to_mjcf(scene: Scene) -> str:
     root = ET.Element("mujoco", model=scene.name)
     ET.SubElement(root, "compiler", angle="degree")
     ET.SubElement(root, "option", gravity="0 0 0")
+    asset = ET.SubElement(root, "asset")
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "light", pos=_fmt(*outline.mean(axis=0), 2 * scene.wall_height_m),
                   dir="0 0 -1", directional="true")
@@ -69,51 +79,97 @@ def scene_to_mjcf(scene: Scene) -> str:
     ET.SubElement(world, "geom", name="floor", type="plane", pos=_fmt(*centre, 0.0),
                   size=_fmt(*half, 0.1), rgba=_FLOOR_RGBA)
 
-    for i, (x, y, yaw_deg, half_size) in enumerate(_wall_boxes(outline, scene)):
-        ET.SubElement(world, "geom", name=f"wall_{i}", type="box",
-                      pos=_fmt(x, y, scene.wall_height_m / 2), euler=_fmt(0, 0, yaw_deg),
-                      size=_fmt(*half_size), rgba=_WALL_RGBA)
+    for block in outline_wall_blocks(scene):
+        _block_geom(world, block, _WALL_RGBA)
 
     for i, obstacle in enumerate(scene.obstacles):
-        if min(obstacle.size) <= 0 or obstacle.height_m <= 0:
-            raise ValueError(f"scene.obstacles[{i}] ({obstacle.name!r}) must have a positive "
-                             f"size and height_m, got {obstacle.size!r}, {obstacle.height_m!r}")
-        ET.SubElement(world, "geom", name=f"obstacle_{i}", type="box",
-                      pos=_fmt(*obstacle.center, obstacle.height_m / 2),
-                      euler=_fmt(0, 0, obstacle.yaw_deg),
-                      size=_fmt(obstacle.size[0] / 2, obstacle.size[1] / 2, obstacle.height_m / 2),
-                      rgba=_OBSTACLE_RGBA)
+        _obstacle_geom(world, asset, obstacle, i)
 
+    for block in interior_wall_blocks(scene):
+        _block_geom(world, block, _INNER_WALL_RGBA)
+
+    if len(asset) == 0:
+        root.remove(asset)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
 
 
-def _wall_boxes(outline: np.ndarray, scene: Scene):
-    """Centre (x, y), yaw (degrees) and half-sizes of the wall box on each outline edge.
+def _block_geom(world: ET.Element, block: Block, rgba: str) -> None:
+    ET.SubElement(world, "geom", name=block.name, type="box",
+                  pos=_fmt(*block.center, (block.z0 + block.z1) / 2),
+                  euler=_fmt(0, 0, block.yaw_deg),
+                  size=_fmt(block.size[0] / 2, block.size[1] / 2, (block.z1 - block.z0) / 2),
+                  rgba=rgba)
 
-    The box lies on the outer side of its edge. At a convex corner both boxes are lengthened by
-    the thickness so they overlap and leave no crack for a ray to slip through; at a reflex
-    corner lengthening would poke into the room, and the boxes overlap already.
+
+def _obstacle_geom(world: ET.Element, asset: ET.Element, obstacle, i: int) -> None:
+    name = f"obstacle_{i}"
+    if not isinstance(obstacle, (BoxObstacle, CylinderObstacle, PolygonObstacle)):
+        raise TypeError(f"scene.obstacles[{i}] must be a BoxObstacle, CylinderObstacle or "
+                        f"PolygonObstacle, got {type(obstacle).__name__}")
+    if obstacle.height_m <= 0:
+        raise ValueError(f"scene.obstacles[{i}] ({obstacle.name!r}) must have a positive "
+                         f"height_m, got {obstacle.height_m!r}")
+    if isinstance(obstacle, BoxObstacle):
+        if min(obstacle.size) <= 0:
+            raise ValueError(f"scene.obstacles[{i}] ({obstacle.name!r}) must have a positive "
+                             f"size, got {obstacle.size!r}")
+        ET.SubElement(world, "geom", name=name, type="box",
+                      pos=_fmt(*obstacle.center, obstacle.height_m / 2),
+                      euler=_fmt(0, 0, obstacle.yaw_deg),
+                      size=_fmt(obstacle.size[0] / 2, obstacle.size[1] / 2, obstacle.height_m / 2),
+                      rgba=_OBSTACLE_RGBA)
+    elif isinstance(obstacle, CylinderObstacle):
+        if obstacle.radius_m <= 0:
+            raise ValueError(f"scene.obstacles[{i}] ({obstacle.name!r}) must have a positive "
+                             f"radius_m, got {obstacle.radius_m!r}")
+        ET.SubElement(world, "geom", name=name, type="cylinder",
+                      pos=_fmt(*obstacle.center, obstacle.height_m / 2),
+                      size=_fmt(obstacle.radius_m, obstacle.height_m / 2), rgba=_OBSTACLE_RGBA)
+    else:  # PolygonObstacle
+        vertices, faces = prism_mesh(obstacle.footprint(), obstacle.height_m)
+        ET.SubElement(asset, "mesh", name=f"{name}_mesh",
+                      vertex=" ".join(_fmt(*v) for v in vertices),
+                      face=" ".join(f"{a} {b} {c}" for a, b, c in faces))
+        ET.SubElement(world, "geom", name=name, type="mesh", mesh=f"{name}_mesh",
+                      rgba=_OBSTACLE_RGBA)
+
+
+def prism_mesh(footprint: Polygon, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """A closed triangle mesh of a polygon extruded from z = 0 to ``height``.
+
+    The caps are the footprint's constrained Delaunay triangles (so non-convex footprints are
+    exact: MuJoCo ray-casts a mesh's own faces); every face is wound counter-clockwise seen
+    from outside.
+
+    Parameters
+    ----------
+    footprint : Polygon
+        Simple, without holes, world metres.
+    height : float, metres
+
+    Returns
+    -------
+    vertices : (2n, 3) float
+        The footprint's ``n`` vertices at z = 0, then the same at ``height``.
+    faces : (m, 3) int
+        Vertex indices.
     """
-    t, h = scene.wall_thickness_m, scene.wall_height_m
-    n = len(outline)
+    footprint = orient(footprint, sign=1.0)
+    ring = np.asarray(footprint.exterior.coords)[:-1]
+    n = len(ring)
+    vertices = np.vstack([np.column_stack([ring, np.zeros(n)]),
+                          np.column_stack([ring, np.full(n, float(height))])])
+    index = {tuple(p): k for k, p in enumerate(ring.tolist())}
+    faces = []
+    for triangle in shapely.constrained_delaunay_triangles(footprint).geoms:
+        tri = orient(triangle, sign=1.0)
+        a, b, c = (index[tuple(p)] for p in np.asarray(tri.exterior.coords)[:3].tolist())
+        faces.append((a + n, b + n, c + n))     # top: counter-clockwise from above
+        faces.append((a, c, b))                 # bottom: reversed
     for i in range(n):
-        prev_pt, start, end, next_pt = (outline[(i - 1) % n], outline[i], outline[(i + 1) % n],
-                                        outline[(i + 2) % n])
-        edge = end - start
-        length = float(np.hypot(*edge))
-        if length == 0:
-            raise ValueError(f"scene.outline has a repeated point at index {i}")
-        direction = edge / length
-        outward = np.array([direction[1], -direction[0]])   # right of a CCW edge
-        extend_start = t if _cross(start - prev_pt, edge) > 0 else 0.0
-        extend_end = t if _cross(edge, next_pt - end) > 0 else 0.0
-        centre = ((start + end) / 2 + outward * t / 2
-                  + direction * (extend_end - extend_start) / 2)
-        half = ((length + extend_start + extend_end) / 2, t / 2, h / 2)
-        yaw_deg = math.degrees(math.atan2(direction[1], direction[0]))
-        yield float(centre[0]), float(centre[1]), yaw_deg, half
+        j = (i + 1) % n
+        faces.append((i, j, j + n))             # side: outward for a CCW ring
+        faces.append((i, j + n, i + n))
+    return vertices, np.asarray(faces, dtype=np.int64)
 
-
-def _cross(u: np.ndarray, v: np.ndarray) -> float:
-    return float(u[0] * v[1] - u[1] * v[0])

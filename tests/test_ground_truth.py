@@ -12,9 +12,28 @@ from shapely.geometry import Point, Polygon
 from kinect_model.errors import CaptureError
 from kinect_model.spec import KinectSpec
 from scenes.builtin import get_scene
-from scenes.ground_truth import (FAR_SHADOW_M, box_shadow, free_floor, ground_truth_geojson,
-                                 load_ground_truth, observed_floor, shadows, view_footprint)
-from scenes.model import BoxObstacle, Pose, Scene
+from scenes.ground_truth import (
+    FAR_SHADOW_M,
+    box_shadow,
+    free_floor,
+    ground_truth_geojson,
+    load_ground_truth,
+    observed_floor,
+    obstacle_shadow,
+    prism_shadow,
+    shadows,
+    view_footprint,
+    wall_shadows,
+)
+from scenes.model import (
+    BoxObstacle,
+    CylinderObstacle,
+    InteriorWall,
+    PolygonObstacle,
+    Pose,
+    Scene,
+    WallOpening,
+)
 
 SQUARE = ((-5.0, -5.0), (5.0, -5.0), (5.0, 5.0), (-5.0, 5.0))
 #: 90 x 90 degree field of view: tan(half fov) = 1 makes the footprints easy to compute by hand.
@@ -185,8 +204,14 @@ def test_low_box_shadow_ends_at_the_similar_triangles_distance():
 def test_box_at_or_above_the_sensor_casts_a_far_shadow(height):
     pose = Pose(0.0, 0.0, 0.0, 0.64, -15.0)
     shadow = box_shadow(BoxObstacle("desk", (1.5, 0.0), (0.6, 1.2), height), pose)
-    reach = np.hypot(*np.asarray(shadow.exterior.coords).T)  # distances from the sensor
-    assert reach.max() == pytest.approx(FAR_SHADOW_M)
+    # everything behind the box out to FAR_SHADOW_M is in the shadow: the footprint is scaled
+    # about the sensor by FAR / (its distance, 1.2 m), so the hull's far side is that far
+    half_angle = math.atan2(0.6, 1.8) * 0.999        # the bearing of the far corners
+    for angle in np.linspace(-half_angle, half_angle, 41):
+        assert shadow.contains(Point(0.999 * FAR_SHADOW_M * math.cos(angle),
+                                     0.999 * FAR_SHADOW_M * math.sin(angle)))
+    reach = np.hypot(*np.asarray(shadow.exterior.coords).T)
+    assert reach.max() >= FAR_SHADOW_M
     assert shadow.contains(Point(50.0, 0.0))
     assert not shadow.contains(Point(0.5, 0.0))
 
@@ -288,8 +313,8 @@ def test_ground_truth_geojson_needs_poses():
     ('{"type": "FeatureCollection", "features": []}', r"no feature named 'free_floor'"),
     ('{"type": "FeatureCollection", "features": [{"properties": {"name": "x"}}]}',
      r"features\[0\]\.properties\.name must be 'free_floor' or 'observed_floor', got 'x'"),
-    ('{"type": "FeatureCollection", "features": [{"properties": {"name": "free_floor"}, '
-     '"geometry": {"type": "Blob"}}]}', r"features\[0\]\.geometry is not a valid GeoJSON"),
+    (('{"type": "FeatureCollection", "features": [{"properties": {"name": "free_floor"}, '
+     '"geometry": {"type": "Blob"}}]}'), r"features\[0\]\.geometry is not a valid GeoJSON"),
 ])
 def test_load_ground_truth_rejects_bad_files(tmp_path, content, match):
     path = tmp_path / "ground_truth.geojson"
@@ -306,3 +331,96 @@ def test_a_frame_that_sees_no_floor_round_trips_as_an_empty_polygon(tmp_path):
     loaded = load_ground_truth(path)
     assert loaded["observed_floor/0"].is_empty
     assert loaded["observed_floor"].area == pytest.approx(loaded["observed_floor/1"].area)
+
+
+# --------------------------------------------------------------------------------------------
+# Shadows of the new solids, by hand
+# --------------------------------------------------------------------------------------------
+
+L_SHAPE = ((0.0, 0.0), (4.0, 0.0), (4.0, 2.0), (2.0, 2.0), (2.0, 4.0), (0.0, 4.0))
+
+
+def test_kinect_level_sensor_footprint_is_the_trapezoid_by_formula():
+    # Level Kinect 1 m high: the lowest ray, 21.5 deg down, meets the floor at 1 / tan 21.5;
+    # sides |y| <= x tan 28.5; far depth 3.5 (depth along the axis = x for a level sensor).
+    footprint = view_footprint(Pose(0.0, 0.0, 0.0, 1.0, 0.0), KinectSpec())
+    near, tan_h = 1.0 / math.tan(math.radians(21.5)), math.tan(math.radians(28.5))
+    assert footprint.area == pytest.approx(tan_h * (3.5 ** 2 - near ** 2), rel=1e-12)
+    assert footprint.bounds == pytest.approx((near, -3.5 * tan_h, 3.5, 3.5 * tan_h))
+
+
+def test_walls_of_an_l_shaped_room_hide_the_far_arm_behind_the_corner():
+    # From (3, 1) the re-entrant corner (2, 2) is at bearing 135 deg; a point of the upper arm
+    # (x < 2, y > 2) is hidden exactly when its line of sight crosses y = 2 at x > 2, i.e.
+    # when x + y > 4: the triangle (2, 2), (2, 4), (0, 4) of area 2.
+    scene = Scene("L", L_SHAPE, 2.5)
+    pose = Pose(3.0, 1.0, 135.0, 1.0, -20.0)
+    arm = Polygon([(0, 2), (2, 2), (2, 4), (0, 4)])
+    hidden = wall_shadows(scene, pose).intersection(arm)
+    assert hidden.area == pytest.approx(2.0, abs=1e-9)
+    assert hidden.symmetric_difference(Polygon([(2, 2), (2, 4), (0, 4)])).area < 1e-9
+    spec = KinectSpec(hfov_deg=120.0, vfov_deg=100.0, min_range_m=0.0, max_range_m=10.0)
+    observed = observed_floor(scene, pose, spec)
+    assert observed.contains(Point(1.0, 2.5)) and not observed.contains(Point(1.5, 3.5))
+    # convex rooms: the outline walls hide nothing inside
+    assert wall_shadows(_room(), Pose(0.0, 0.0)).intersection(Polygon(SQUARE)).area \
+        == pytest.approx(0.0, abs=1e-9)
+
+
+def test_lintel_below_the_sensor_hides_the_floor_beyond_the_similar_triangles_distance():
+    # A wall x in [1.95, 2.05] with an opening |y| < 0.5, 0.5 m high; sensor 1 m high at the
+    # origin. A ray to (X, 0) is at height 1 - 1.95 / X at the wall's near face: it passes
+    # under the lintel while that is below 0.5, i.e. for X < 3.9.
+    wall = InteriorWall("w", (2.0, -5.0), (2.0, 5.0), 0.1, 2.5, (WallOpening(4.5, 1.0, 0.5),))
+    scene = Scene("lintel", SQUARE, 2.5, walls=(wall,))
+    pose = Pose(0.0, 0.0, 0.0, 1.0, 0.0)
+    hidden = wall_shadows(scene, pose)
+    assert not hidden.contains(Point(3.85, 0.0)) and hidden.contains(Point(3.95, 0.0))
+    assert hidden.contains(Point(2.5, 1.0))                       # behind the wall beside it
+    spec = KinectSpec(hfov_deg=90.0, vfov_deg=90.0, min_range_m=0.8, max_range_m=6.0)
+    observed = observed_floor(scene, pose, spec)
+    assert observed.contains(Point(3.0, 0.0)) and not observed.contains(Point(4.5, 0.0))
+    # a sensor below the lintel sees through the opening to the far range
+    low = observed_floor(scene, Pose(0.0, 0.0, 0.0, 0.45, -10.0), spec)
+    assert low.contains(Point(4.5, 0.0))
+
+
+def test_prism_shadow_of_a_floating_block_above_the_sensor_is_empty():
+    pose = Pose(0.0, 0.0, 0.0, 1.0, 0.0)
+    square = [(1, -1), (2, -1), (2, 1), (1, 1)]
+    assert prism_shadow(square, 1.2, 2.0, pose).is_empty
+    # a block from 0.5 to 0.75 m: hull of the footprint scaled by 2 and by 4 about the sensor
+    shadow = prism_shadow(square, 0.5, 0.75, pose)
+    assert shadow.bounds == pytest.approx((2.0, -4.0, 8.0, 4.0))
+    with pytest.raises(ValueError, match=r"need 0 <= z0 < z1, got z0=1.0, z1=0.5"):
+        prism_shadow(square, 1.0, 0.5, pose)
+
+
+def test_cylinder_shadow_by_similar_triangles():
+    # Cylinder at (2, 0), radius 0.5, 0.5 m high; sensor 1 m high: the top circle projects to
+    # centre (4, 0), radius 1; the shadow is the hull of the two circles, x in [1.5, 5].
+    pose = Pose(0.0, 0.0, 0.0, 1.0, 0.0)
+    shadow = obstacle_shadow(CylinderObstacle("c", (2.0, 0.0), 0.5, 0.5), pose)
+    xmin, ymin, xmax, ymax = shadow.bounds
+    assert (xmin, xmax) == pytest.approx((1.5, 5.0), abs=2e-3)
+    assert (ymin, ymax) == pytest.approx((-1.0, 1.0), abs=2e-3)
+
+
+def test_non_convex_obstacle_does_not_hide_the_floor_in_its_notch():
+    # A C shape open towards the sensor: [2, 4] x [-1, 1] minus [2, 3] x [-0.5, 0.5], 0.5 m high.
+    # The floor at (2.5, 0) in the notch is seen; (3.5, 0) is behind the solid back.
+    c_shape = PolygonObstacle("c", ((2, -1), (4, -1), (4, 1), (2, 1), (2, 0.5), (3, 0.5),
+                                    (3, -0.5), (2, -0.5)), 0.5)
+    pose = Pose(0.0, 0.0, 0.0, 1.0, 0.0)
+    shadow = obstacle_shadow(c_shape, pose)
+    assert not shadow.contains(Point(2.5, 0.0))
+    assert shadow.contains(Point(3.5, 0.0)) and shadow.contains(Point(7.5, 0.0))
+    assert not shadow.contains(Point(8.5, 0.0))                  # the top's far edge: 4 * 2
+    assert free_floor(Scene("c", SQUARE, 2.5, obstacles=(c_shape,))).area \
+        == pytest.approx(100.0 - 3.0)
+
+
+def test_obstacle_shadow_checks_its_input():
+    with pytest.raises(TypeError, match=r"obstacle must be a BoxObstacle, CylinderObstacle or "
+                                        r"PolygonObstacle, got str"):
+        obstacle_shadow("box", Pose(0.0, 0.0))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import math
 
@@ -24,7 +25,18 @@ TABLE5 = [([0, 0], 0), ([-70, 0], 0), ([-140, 0], 0), ([-210, 0], 28), ([-210, -
 # --------------------------------------------------------------------------------------------
 
 def test_list_scenes_gives_the_versioned_ids():
-    assert list_scenes() == ["classroom-v1", "corner-v1"]
+    assert list_scenes() == ["classroom-v1", "corner-v1", "corridor-v1", "l_room-v1",
+                             "office-v1", "two_rooms-v1"]
+
+
+@pytest.mark.parametrize("name, digest", [
+    ("corner-v1", "5a26fc4afd176de522d6aabd4a3395a3be3b98cabd70e266dc073e8e91f898ef"),
+    ("classroom-v1", "4cfe2860fd0d35743b747eef32a431d9ee7790eda665bc7b61fcd5a880d4116e"),
+])
+def test_thesis_scenes_are_unchanged(name, digest):
+    # the JSON of the walking skeleton's scenes, byte for byte (baselines depend on them)
+    text = json.dumps(scene_to_dict(get_scene(name)), sort_keys=True)
+    assert hashlib.sha256(text.encode()).hexdigest() == digest
 
 
 @pytest.mark.parametrize("alias, name", [("corner", "corner-v1"), ("corner-v1", "corner-v1"),
@@ -84,7 +96,7 @@ def test_classroom_geometry_follows_the_thesis():
         assert box.size == (1.2, 0.6) and box.height_m == 0.75
 
 
-@pytest.mark.parametrize("name", ["corner-v1", "classroom-v1"])
+@pytest.mark.parametrize("name", list_scenes() + ["procedural:3"])
 def test_builtin_scene_dict_round_trip_is_exact(name):
     scene = get_scene(name)
     data = scene_to_dict(scene)
@@ -92,7 +104,7 @@ def test_builtin_scene_dict_round_trip_is_exact(name):
     assert scene_from_dict(json.loads(json.dumps(data))) == scene
 
 
-@pytest.mark.parametrize("name", ["corner-v1", "classroom-v1"])
+@pytest.mark.parametrize("name", list_scenes())
 def test_builtin_scene_file_round_trip_is_exact(name, tmp_path):
     scene = get_scene(name)
     path = tmp_path / f"{name}.json"
@@ -184,7 +196,9 @@ INVALID = [
     (("outline", 1), [4, 0, 1], r"outline\[1\] must be a list of 2 numbers, got 3 items"),
     (("obstacles",), [7], r"obstacles\[0\] must be a JSON object, got a number"),
     (BOX + ("center",), [3, None], r"obstacles\[0\]\.center\[1\] must be a number, got null"),
-    (BOX + ("type",), "cylinder", r"obstacles\[0\]\.type must be 'box'.*got 'cylinder'"),
+    (BOX + ("type",), "sphere",
+     r"obstacles\[0\]\.type must be one of 'box', 'cylinder', 'polygon', got 'sphere'"),
+    (BOX + ("type",), "cylinder", r"obstacles\[0\]\.size is not a known field"),
     (POSE + ("tilt_deg",), [1], r"poses\[1\]\.tilt_deg must be a number, got a list"),
     # non-finite numbers
     (("outline", 2, 0), float("nan"), r"outline\[2\]\[0\] must be finite, got nan"),
