@@ -1,0 +1,307 @@
+"""Regression checks: re-run committed parameter sets and compare their metrics to a baseline.
+
+A *suite* is two files in ``eval/baselines/``:
+
+- ``<suite>.toml``: its definition, in the sweep format (:mod:`eval.sweep`), plus a
+  ``[tolerances]`` table: ``metric = {direction = "lower" | "higher", tolerance = X}``, where
+  ``direction`` says which way is better and ``tolerance`` how far the metric may move the other
+  way (in the metric's unit) before it counts as worse;
+- ``<suite>.json``: the baseline, written by ``floorbench regress --suite NAME --update``: the
+  tolerances, and per case the parameters as the definition gives them, their canonical form,
+  the cell hash and the metrics measured.
+
+:func:`compare` sets fresh records against a baseline and returns one :class:`Verdict` per
+(case, metric). A case keeps the parameters of its definition, not their canonical form, so that
+a parameter added to the code later takes its default instead of invalidating the baseline (the
+canonical form is kept for the record and reported when it changed).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from eval.sweep import (SweepError, Sweep, canonical_cell, cell_hash, flatten_params,
+                        load_sweep, source_revision)
+
+__all__ = ["BASELINE_DIR", "BASELINE_SCHEMA", "DEFAULT_TOLERANCES", "Tolerance", "Verdict",
+           "list_suites", "suite_paths", "load_baseline", "baseline_cells", "make_baseline",
+           "compare", "case_name"]
+
+#: Where the committed suites live.
+BASELINE_DIR = Path(__file__).parent / "baselines"
+BASELINE_SCHEMA = 1
+
+#: Used for the metrics a suite's definition gives no tolerance for.
+DEFAULT_TOLERANCES: dict[str, dict[str, Any]] = {
+    "contour_error_cm": {"direction": "lower", "tolerance": 0.1},
+    "contour_error_exact_cm": {"direction": "lower", "tolerance": 0.1},
+    "gt_to_map_error_cm": {"direction": "lower", "tolerance": 0.1},
+    "hausdorff95_cm": {"direction": "lower", "tolerance": 0.5},
+    "iou": {"direction": "higher", "tolerance": 0.005},
+    "precision": {"direction": "higher", "tolerance": 0.005},
+    "recall": {"direction": "higher", "tolerance": 0.005},
+    "coverage": {"direction": "higher", "tolerance": 0.005},
+    "false_floor_m2": {"direction": "lower", "tolerance": 0.01},
+    "rotation_error_max_deg": {"direction": "lower", "tolerance": 0.1},
+    "n_frames_used": {"direction": "higher", "tolerance": 0},
+}
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How far a metric may get worse.
+
+    Parameters
+    ----------
+    direction : {"lower", "higher"}
+        Which way is better.
+    tolerance : float, >= 0, the metric's unit
+        A move in the worse direction by more than this is a regression.
+    """
+
+    direction: str
+    tolerance: float
+
+    def __post_init__(self) -> None:
+        if self.direction not in ("lower", "higher"):
+            raise ValueError(f"direction must be 'lower' or 'higher', got {self.direction!r}")
+        if isinstance(self.tolerance, bool) or not isinstance(self.tolerance, (int, float)) \
+                or not math.isfinite(self.tolerance) or self.tolerance < 0:
+            raise ValueError(f"tolerance must be a finite number >= 0, got {self.tolerance!r}")
+
+    def worsening(self, baseline: float, now: float) -> float:
+        """How much worse ``now`` is than ``baseline`` (negative: better)."""
+        return now - baseline if self.direction == "lower" else baseline - now
+
+    def to_dict(self) -> dict:
+        return {"direction": self.direction, "tolerance": self.tolerance}
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One metric of one case: ``status`` is ``ok``, ``better``, ``worse`` or ``failed``."""
+
+    case: str
+    metric: str
+    baseline: float | None
+    now: float | None
+    tolerance: Tolerance | None
+    status: str
+    note: str = ""
+
+    @property
+    def change(self) -> float | None:
+        if self.baseline is None or self.now is None:
+            return None
+        return self.now - self.baseline
+
+
+def list_suites(folder: Path = BASELINE_DIR) -> list[str]:
+    """Names of the suites that have a definition or a baseline in ``folder``."""
+    return sorted({p.stem for p in folder.glob("*.toml")} | {p.stem for p in folder.glob("*.json")})
+
+
+def suite_paths(suite: str, folder: Path = BASELINE_DIR) -> tuple[Path, Path]:
+    """``(definition .toml, baseline .json)`` of a suite.
+
+    Raises
+    ------
+    SweepError
+        For a suite with neither file; the message lists the known suites.
+    """
+    definition, baseline = folder / f"{suite}.toml", folder / f"{suite}.json"
+    if not definition.exists() and not baseline.exists():
+        raise SweepError(f"unknown suite {suite!r}; known suites: "
+                         f"{', '.join(list_suites(folder)) or 'none'} (in {folder})")
+    return definition, baseline
+
+
+def _tolerances(raw: dict, where: str) -> dict[str, Tolerance]:
+    if not isinstance(raw, dict):
+        raise SweepError(f"{where}: tolerances must be a table, got {raw!r}")
+    out = {}
+    for metric, spec in raw.items():
+        if not isinstance(spec, dict):
+            raise SweepError(f"{where}: tolerances.{metric} must be a table "
+                             "{direction = ..., tolerance = ...}")
+        try:
+            out[metric] = Tolerance(**spec)
+        except (TypeError, ValueError) as exc:
+            raise SweepError(f"{where}: tolerances.{metric}: {exc}") from None
+    return out
+
+
+def case_name(inputs: dict, all_inputs: list[dict], label: str | None = None) -> str:
+    """A short name of a case: its label, or the parameters given for it that differ.
+
+    Parameters
+    ----------
+    inputs : dict
+        The case's parameters as its definition gives them.
+    all_inputs : list of dict
+        Those of every case of the suite (what they share is left out of the name).
+    label : str, optional
+    """
+    if label:
+        return label
+    flat = flatten_params(inputs)
+    others = [flatten_params(i) for i in all_inputs]
+    parts = []
+    for key, value in flat.items():
+        if key == "scene" or any(o.get(key) != value for o in others):
+            short = key.split(".")[-1] if key != "noise.name" else "noise"
+            parts.append(f"{value}" if key == "scene" else f"{short}={value}")
+    return " ".join(parts)
+
+
+def load_baseline(path: str | os.PathLike) -> dict:
+    """Read a baseline JSON and check its layout.
+
+    Raises
+    ------
+    SweepError
+        For a missing file (the message says how to create it) or a malformed one.
+    """
+    import json
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SweepError(f"{path}: no baseline yet; write one with 'floorbench regress --suite "
+                         f"{path.stem} --update'") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SweepError(f"{path}: cannot read the baseline: {exc}") from None
+    if not isinstance(data, dict) or data.get("schema_version") != BASELINE_SCHEMA:
+        raise SweepError(f"{path}: not a baseline of schema version {BASELINE_SCHEMA}")
+    for key in ("cases", "tolerances"):
+        if key not in data:
+            raise SweepError(f"{path}: field {key!r} missing")
+    data["tolerances"] = _tolerances(data["tolerances"], str(path))
+    for k, case in enumerate(data["cases"]):
+        for key in ("name", "params", "metrics"):
+            if key not in case:
+                raise SweepError(f"{path}: cases[{k}].{key} missing")
+    return data
+
+
+def baseline_cells(baseline: dict, where: str = "baseline") -> list[dict]:
+    """The canonical cells of a baseline's cases, with today's defaults filled in.
+
+    Raises
+    ------
+    SweepError
+        When a case's parameters are no longer valid (a parameter was renamed or removed).
+    """
+    from kinect_model.errors import FloorbenchError
+
+    cells = []
+    for k, case in enumerate(baseline["cases"]):
+        try:
+            cells.append(canonical_cell(case["params"]))
+        except (ValueError, TypeError, FloorbenchError) as exc:
+            raise SweepError(f"{where}: cases[{k}] ({case['name']}): {exc}; update the suite's "
+                             "definition and re-run with --update") from None
+    return cells
+
+
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value) if math.isfinite(value) else None
+
+
+def compare(baseline: dict, records: list[dict | None]) -> list[Verdict]:
+    """Judge fresh records against a baseline, case by case, metric by metric.
+
+    Parameters
+    ----------
+    baseline : dict
+        From :func:`load_baseline`.
+    records : list of dict or None
+        A results record per case, aligned with ``baseline["cases"]`` (``None``: not run).
+
+    Returns
+    -------
+    list of Verdict
+        ``worse``: the metric moved the bad way by more than its tolerance, or is missing now;
+        ``better``: it moved the good way by more than its tolerance (time to ``--update``);
+        ``failed``: the case raised, or was lost.
+    """
+    verdicts = []
+    tolerances: dict[str, Tolerance] = baseline["tolerances"]
+    for case, record in zip(baseline["cases"], records):
+        if record is None or record.get("status") != "ok":
+            error = (record or {}).get("error") or {}
+            note = f"{error.get('type')}: {error.get('message')}" if record else "not run"
+            verdicts.append(Verdict(case["name"], "-", None, None, None, "failed", note))
+            continue
+        for metric, tolerance in tolerances.items():
+            before = _number(case["metrics"].get(metric))
+            now = _number(record["metrics"].get(metric))
+            if before is None:
+                status, note = "ok", "no baseline value"
+            elif now is None:
+                status, note = "worse", "missing now"
+            else:
+                worse_by = tolerance.worsening(before, now)
+                status = "worse" if worse_by > tolerance.tolerance + 1e-12 else \
+                    "better" if -worse_by > tolerance.tolerance + 1e-12 else "ok"
+                note = ""
+            verdicts.append(Verdict(case["name"], metric, before, now, tolerance, status, note))
+    return verdicts
+
+
+def make_baseline(sweep: Sweep, records: list[dict], *, suite: str, definition: str,
+                  tolerances: dict[str, Tolerance]) -> dict:
+    """The baseline JSON of a suite from the records of its cells (aligned with ``sweep``).
+
+    Raises
+    ------
+    SweepError
+        When a cell failed: a baseline must not record a failure as the expected result.
+    """
+    failed = [r for r in records if r.get("status") != "ok"]
+    if failed:
+        error = failed[0].get("error") or {}
+        raise SweepError(f"suite {suite!r}: {len(failed)} cells failed, baseline not written "
+                         f"(first: {error.get('type')}: {error.get('message')})")
+    cases = []
+    labels = sweep.labels or (None,) * len(sweep.cells)
+    for inputs, label, cell, record in zip(sweep.inputs, labels, sweep.cells, records):
+        cases.append({"name": case_name(inputs, list(sweep.inputs), label), "params": inputs,
+                      "hash": cell_hash(cell),
+                      "canonical": cell,
+                      "metrics": {k: v for k, v in record["metrics"].items()
+                                  if not isinstance(v, (list, dict))}})
+    names = [c["name"] for c in cases]
+    for k, case in enumerate(cases):  # names must tell the cases apart
+        if names.count(case["name"]) > 1:
+            case["name"] = f"{case['name']} #{k}"
+    return {
+        "schema_version": BASELINE_SCHEMA,
+        "suite": suite,
+        "description": sweep.description,
+        "definition": definition,
+        "generated": {
+            "at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "source": source_revision(),
+            "versions": records[0].get("versions", {}) if records else {},
+            "command": f"floorbench regress --suite {suite} --update",
+        },
+        "tolerances": {k: t.to_dict() for k, t in tolerances.items()},
+        "cases": cases,
+    }
+
+
+def suite_sweep(definition: Path) -> tuple[Sweep, dict[str, Tolerance]]:
+    """A suite's definition: its sweep and its tolerances (defaults for metrics it omits)."""
+    sweep = load_sweep(definition)
+    tolerances = {k: Tolerance(**v) for k, v in DEFAULT_TOLERANCES.items()}
+    tolerances.update(_tolerances(sweep.raw.get("tolerances", {}), str(definition)))
+    return sweep, tolerances
