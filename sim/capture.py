@@ -24,6 +24,7 @@ from kinect_model.spec import KinectSpec
 from scenes.ground_truth import ground_truth_geojson
 from scenes.io import scene_to_dict
 from scenes.model import Scene, odometry_of
+from sim.odometry import OdometryNoise, noisy_odometry
 
 __all__ = ["CAPTURE_SCHEMA_VERSION", "CaptureSummary", "write_capture", "frame_mesh",
            "MESH_MODES"]
@@ -82,7 +83,8 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
                   progress: Callable[[int, int], None] | None = None,
                   mesh: Literal["grid", "fusion"] = "grid",
                   fusion: FusionParams | None = None,
-                  renderer: str = "raycast") -> CaptureSummary:
+                  renderer: str = "raycast",
+                  odometry_noise: OdometryNoise | None = None) -> CaptureSummary:
     """Render every pose of a trajectory and write the capture folder.
 
     Parameters
@@ -109,6 +111,12 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         The TSDF volume of ``mesh="fusion"``.
     renderer : {"raycast", "gl"}
         The depth backend (:func:`sim.render.make_renderer`).
+    odometry_noise : OdometryNoise, optional
+        Corrupt the odometry step by step (:func:`sim.odometry.noisy_odometry`, drawn from
+        ``default_rng(SeedSequence(seed, spawn_key=(0xD0,)))``, a stream apart from the
+        frames'). ``frames[k].odometry`` is then the noisy odometry the mapper reads,
+        ``frames[k].true_odometry`` the exact one, and ``odometry_noise`` in capture.json the
+        model (null without noise; ``true_odometry`` equals ``odometry`` then).
     """
     from sim.render import make_renderer
 
@@ -117,12 +125,18 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         raise ValueError(f"noise must be a NoiseModel, got {noise!r:.60}")
     if mesh not in MESH_MODES:
         raise ValueError(f"mesh must be one of {MESH_MODES}, got {mesh!r}")
+    if odometry_noise is not None and not isinstance(odometry_noise, OdometryNoise):
+        raise ValueError(f"odometry_noise must be an OdometryNoise, got {odometry_noise!r:.60}")
     fusion = FusionParams() if (fusion is None and mesh == "fusion") else fusion
     traj = scene.trajectory(trajectory)
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     depth_renderer = make_renderer(scene, spec, backend=renderer)
-    odometry = odometry_of(traj.poses)
+    true_odometry = odometry_of(traj.poses)
+    odometry = true_odometry
+    if odometry_noise is not None:
+        odometry = noisy_odometry(true_odometry, odometry_noise,
+                                  np.random.SeedSequence(seed, spawn_key=(0xD0,)))
     mesh_info = {"mode": mesh, "max_jump_ratio": max_jump_ratio, "encoding": encoding}
     if mesh == "fusion":
         mesh_info["fusion"] = fusion.to_dict()
@@ -142,6 +156,7 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
             frames.append({
                 "file": name,
                 "odometry": odometry[k],
+                "true_odometry": true_odometry[k],
                 "true_pose": {"x": pose.x, "y": pose.y, "z": pose.height_m,
                               "yaw_deg": pose.yaw_deg, "tilt_deg": pose.tilt_deg},
             })
@@ -152,6 +167,7 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
             "kind": "simulated",
             "sensor": spec.to_dict(),
             "noise": noise.to_dict(),
+            "odometry_noise": None if odometry_noise is None else odometry_noise.to_dict(),
             "seed": int(seed),
             "mesh": mesh_info,
             "renderer": renderer,

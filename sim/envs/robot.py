@@ -1,0 +1,306 @@
+"""A disc robot carrying the Kinect, in the MuJoCo world of a scene.
+
+The robot is a body ``robot`` with two slide joints (world x, y) and a hinge about z, each driven
+by a velocity actuator, and one cylinder geom ``robot_base`` whose bottom stays
+``RobotParams.clearance_m`` above the floor plane (so it never touches the floor; every contact
+it makes is a collision with a wall or an obstacle). The Kinect is not a MuJoCo camera: depth is
+ray cast with ``mujoco.mj_multiRay`` from the sensor's pose on the robot, excluding the robot's
+own body, with the rays of :meth:`KinectSpec.pixel_rays` (as :class:`sim.render.DepthRenderer`).
+
+A motion is a target pose (x, y, yaw) reached by a velocity command proportional to the
+remaining error (capped at ``max_speed_m_s`` / ``max_turn_rad_s``), integrated by MuJoCo. When
+the target is reached the pose is set to the target exactly (so a discrete 0.25 m step is 0.25 m
+bit for bit); when a contact stops the robot short of it, the pose MuJoCo reached is kept and the
+motion counts as a collision.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from kinect_model.spec import TILT_LIMIT_DEG, KinectSpec
+from scenes.model import Pose, Scene
+from sim.mjcf import scene_to_mjcf
+
+__all__ = ["MotionResult", "RobotParams", "RobotSim", "robot_mjcf"]
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """The robot's body and its sensor mount.
+
+    Parameters
+    ----------
+    radius_m : float
+        Radius of the disc base (0.175 m: a 0.35 m robot, a TurtleBot-sized base).
+    body_height_m : float
+        Height of the cylinder geom.
+    clearance_m : float
+        Gap between the floor and the bottom of the geom.
+    mass_kg : float
+    sensor_height_m : float
+        Height of the Kinect's optical centre above the floor.
+    sensor_tilt_deg : float
+        The Kinect motor's tilt (positive up), within +-27 degrees.
+    max_speed_m_s, max_turn_rad_s : float
+        Caps of the velocity command.
+    timestep_s : float
+        MuJoCo's integration step.
+    """
+
+    radius_m: float = 0.175
+    body_height_m: float = 0.2
+    clearance_m: float = 0.02
+    mass_kg: float = 5.0
+    sensor_height_m: float = 0.64
+    sensor_tilt_deg: float = -15.0
+    max_speed_m_s: float = 1.0
+    max_turn_rad_s: float = 3.0
+    timestep_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("radius_m", "body_height_m", "clearance_m", "mass_kg", "sensor_height_m",
+                     "max_speed_m_s", "max_turn_rad_s", "timestep_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"RobotParams.{name} must be a number > 0, got {value!r}")
+        if not abs(self.sensor_tilt_deg) <= TILT_LIMIT_DEG:
+            raise ValueError(f"RobotParams.sensor_tilt_deg must be within +-{TILT_LIMIT_DEG:g}, "
+                             f"got {self.sensor_tilt_deg!r}")
+
+
+def robot_mjcf(scene: Scene, params: RobotParams = RobotParams()) -> str:
+    """The scene's MJCF (:func:`sim.mjcf.scene_to_mjcf`) with the robot added.
+
+    Returns
+    -------
+    xml : str
+        The scene's model plus a body ``robot`` (joints ``robot_x``, ``robot_y``,
+        ``robot_yaw``; geom ``robot_base``) appended to the worldbody, three velocity
+        actuators, and the ``implicitfast`` integrator (stable with stiff velocity servos).
+    """
+    root = ET.fromstring(scene_to_mjcf(scene))
+    option = root.find("option")
+    if option is None:
+        option = ET.SubElement(root, "option")
+    option.set("timestep", f"{params.timestep_s:.9g}")
+    option.set("integrator", "implicitfast")
+    world = root.find("worldbody")
+    if world is None:
+        raise ValueError("the scene's MJCF has no <worldbody>")
+    body = ET.SubElement(world, "body", name="robot", pos="0 0 0")
+    ET.SubElement(body, "joint", name="robot_x", type="slide", axis="1 0 0", damping="0")
+    ET.SubElement(body, "joint", name="robot_y", type="slide", axis="0 1 0", damping="0")
+    ET.SubElement(body, "joint", name="robot_yaw", type="hinge", axis="0 0 1", damping="0")
+    half = params.body_height_m / 2
+    ET.SubElement(body, "geom", name="robot_base", type="cylinder",
+                  size=f"{params.radius_m:.9g} {half:.9g}",
+                  pos=f"0 0 {params.clearance_m + half:.9g}", mass=f"{params.mass_kg:.9g}",
+                  condim="1", rgba="0.2 0.35 0.8 1")   # frictionless: a bump does not spin it
+    actuators = ET.SubElement(root, "actuator")
+    # kv sets the servo's time constant mass / kv = 25 ms
+    kv = params.mass_kg / 0.025
+    inertia = 0.5 * params.mass_kg * params.radius_m ** 2
+    for joint, gain in (("robot_x", kv), ("robot_y", kv), ("robot_yaw", inertia / 0.025)):
+        ET.SubElement(actuators, "velocity", name=f"{joint}_vel", joint=joint,
+                      kv=f"{gain:.9g}", ctrllimited="false")
+    return ET.tostring(root, encoding="unicode")
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    """What one motion did.
+
+    Attributes
+    ----------
+    collided : bool
+        A contact stopped the robot short of its target.
+    reached : bool
+        The target was reached (and the pose set to it exactly).
+    pose : (3,) float
+        ``(x, y, yaw_rad)`` after the motion, world frame.
+    """
+
+    collided: bool
+    reached: bool
+    pose: np.ndarray
+
+
+class RobotSim:
+    """The MuJoCo world of a scene with the robot in it: motion and depth from the robot.
+
+    Parameters
+    ----------
+    scene : Scene
+    spec : KinectSpec
+    params : RobotParams
+    """
+
+    #: A motion stops when the robot is this close to its target (metres, radians).
+    REACH_TOLERANCE = (1e-3, 1e-3)
+    #: Gain of the velocity command (1/s): command = gain * remaining error, capped.
+    GAIN = 15.0
+
+    def __init__(self, scene: Scene, spec: KinectSpec, params: RobotParams = RobotParams()):
+        if not isinstance(spec, KinectSpec):
+            raise TypeError(f"spec must be a KinectSpec, got {type(spec).__name__}")
+        self.scene, self.spec, self.params = scene, spec, params
+        self.model = mujoco.MjModel.from_xml_string(robot_mjcf(scene, params))
+        self.data = mujoco.MjData(self.model)
+        self.body_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "robot")
+        self.geom_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "robot_base")
+        self.floor_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        rays = spec.pixel_rays().reshape(-1, 3)
+        self._rays = rays
+        self._ray_length = np.linalg.norm(rays, axis=1)
+        self._unit_rays = rays / self._ray_length[:, None]
+        self._cutoff = float(spec.max_range_m * self._ray_length.max() * 1.01)
+        n = len(rays)
+        self._geomid = np.empty(n, dtype=np.int32)
+        self._dist = np.empty(n, dtype=np.float64)
+        self._normal = np.empty(3 * n, dtype=np.float64)
+        self.set_pose(0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ state
+
+    def set_pose(self, x: float, y: float, yaw_rad: float) -> None:
+        """Place the robot at rest at ``(x, y)`` world metres, heading ``yaw_rad``."""
+        self.data.qpos[:3] = (x, y, yaw_rad)
+        self.data.qvel[:] = 0.0
+        self.data.ctrl[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``(x, y, yaw_rad)``, world frame (yaw unwrapped)."""
+        return self.data.qpos[:3].copy()
+
+    def sensor_pose(self, pose: np.ndarray | None = None) -> Pose:
+        """The Kinect's :class:`Pose` for a robot pose (default: the current one)."""
+        x, y, yaw = self.pose if pose is None else pose
+        return Pose(float(x), float(y), math.degrees(float(yaw)), self.params.sensor_height_m,
+                    self.params.sensor_tilt_deg)
+
+    def in_contact(self) -> bool:
+        """Whether the robot's geom touches anything now."""
+        contact = self.data.contact
+        for i in range(self.data.ncon):
+            if contact.geom1[i] == self.geom_id or contact.geom2[i] == self.geom_id:
+                return True
+        return False
+
+    # ------------------------------------------------------------------ motion
+
+    def move_to(self, target: np.ndarray, *, max_time_s: float) -> MotionResult:
+        """Drive towards ``target`` ``(x, y, yaw_rad)`` for at most ``max_time_s`` seconds.
+
+        Parameters
+        ----------
+        target : (3,) float, world frame
+        max_time_s : float, > 0
+
+        Returns
+        -------
+        MotionResult
+        """
+        target = np.asarray(target, dtype=np.float64)
+        if target.shape != (3,) or not np.all(np.isfinite(target)):
+            raise ValueError(f"target must be a finite (3,) pose, got {target!r}")
+        if not max_time_s > 0:
+            raise ValueError(f"max_time_s must be > 0, got {max_time_s!r}")
+        p = self.params
+        touched = False
+        reached = False
+        n_steps = max(1, math.ceil(max_time_s / p.timestep_s))
+        for _ in range(n_steps):
+            error = target - self.data.qpos[:3]
+            if (math.hypot(error[0], error[1]) < self.REACH_TOLERANCE[0]
+                    and abs(error[2]) < self.REACH_TOLERANCE[1]):
+                reached = True
+                break
+            linear = error[:2] * self.GAIN
+            speed = math.hypot(*linear)
+            if speed > p.max_speed_m_s:
+                linear *= p.max_speed_m_s / speed
+            self.data.ctrl[:2] = linear
+            self.data.ctrl[2] = float(np.clip(error[2] * self.GAIN, -p.max_turn_rad_s,
+                                              p.max_turn_rad_s))
+            mujoco.mj_step(self.model, self.data)
+            touched = touched or self.in_contact()
+        else:
+            error = target - self.data.qpos[:3]
+            reached = (math.hypot(error[0], error[1]) < 0.01 and abs(error[2]) < 0.01)
+        if reached and not touched:
+            self.set_pose(*target)
+        else:
+            self.data.qvel[:] = 0.0
+            self.data.ctrl[:] = 0.0
+            mujoco.mj_forward(self.model, self.data)
+        return MotionResult(collided=touched and not reached, reached=reached, pose=self.pose)
+
+    def free_at(self, x: float, y: float, yaw_rad: float = 0.0) -> bool:
+        """Whether the robot placed at ``(x, y)`` touches nothing (the current pose is kept)."""
+        saved = self.pose
+        self.set_pose(x, y, yaw_rad)
+        free = not self.in_contact()
+        self.set_pose(*saved)
+        return free
+
+    # ------------------------------------------------------------------ sensing
+
+    def cast(self, pose: Pose, *, with_normals: bool = False):
+        """Ray cast the Kinect's depth from ``pose``, the robot's own body excluded.
+
+        Returns
+        -------
+        depth : (H, W) float32, metres along the optical axis, 0 = no reading
+        normals : (H, W, 3) float64 camera frame, or None
+        hit_floor : (H, W) bool
+            Readings on the floor geom.
+        """
+        rotation = pose.camera_to_world()
+        vec = np.ascontiguousarray(self._unit_rays @ rotation.T).reshape(-1)
+        n = self._dist.shape[0]
+        mujoco.mj_multiRay(self.model, self.data, pose.position, vec, None, 1, self.body_id,
+                           self._geomid, self._dist, self._normal if with_normals else None, n,
+                           self._cutoff)
+        depth = self._dist / self._ray_length
+        valid = ((self._geomid >= 0) & (depth >= self.spec.min_range_m)
+                 & (depth <= self.spec.max_range_m))
+        shape = (self.spec.height, self.spec.width)
+        depth = np.where(valid, depth, 0.0).astype(np.float32).reshape(shape)
+        hit_floor = (valid & (self._geomid == self.floor_id)).reshape(shape)
+        normals = None
+        if with_normals:
+            normals = self._normal.reshape(-1, 3) @ rotation
+            normals[~valid] = 0.0
+            normals = normals.reshape(*shape, 3)
+        return depth, normals, hit_floor
+
+    def projector_visibility(self, pose: Pose, depth: np.ndarray,
+                             tolerance_m: float = 1e-3) -> np.ndarray:
+        """Which readings the IR projector lights (as ``DepthRenderer.projector_visibility``)."""
+        shape = (self.spec.height, self.spec.width)
+        valid = (np.asarray(depth) > 0).reshape(-1)
+        visible = np.zeros(valid.shape, dtype=bool)
+        n = int(valid.sum())
+        if n == 0:
+            return visible.reshape(shape)
+        rotation = pose.camera_to_world()
+        projector = pose.position + rotation[:, 0] * self.spec.baseline_m
+        points = np.asarray(depth).reshape(-1)[valid, None].astype(np.float64) * self._rays[valid]
+        offsets = points @ rotation.T + (pose.position - projector)
+        length = np.linalg.norm(offsets, axis=1)
+        vec = np.ascontiguousarray(offsets / length[:, None]).reshape(-1)
+        geomid = np.empty(n, dtype=np.int32)
+        dist = np.empty(n, dtype=np.float64)
+        mujoco.mj_multiRay(self.model, self.data, projector, vec, None, 1, self.body_id, geomid,
+                           dist, None, n, float(length.max() * 1.01 + tolerance_m))
+        blocked = (geomid >= 0) & (dist < length * (1.0 - 1e-3) - tolerance_m)
+        visible[valid] = ~blocked
+        return visible.reshape(shape)

@@ -1,0 +1,267 @@
+"""The mapped-floor gymnasium environments: API conformance, determinism, motion, rewards."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from kinect_model.errors import SceneError
+from scenes.builtin import get_scene
+from sim.envs import ENV_IDS, NAV_ID, register_envs
+from sim.envs.episodes import Episode, episodes_path, load_episodes, sample_episode
+from sim.envs.floor_grid import WorldGrid
+from sim.envs.mapped_floor import (
+    FLOOR,
+    FORWARD,
+    NOT_FLOOR,
+    STOP,
+    TURN_LEFT,
+    TURN_RIGHT,
+    MappedFloorExploreEnv,
+    MappedFloorNavEnv,
+    OdometryNoise,
+)
+
+register_envs()
+
+# classroom-v1: 5.1 x 5.0 m; (1.2, 0.88) facing +x is the thesis's first pose, open floor ahead
+OPEN = Episode((1.2, 0.88, 0.0), (3.2, 0.88), 2.0)
+
+
+@pytest.fixture(scope="module")
+def nav():
+    return MappedFloorNavEnv("classroom", render_mode="rgb_array")
+
+
+def test_register_is_idempotent_and_ids_make_envs():
+    register_envs()
+    register_envs()
+    for env_id in ENV_IDS:
+        assert env_id in gym.registry
+        env = gym.make(env_id, scene="classroom")
+        assert env.spec.max_episode_steps == 500
+        env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_check_env_passes_with_render(env_id):
+    env = gym.make(env_id, scene="office", render_mode="rgb_array")
+    check_env(env.unwrapped, skip_render_check=False)
+    env.close()
+
+
+def _rollout(env_id, seed, n=50, **kwargs):
+    env = gym.make(env_id, scene="classroom", noise="gaussian",
+                   odometry_noise=OdometryNoise(0.02, 0.02, 0.01), **kwargs)
+    obs, _ = env.reset(seed=seed)
+    actions = np.random.default_rng(99).choice([FORWARD, TURN_LEFT, TURN_RIGHT], size=n)
+    trace = [obs]
+    rewards = []
+    for a in actions:
+        obs, reward, terminated, _truncated, info = env.step(int(a))
+        trace.append(obs)
+        rewards.append((reward, info["coverage"], info["collisions"]))
+        assert not terminated
+    env.close()
+    return trace, rewards
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_50_step_rollout(env_id):
+    trace_a, rewards_a = _rollout(env_id, 7)
+    trace_b, rewards_b = _rollout(env_id, 7)
+    assert rewards_a == rewards_b
+    for a, b in zip(trace_a, trace_b):
+        assert a.keys() == b.keys()
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key])
+    trace_c, _ = _rollout(env_id, 8, n=1)
+    assert not np.array_equal(trace_a[0]["depth"], trace_c[0]["depth"])
+
+
+def test_make_vec_async_two_envs():
+    envs = gym.make_vec(NAV_ID, num_envs=2, vectorization_mode="async", scene="classroom")
+    try:
+        obs, infos = envs.reset(seed=[1, 2])
+        assert obs["depth"].shape == (2, 120, 160)
+        assert obs["map"].dtype == np.uint8
+        obs, rewards, _terminated, _truncated, infos = envs.step(np.array([FORWARD, TURN_LEFT]))
+        assert rewards.shape == (2,)
+        assert infos["coverage"].shape == (2,)
+    finally:
+        envs.close()
+
+
+def test_forward_and_turn_are_exact_and_pose_is_odometry(nav):
+    obs, _info = nav.reset(seed=0, options={"episode": OPEN})
+    np.testing.assert_array_equal(obs["pose"], [0.0, 0.0, 0.0])
+    obs, *_ = nav.step(FORWARD)
+    np.testing.assert_allclose(nav.sim.pose, [1.45, 0.88, 0.0], atol=1e-12)
+    # the map frame's forward is -x (thesis 2.5)
+    np.testing.assert_allclose(obs["pose"], [-0.25, 0.0, 0.0], atol=1e-6)
+    obs, *_ = nav.step(TURN_LEFT)
+    assert nav.sim.pose[2] == pytest.approx(math.radians(10.0), abs=1e-12)
+    assert obs["pose"][2] == pytest.approx(math.radians(10.0), abs=1e-6)
+    nav.step(TURN_RIGHT)
+    assert nav.sim.pose[2] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_pointgoal_is_distance_and_angle_from_heading(nav):
+    obs, _ = nav.reset(seed=0, options={"episode": OPEN})
+    np.testing.assert_allclose(obs["pointgoal"], [2.0, 0.0], atol=1e-6)
+    left = Episode((1.2, 0.88, -90.0), (3.2, 0.88), 2.0)     # goal on the robot's left
+    obs, _ = nav.reset(seed=0, options={"episode": left})
+    np.testing.assert_allclose(obs["pointgoal"], [2.0, math.pi / 2], atol=1e-6)
+
+
+def test_wall_stops_robot_and_counts_a_collision():
+    env = MappedFloorNavEnv("classroom", mapped_floor_only=False, collision_penalty=0.5)
+    # 0.6 m from the wall x = 0, facing it: the second step (to 0.1 m) hits it
+    env.reset(seed=0, options={"episode": Episode((0.6, 2.5, 180.0), (3.0, 2.5), 2.4)})
+    _, _, _, _, info = env.step(FORWARD)
+    assert not info["collided"] and env.sim.pose[0] == pytest.approx(0.35, abs=1e-12)
+    _, _reward, _, _, info = env.step(FORWARD)
+    assert info["collided"] and info["collisions"] >= 1
+    assert info["reward_collision"] == -0.5
+    # the disc (radius 0.175) rests against the wall's face
+    assert env.sim.pose[0] == pytest.approx(0.175, abs=0.005)
+
+
+def test_mapped_floor_only_refuses_moves_onto_unknown():
+    # told nothing at the start, the robot's first step lies in the sensor's blind zone
+    env = MappedFloorNavEnv("classroom", start_known_radius_m=0.0)
+    env.reset(seed=0, options={"episode": OPEN})
+    _, _, _, _, info = env.step(FORWARD)
+    assert info["refused"] and info["refused_moves"] == 1
+    np.testing.assert_array_equal(env.sim.pose, [1.2, 0.88, 0.0])
+    free = MappedFloorNavEnv("classroom", start_known_radius_m=0.0, mapped_floor_only=False)
+    free.reset(seed=0, options={"episode": OPEN})
+    _, _, _, _, info = free.step(FORWARD)
+    assert not info["refused"] and free.sim.pose[0] == pytest.approx(1.45)
+
+
+def test_first_frame_maps_true_floor_in_the_map_frame(nav):
+    obs, info = nav.reset(seed=0, options={"episode": OPEN})
+    # nearly every mapped cell is on the free floor (the frames agree), and the map crop shows
+    # floor ahead of the robot (rows above the centre) and nothing behind it
+    assert info["mapped_floor_m2"] > 2.0
+    assert info["false_floor_m2"] < 0.05 * info["mapped_floor_m2"]
+    assert info["iou"] > 0.5
+    crop = obs["map"]
+    assert (crop[:20] == FLOOR).sum() > 200
+    assert (crop[40:] == FLOOR).sum() == 0
+    assert set(np.unique(crop)) <= {0, FLOOR, NOT_FLOOR}
+
+
+def test_nav_rewards_spl_and_success_on_a_straight_run():
+    env = MappedFloorNavEnv("classroom", success_bonus=2.5, slack=-0.01)
+    env.reset(seed=0, options={"episode": Episode((1.2, 0.88, 0.0), (2.2, 0.88), 1.0)})
+    progress = 0.0
+    start_geodesic = env._geodesic
+    for _ in range(4):
+        _, _, terminated, _, info = env.step(FORWARD)
+        progress += info["reward_progress"]
+        assert info["reward_slack"] == -0.01 and not terminated
+    assert progress == pytest.approx(start_geodesic - info["distance_to_goal_m"])
+    _, _reward, terminated, _, info = env.step(STOP)
+    assert terminated and info["success"] and info["reward_success"] == 2.5
+    assert info["path_length_m"] == pytest.approx(1.0)
+    assert info["spl"] == pytest.approx(min(1.0, 1.0 / 1.0))
+    # stopping far from the goal is a failure with SPL 0
+    env.reset(seed=0, options={"episode": OPEN})
+    _, _, terminated, _, info = env.step(STOP)
+    assert terminated and not info["success"] and info["spl"] == 0.0
+
+
+def test_explore_reward_is_newly_mapped_true_floor():
+    env = MappedFloorExploreEnv("classroom", false_floor_penalty=2.0)
+    _, info0 = env.reset(seed=0, options={"episode": OPEN})
+    total_new = total_false = 0.0
+    for a in [FORWARD, FORWARD, TURN_LEFT, TURN_LEFT, FORWARD, TURN_RIGHT]:
+        _, reward, _, _, info = env.step(a)
+        total_new += info["reward_new_floor"]
+        total_false += info["reward_false_floor"]
+        assert reward == pytest.approx(info["reward_new_floor"] + info["reward_false_floor"]
+                                       + info["reward_collision"] + info["reward_refused"])
+    true_gain = (info["mapped_floor_m2"] - info["false_floor_m2"]) \
+        - (info0["mapped_floor_m2"] - info0["false_floor_m2"])
+    assert total_new == pytest.approx(true_gain)
+    assert total_false == pytest.approx(-2.0 * (info["false_floor_m2"] - info0["false_floor_m2"]))
+    assert info["coverage"] > info0["coverage"]
+
+
+def test_continuous_action_moves_by_v_times_period():
+    env = MappedFloorNavEnv("classroom", action_type="continuous", max_speed_m_s=0.5,
+                            control_period_s=0.5)
+    assert isinstance(env.action_space, gym.spaces.Box)
+    env.reset(seed=0, options={"episode": OPEN})
+    env.step(np.array([1.0, 0.0], dtype=np.float32))
+    np.testing.assert_allclose(env.sim.pose, [1.45, 0.88, 0.0], atol=1e-9)
+    env.step(np.array([0.0, 0.5], dtype=np.float32))           # 0.5 rad/s for 0.5 s
+    assert env.sim.pose[2] == pytest.approx(0.25, abs=1e-9)
+
+
+def test_render_is_a_top_down_rgb_image(nav):
+    nav.reset(seed=0, options={"episode": OPEN})
+    image = nav.render()
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    assert image.shape[0] >= 256
+    # the robot (blue) and the goal (orange) are drawn
+    assert np.any(np.all(image == (40, 70, 210), axis=-1))
+    assert np.any(np.all(image == (255, 150, 0), axis=-1))
+
+
+def test_fixed_episodes_are_navigable_and_in_range():
+    for name in ("office-v1", "classroom-v1"):
+        episodes = load_episodes(episodes_path(name), scene_name=name)
+        assert len(episodes) == 20
+        grid = WorldGrid(get_scene(name))
+        for e in episodes[:5]:
+            assert grid.navigable[grid.cell_of(e.start)]
+            field = grid.geodesic_field(e.start)
+            assert grid.lookup(field, e.goal) == pytest.approx(e.geodesic_m)
+            assert 1.0 <= e.geodesic_m <= 6.0
+
+
+def test_sampled_episode_depends_on_seed_only():
+    grid = WorldGrid(get_scene("classroom"))
+    a, b = sample_episode(grid, 5), sample_episode(grid, 5)
+    assert a == b
+    assert 1.0 <= a.geodesic_m <= 6.0
+    with pytest.raises(SceneError, match="no start with a goal"):
+        sample_episode(grid, 0, min_geodesic_m=50.0, max_geodesic_m=60.0, max_tries=3)
+
+
+def test_bad_episode_file_names_the_field(tmp_path):
+    path = tmp_path / "x.json"
+    path.write_text(json.dumps({"format": "floorbench-episodes", "version": 1,
+                                "scene": "classroom-v1", "episodes": [{"start": [1, 2]}]}))
+    with pytest.raises(SceneError, match=r"episodes\[0\]"):
+        load_episodes(path)
+    with pytest.raises(SceneError, match="scene must be 'office-v1'"):
+        load_episodes(path, scene_name="office-v1")
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"action_type": "joystick"}, "action_type"),
+    ({"forward_step_m": 0.0}, "forward_step_m"),
+    ({"geodesic_range_m": (3.0, 1.0)}, "geodesic_range_m"),
+    ({"render_mode": "human"}, "render_mode"),
+    ({"noise": "bogus"}, "name must be one of"),
+])
+def test_bad_parameters_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        MappedFloorNavEnv("classroom", **kwargs)
+
+
+def test_bad_episode_option_and_step_before_reset():
+    env = MappedFloorNavEnv("classroom")
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
+        env.step(FORWARD)
+    with pytest.raises(ValueError, match="options\\['episode'\\]"):
+        env.reset(options={"episode": 99})
