@@ -43,7 +43,19 @@ def _read_manifest(capture_dir: Path) -> dict:
 
 def score_capture_map(capture_dir: str | os.PathLike, map_dir: str | os.PathLike, *,
                       gt_pixel_size_m: float = THESIS_GT_PIXEL_SIZE_M) -> MapScore:
-    """Score the map in ``map_dir`` against the ground truth of ``capture_dir``."""
+    """Score the map in ``map_dir`` against the ground truth of ``capture_dir``.
+
+    The map is brought into the world frame through the first frame's true pose. A map whose
+    ``map.json`` holds ``contour_subpixel_m`` has that contour scored too (the ``*_subpixel_*``
+    fields of :class:`MapScore`).
+
+    Raises
+    ------
+    CaptureError
+        For a capture without true poses or ground truth.
+    FloorbenchError
+        For a missing or malformed ``map.json``.
+    """
     capture_dir, map_dir = Path(capture_dir), Path(map_dir)
     manifest = _read_manifest(capture_dir)
     gt_path = capture_dir / "ground_truth.geojson"
@@ -58,6 +70,12 @@ def score_capture_map(capture_dir: str | os.PathLike, map_dir: str | os.PathLike
         return shapely.transform(geometry, lambda xy: map_to_world(xy, first_pose))
 
     contour_world = map_to_world(np.asarray(the_map["contour_m"], dtype=float), first_pose)
+    # the sub-pixel contour beside the thesis's pixel contour, when the mapper wrote one
+    subpixel = the_map.get("contour_subpixel_m")
+    subpixel_world = None
+    if subpixel is not None and len(subpixel) >= 3:
+        subpixel_world = map_to_world(np.asarray(subpixel, dtype=float).reshape(-1, 2),
+                                      first_pose)
     mapped_world = to_world(shape(the_map["floor_geometry"]))
     # frames the mapper skipped (no floor found) carry no rotation: compare the ones it used
     used_frames = [frame for frame in the_map["frames"] if not frame.get("skipped")]
@@ -66,4 +84,5 @@ def score_capture_map(capture_dir: str | os.PathLike, map_dir: str | os.PathLike
     true_yaw = [by_file[frame["file"]] for frame in used_frames]
     return score_map(contour_world, mapped_world, truth["observed_floor"], truth["free_floor"],
                      used_rotation_deg=used, true_yaw_deg=true_yaw,
-                     timings_s=the_map.get("timings_s", {}), gt_pixel_size_m=gt_pixel_size_m)
+                     timings_s=the_map.get("timings_s", {}), gt_pixel_size_m=gt_pixel_size_m,
+                     contour_subpixel_world=subpixel_world)

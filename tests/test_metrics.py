@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
-from eval.metrics import (area_scores, contour_error_cm, contour_error_exact_cm, map_to_world,
-                          rotation_errors_deg, score_map)
+from eval.metrics import (
+    area_scores,
+    contour_error_cm,
+    contour_error_exact_cm,
+    map_to_world,
+    rotation_errors_deg,
+    score_map,
+)
 
 
 def square(half: float, cx: float = 0.0, cy: float = 0.0) -> np.ndarray:
@@ -93,3 +99,118 @@ def test_score_map_of_a_perfect_map():
     assert score.coverage == pytest.approx(0.5)
     assert score.rotation_error_deg == pytest.approx([0.0])
     assert score.to_dict()["schema_version"] == 1
+
+
+# ----------------------------------------------------------------------------- thesis 2.7
+
+
+def test_thesis_error_is_pixel_distance_times_pixel_size():
+    # True contour: the line y = 0 (the bottom of a wide box); output: the segment y = 0.09 m,
+    # 3 pixels away at 3 cm pixels. Every output pixel sits 3 pixels from the true contour, so
+    # the mean is 3 px x 3 cm = 9 cm however densely the output contour is sampled.
+    truth = box(-1.0, 0.0, 1.0, 2.0)
+    output = np.array([[-0.5, 0.0901], [0.5, 0.0901], [0.0, 0.0902]])
+    # the third point closes the thin triangle along the same pixel row
+    assert contour_error_cm(output, truth) == pytest.approx(9.0, abs=1e-9)
+
+
+def test_thesis_error_ignores_holes_of_the_truth():
+    # the output contour is an outer contour: a hole in the true floor (an obstacle) is not
+    # part of the contour it is compared with
+    outer = square(1.0)
+    truth = Polygon(outer, holes=[square(0.2)[::-1]])
+    assert contour_error_cm(outer, truth) < 0.5
+    exact = contour_error_exact_cm(outer, truth)
+    assert exact["gt_to_map_cm"] < 1e-6
+
+
+def test_thesis_error_refuses_bad_pixel_and_empty_truth():
+    with pytest.raises(ValueError, match="gt_pixel_size_m"):
+        contour_error_cm(square(1.0), Polygon(square(1.0)), gt_pixel_size_m=0)
+    with pytest.raises(ValueError, match="empty"):
+        contour_error_cm(square(1.0), Polygon())
+    with pytest.raises(ValueError, match="spacing_m"):
+        contour_error_exact_cm(square(1.0), Polygon(square(1.0)), spacing_m=-1.0)
+
+
+def test_exact_errors_of_a_contour_inside_a_rectangle():
+    # map: the 2 x 1 rectangle's left half; truth: the whole rectangle.
+    # map -> truth: 3 sides (2 m) on the truth, the 1 m cut at x = 1 has mean distance to the
+    # truth's boundary of (integral over y of min(y, 1 - y, 1)) / 1 = 0.25 m; over 4 m of
+    # contour: 0.25 / 4 = 6.25 cm. truth -> map: the truth's 6 m boundary; its left half (3 m)
+    # lies on the map, the right half's top and bottom (1 m each, x from 1 to 2) are x - 1 from
+    # the cut (integral 0.5 each), its right side (1 m) is 1 m away (integral 1):
+    # (0.5 + 0.5 + 1) / 6 = 33.33 cm.
+    truth = box(0, 0, 2, 1)
+    ours = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
+    exact = contour_error_exact_cm(ours, truth, spacing_m=0.001)
+    assert exact["map_to_gt_cm"] == pytest.approx(6.25, abs=0.01)
+    assert exact["gt_to_map_cm"] == pytest.approx(100 * 2 / 6, abs=0.02)
+
+
+# ----------------------------------------------------------------------------- areas, frames
+
+
+def test_coverage_and_false_floor_against_the_free_floor():
+    from eval.metrics import coverage
+
+    mapped = box(0, 0, 2, 1)                      # 2 m2
+    free = box(0, 0, 4, 1).difference(box(1.5, 0, 2, 1))  # 3.5 m2, an obstacle at x 1.5-2
+    assert coverage(mapped, free) == pytest.approx(1.5 / 3.5)
+    scores = area_scores(mapped, box(0, 0, 1, 1), free_floor=free)
+    assert scores["false_floor_m2"] == pytest.approx(0.5)   # mapped onto the obstacle
+    assert scores["precision"] == pytest.approx(0.5)
+    with pytest.raises(TypeError, match="mapped must be a shapely geometry"):
+        area_scores(np.zeros((3, 2)), box(0, 0, 1, 1))
+    with pytest.raises(ValueError, match="free_floor has no area"):
+        coverage(mapped, Polygon())
+
+
+def test_world_to_map_inverts_map_to_world():
+    from eval.metrics import world_to_map
+
+    pose = {"x": 1.2, "y": 0.88, "yaw_deg": 28.0}
+    xy = np.array([[-2.1, -0.7], [0.0, 0.0], [0.3, 1.1]])
+    np.testing.assert_allclose(world_to_map(map_to_world(xy, pose), pose), xy, atol=1e-12)
+    # facing +x from (1, 2): 1 m forward in the world is map (-1, 0)
+    np.testing.assert_allclose(world_to_map([[2.0, 2.0]], {"x": 1, "y": 2, "yaw_deg": 0}),
+                               [[-1.0, 0.0]], atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- MapScore
+
+
+def test_score_map_scores_the_subpixel_contour_in_its_own_fields():
+    truth = box(0, 0, 2, 1)
+    pixel_contour = np.array([[0, 0], [2, 0], [2, 1.05], [0, 1.05]], dtype=float)  # 5 cm off
+    subpixel = np.asarray(truth.exterior.coords)[:-1]
+    score = score_map(pixel_contour, truth, truth, truth, used_rotation_deg=[0, 12.5, 24.0],
+                      true_yaw_deg=[0, 12, 24], timings_s={}, contour_subpixel_world=subpixel)
+    assert score.contour_error_exact_subpixel_cm == pytest.approx(0.0, abs=1e-6)
+    assert score.contour_error_subpixel_cm < score.contour_error_cm
+    # 2 m of the pixel contour's 6.1 m sit 5 cm off, the two 5 cm ends at 2.5 cm on average
+    assert score.contour_error_exact_cm == pytest.approx(100 * (2 * 0.05 + 2 * 0.05 * 0.025)
+                                                         / 6.1, abs=0.01)
+    assert score.rotation_error_deg == pytest.approx([0.5, -0.5])
+    assert score.rotation_error_max_deg == pytest.approx(0.5)
+    d = score.to_dict()
+    assert d["hausdorff95_subpixel_cm"] == pytest.approx(0.0, abs=1e-6)
+    # without a sub-pixel contour the fields are None (and JSON null)
+    plain = score_map(pixel_contour, truth, truth, truth, used_rotation_deg=[0],
+                      true_yaw_deg=[0], timings_s={})
+    assert plain.contour_error_subpixel_cm is None and plain.rotation_error_max_deg == 0.0
+
+
+def test_summarise_scores_gives_mean_and_sample_spread():
+    from eval.metrics import summarise_scores
+
+    scores = [{"schema_version": 1, "a": 1.0, "r": [0.0, 2.0], "s": None, "t": {"x": 1}},
+              {"schema_version": 1, "a": 3.0, "r": [2.0, 4.0], "s": None, "t": {"x": 2}}]
+    summary = summarise_scores(scores)
+    assert summary["a"] == {"mean": 2.0, "std": pytest.approx(math.sqrt(2)), "min": 1.0,
+                            "max": 3.0, "n": 2}
+    assert summary["r"]["mean"] == [1.0, 3.0]
+    assert "s" not in summary and "t" not in summary and "schema_version" not in summary
+    assert summarise_scores(scores[:1])["a"]["std"] == 0.0
+    with pytest.raises(ValueError, match="at least one"):
+        summarise_scores([])

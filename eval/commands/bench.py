@@ -2,6 +2,8 @@
 
 Suites:
 
+- ``mapping``: the fast and faithful modes per stage, against frame size and capture length, peak
+  memory, and an Open3D peer (see :mod:`eval.bench_mapping`); one core.
 - ``sensor``: one 640x480 frame of the classroom with the full ``kinect`` noise model, from the
   pose to the PLY file on disk (ray cast with normals, projector ray cast, noise, ``grid`` mesh,
   binary PLY); the median over ``--repeats`` runs, the stages, and the PLY's size. Goal: median
@@ -25,9 +27,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from eval.bench_mapping import mapping_markdown
 from eval.commands.common import console
 
-SUITES = ("sensor",)
+SUITES = ("sensor", "mapping")
 
 
 def machine_info() -> dict:
@@ -134,6 +137,21 @@ def sensor_markdown(result: dict, info: dict) -> str:
     return "\n".join(lines)
 
 
+def bench_mapping_one_core(repeats: int, seed: int) -> dict:
+    """The mapping suite in a child process with one BLAS/OpenMP thread (set before numpy
+    loads, which in this process it already has)."""
+    import subprocess
+
+    from eval.bench_mapping import ONE_CORE_ENV
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "mapping.json"
+        subprocess.run([sys.executable, "-m", "eval.bench_mapping", "--json", str(out),
+                        "--repeats", str(repeats), "--seed", str(seed)], check=True,
+                       env={**os.environ, **ONE_CORE_ENV})
+        return json.loads(out.read_text())
+
+
 def _replace_section(text: str, suite: str, body: str) -> str:
     start, end = f"<!-- bench:{suite} -->", f"<!-- /bench:{suite} -->"
     block = f"{start}\n{body}\n{end}"
@@ -158,6 +176,13 @@ def run(args) -> int:
     results = json.loads(json_path.read_text()) if json_path.is_file() else {}
     text = md_path.read_text() if md_path.is_file() else ""
     for suite in args.suite:
+        if suite == "mapping":
+            result = bench_mapping_one_core(args.repeats, args.seed)
+            results[suite] = {**info, **result}
+            text = _replace_section(text, suite, mapping_markdown(result, info))
+            console.print(f"{suite}: fast {1000 * result['fast']['total']['median']:.1f} ms, "
+                          f"faithful {result['faithful']['total']['median']:.2f} s per frame")
+            continue
         result = bench_sensor(args.repeats, args.seed)
         results[suite] = {**info, **result}
         text = _replace_section(text, suite, sensor_markdown(result, info))
@@ -174,7 +199,7 @@ def add_parser(sub) -> None:
                        description="Run benchmark suites and write their results into a "
                                    "section of BENCHMARKS.md and into a JSON file.")
     p.add_argument("--suite", action="append", choices=SUITES, default=None,
-                   help="suite to run (repeatable; default all: sensor)")
+                   help="suite to run (repeatable; default all: sensor, mapping)")
     p.add_argument("--repeats", type=int, default=7, help="runs per measurement (default 7)")
     p.add_argument("--out", default="BENCHMARKS.md", help="markdown file (default BENCHMARKS.md)")
     p.add_argument("--json", default="benchmarks.json",

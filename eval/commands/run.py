@@ -1,55 +1,251 @@
-"""``floorbench run``: a thesis experiment end to end (the main job)."""
+"""``floorbench run``: a thesis experiment end to end, with its report (the main job).
+
+``run exp1`` / ``run exp2`` (the default) capture, map and score one of the thesis's
+experiments, draw the thesis's figures and write ``report.md`` / ``report.html``; ``run table8``
+maps experiment 2 at every (faces, pixel size) of Table 8; ``run table9`` times every stage of
+both experiments beside the thesis's Tables 9 and 10. ``--seeds N`` repeats with seeds
+``--seed`` .. ``--seed + N - 1`` and reports mean and spread.
+
+Output folder (``--out``, default ``./floorbench-out/NAME``)::
+
+    one seed:   capture/ map/ metrics.json report.md report.html figures/
+    N seeds:    seeds/seed_S/{capture,map,metrics.json} metrics.json (mean, spread, per seed)
+                report.md report.html figures/ (figures of the first seed)
+"""
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import time
 from pathlib import Path
 
 from rich.table import Table
 
-from eval.commands.capture import do_capture
-from eval.commands.common import console, fmt
+from eval.commands.common import console, err_console, progress_bar
 from eval.commands.map_options import add_map_options, map_params_from_args
-from eval.commands.sensor_options import add_sensor_options
-from eval.commands.map import do_map
+from eval.commands.sensor_options import add_sensor_options, noise_from_args, spec_from_args
+
+EXPERIMENT_CHOICES = ["exp1", "exp2", "table8", "table9"]
+
+
+def _capture_options(args) -> dict:
+    """``write_capture`` keywords from the sensor options (PLY encoding, mesh mode)."""
+    from eval.commands import sensor_options
+
+    if hasattr(sensor_options, "encoding_from_args"):
+        options = {"encoding": sensor_options.encoding_from_args(args)}
+    else:
+        options = {"encoding": "ascii" if args.ascii else "binary_little_endian"}
+    if hasattr(sensor_options, "mesh_from_args"):
+        mesh, fusion = sensor_options.mesh_from_args(args)
+        if mesh != "grid":
+            options.update(mesh=mesh, fusion=fusion)
+    return options
+
+
+def _seeds(args) -> list[int]:
+    if args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    return list(range(args.seed, args.seed + args.seeds))
+
+
+def _seed_dir(out: Path, seed: int, n_seeds: int) -> Path:
+    return out if n_seeds == 1 else out / "seeds" / f"seed_{seed}"
+
+
+def _run_seeds(experiment, out: Path, args, *, quiet: bool = False) -> list:
+    """Every seed of one experiment, each in its own folder."""
+    from eval.experiments import run_experiment
+
+    base = map_params_from_args(args, experiment.map_params)
+    rotation = args.rotation or experiment.rotation_source
+    spec = spec_from_args(args, experiment.sensor)
+    noise = noise_from_args(args)
+    seeds = _seeds(args)
+    runs = []
+    for seed in seeds:
+        params = dataclasses.replace(base, seed=seed, rotation_source=rotation)
+        label = f"{experiment.name} seed {seed}"
+        with progress_bar(label, 1, enabled=not quiet) as update:
+            run = run_experiment(experiment, _seed_dir(out, seed, len(seeds)), spec=spec,
+                                 noise=noise, seed=seed, params=params,
+                                 trajectory=args.trajectory,
+                                 capture_options=_capture_options(args), progress=update)
+        for warning in run.result.warnings:
+            err_console.print(f"warning ({label}): {warning}")
+        runs.append(run)
+    return runs
+
+
+def _write_seed_summary(out: Path, name: str, runs: list) -> None:
+    """``metrics.json`` of several seeds: the means at the top level (the keys of one seed's
+    metrics.json), with ``summary`` (mean, std, min, max) and ``per_seed``."""
+    from eval.atomic import write_json_atomic
+    from eval.metrics import summarise_scores
+
+    per_seed = [run.score.to_dict() for run in runs]
+    summary = summarise_scores(per_seed)
+    data = {"schema_version": 1, "kind": "floorbench-seeds", "experiment": name,
+            "seeds": [run.seed for run in runs]}
+    data.update({key: stats["mean"] for key, stats in summary.items()})
+    data["summary"] = summary
+    data["per_seed"] = per_seed
+    write_json_atomic(out / "metrics.json", data)
+
+
+def _print_table(title: str, headers: list[str], rows: list) -> None:
+    table = Table(title=title)
+    for header in headers:
+        table.add_column(header, overflow="fold", no_wrap=header == headers[0])
+    for row in rows:
+        table.add_row(*[str(c) for c in row])
+    console.print(table)
+
+
+def _run_experiment_command(name: str, out: Path, args) -> None:
+    from eval.experiments import get_experiment
+    from eval.figures import experiment_figures
+    from eval.report import experiment_sections, key_numbers, write_report
+
+    experiment = get_experiment(name)
+    console.print(f"[bold]{experiment.title}[/bold]")
+    runs = _run_seeds(experiment, out, args)
+    if len(runs) > 1:
+        _write_seed_summary(out, name, runs)
+    if not args.no_report:
+        with progress_bar("figures and report", 1) as update:
+            figures = experiment_figures(experiment, runs[0])
+            write_report(out, f"floorbench {name}: {experiment.title}",
+                         experiment_sections(experiment, runs, figures))
+            update(1, 1)
+    suffix = f" (mean ± spread over {len(runs)} seeds)" if len(runs) > 1 else ""
+    _print_table(f"{name}: thesis vs floorbench{suffix}",
+                 ["figure", "thesis", "source", "floorbench"], key_numbers(experiment, runs))
+
+
+def _parse_list(text: str, kind, option: str) -> list:
+    try:
+        values = [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"{option} must be a comma-separated list, got {text!r}") from None
+    if not values:
+        raise ValueError(f"{option} must not be empty, got {text!r}")
+    return values
+
+
+def _run_table8(out: Path, args) -> None:
+    from eval.atomic import write_json_atomic
+    from eval.experiments import get_experiment, run_table8, table8_trends
+    from eval.report import mean_std, table8_sections, write_report
+    from scenes.builtin import get_scene
+    from sim.capture import write_capture
+
+    faces = _parse_list(args.faces_grid, int, "--faces-grid")
+    pixels = _parse_list(args.pixel_grid, float, "--pixel-grid")
+    experiment = get_experiment("exp2")
+    console.print(f"[bold]Table 8 (thesis 3.2.6): {experiment.title}; faces {faces} x pixel "
+                  f"{[f'{100 * p:g} cm' for p in pixels]}[/bold]")
+    base = map_params_from_args(args, experiment.map_params)
+    rotation = args.rotation or experiment.rotation_source
+    spec, noise = spec_from_args(args, experiment.sensor), noise_from_args(args)
+    scene = get_scene(experiment.scene)
+    seeds = _seeds(args)
+    grids = []
+    for seed in seeds:
+        seed_out = _seed_dir(out, seed, len(seeds))
+        with progress_bar(f"table8 seed {seed}: capture", 1) as update:
+            write_capture(scene, seed_out / "capture", spec=spec, trajectory=args.trajectory,
+                          noise=noise, seed=seed, progress=update, **_capture_options(args))
+        params = dataclasses.replace(base, seed=seed, rotation_source=rotation)
+        with progress_bar(f"table8 seed {seed}: decimate and map each cell", 1) as update:
+            grids.append(run_table8(seed_out / "capture", seed_out / "table8", params,
+                                    faces=faces, pixel_sizes_m=pixels, progress=update))
+
+    cells = []
+    for index, cell in enumerate(grids[0]):
+        seeds_cells = [grid[index] for grid in grids]
+        entry = {"faces": cell.faces, "pixel_size_m": cell.pixel_size_m,
+                 "thesis_cm": cell.thesis_cm}
+        for key in ("contour_error_cm", "contour_error_subpixel_cm", "contour_error_exact_cm",
+                    "contour_error_exact_subpixel_cm", "iou", "false_floor_m2"):
+            values = [c.score.get(key) for c in seeds_cells]
+            entry[key] = (None if any(v is None for v in values)
+                          else sum(values) / len(values))
+            entry[f"{key}_per_seed"] = values
+        cells.append(entry)
+    write_json_atomic(out / "metrics.json", {
+        "schema_version": 1, "kind": "floorbench-table8", "seeds": seeds, "cells": cells,
+        "trends_pixel_contour": [table8_trends(grid) for grid in grids],
+        "trends_subpixel_contour": [table8_trends(grid, "contour_error_subpixel_cm")
+                                    for grid in grids]})
+    sensor = spec.to_dict()
+    setup = (f"Experiment 2's capture ({sensor.get('width')}x{sensor.get('height')}, noise "
+             f"`{noise.to_dict().get('name')}`, seeds {seeds}) decimated once per face count and "
+             f"mapped at every pixel size; other settings as experiment 2 (rotation from "
+             f"`{rotation}`). Errors: mean ± spread over the seeds.")
+    if not args.no_report:
+        write_report(out, "floorbench table8: thesis Table 8", table8_sections(grids, setup))
+    rows = []
+    for index, cell in enumerate(grids[0]):
+        seeds_cells = [grid[index] for grid in grids]
+        rows.append([cell.faces, f"{100 * cell.pixel_size_m:g} cm",
+                     "-" if cell.thesis_cm is None else f"{cell.thesis_cm:.2f}",
+                     mean_std([c.contour_error_cm for c in seeds_cells], 2),
+                     mean_std([c.contour_error_subpixel_cm for c in seeds_cells], 2)])
+    _print_table("Table 8: contour error (cm), thesis vs floorbench",
+                 ["faces", "pixel", "thesis", "floorbench (pixel contour)",
+                  "floorbench (sub-pixel)"], rows)
+
+
+def _run_table9(out: Path, args) -> None:
+    from eval.atomic import write_json_atomic
+    from eval.experiments import THESIS_TABLE9, THESIS_TABLE10, get_experiment
+    from eval.report import TABLE9_STAGES, table9_sections, write_report
+
+    console.print("[bold]Tables 9 and 10 (thesis 4): running times of both experiments[/bold]")
+    runs_by = {name: _run_seeds(get_experiment(name), out / name, args)
+               for name in ("exp1", "exp2")}
+    data = {"schema_version": 1, "kind": "floorbench-table9", "seeds": _seeds(args),
+            "experiments": {}}
+    rows = []
+    for name, runs in runs_by.items():
+        per_stage = {}
+        for stage, label in TABLE9_STAGES:
+            per_stage[stage] = sum(
+                sum(t.get(stage, 0.0) for t in r.result.timings_s["per_frame"])
+                / len(r.result.timings_s["per_frame"]) for r in runs) / len(runs)
+            rows.append([name, label, THESIS_TABLE9[name].get(stage, "-"),
+                         f"{per_stage[stage]:.3f}"])
+        per_stage["total"] = sum(per_stage.values())
+        rows.append([name, "total per frame", THESIS_TABLE9[name]["total"],
+                     f"{per_stage['total']:.3f}"])
+        contour = sum(r.result.timings_s["total"].get("contour", 0.0) + r.wall_s["score"]
+                      for r in runs) / len(runs)
+        rows.append([name, "contour + error (Table 10)", THESIS_TABLE10[name], f"{contour:.3f}"])
+        data["experiments"][name] = {"per_frame_s": per_stage, "contour_and_error_s": contour,
+                                     "thesis_per_frame_s": THESIS_TABLE9[name],
+                                     "thesis_contour_and_error_s": THESIS_TABLE10[name]}
+    write_json_atomic(out / "metrics.json", data)
+    if not args.no_report:
+        write_report(out, "floorbench table9: thesis Tables 9 and 10", table9_sections(runs_by))
+    _print_table("Tables 9 / 10: seconds per frame, thesis (MATLAB, AMD FX-6300) vs floorbench",
+                 ["experiment", "stage", "thesis (s)", "floorbench (s)"], rows)
 
 
 def run(args) -> int:
-    from eval.atomic import write_json_atomic
-    from eval.experiments import get_experiment
-    from eval.score import score_capture_map
-    from scenes.builtin import get_scene
-
-    experiment = get_experiment(args.experiment)
-    out = Path(args.out) if args.out else Path("floorbench-out") / experiment.name
-    scene = get_scene(experiment.scene)
-    console.print(f"[bold]{experiment.title}[/bold]")
+    name = args.experiment
+    out = Path(args.out) if args.out else Path("floorbench-out") / name
     started = time.perf_counter()
-    do_capture(scene, out / "capture", args, sensor=experiment.sensor)
-    result = do_map(out / "capture", out / "map", map_params_from_args(args, experiment.map_params))
-    score = score_capture_map(out / "capture", out / "map")
-    write_json_atomic(out / "metrics.json", score.to_dict())
+    if name == "table8":
+        _run_table8(out, args)
+    elif name == "table9":
+        _run_table9(out, args)
+    else:
+        _run_experiment_command(name, out, args)
     elapsed = time.perf_counter() - started
-
-    ours = {
-        "contour_error_cm": score.contour_error_cm,
-        "n_frames": len(result.frames),
-        "planes_per_frame": [len(frame.planes) for frame in result.frames],
-        "estimated_rotation_deg": [
-            frame.estimated_rotation_deg for frame in result.frames[1:]],
-    }
-    table = Table(title=f"{experiment.name}: thesis vs floorbench")
-    for column in ("figure", "thesis", "source", "floorbench"):
-        table.add_column(column)
-    for key, (value, source) in experiment.thesis.items():
-        table.add_row(key, fmt(value), source, fmt(ours.get(key)))
-    for key in ("contour_error_exact_cm", "iou", "precision", "recall", "false_floor_m2",
-                "coverage"):
-        table.add_row(key, "-", "-", fmt(getattr(score, key)))
-    table.add_row("rotation_error_deg", "-", "-", fmt(score.rotation_error_deg))
-    console.print(table)
-    console.print(f"outputs in {out}/ (capture/, map/map.json, map/map.png, metrics.json); "
-                  f"{elapsed:.1f} s in all")
+    written = "metrics.json" + ("" if args.no_report else ", report.md, report.html")
+    console.print(f"outputs in {out}/ ({written}); {elapsed:.1f} s in all")
     return 0
 
 
@@ -57,12 +253,28 @@ def run(args) -> int:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("run", help="run a thesis experiment end to end (the main job)",
-                       description="Capture, map and score one of the thesis's experiments, and "
-                                   "print our figures beside the thesis's.")
-    p.add_argument("experiment", nargs="?", default="exp2", choices=["exp1", "exp2"],
-                   help="exp1 (corner, thesis 3.1) or exp2 (classroom, thesis 3.2; default)")
+    p = sub.add_parser(
+        "run", help="run a thesis experiment end to end, with its report (the main job)",
+        description="Capture, map and score one of the thesis's experiments, draw its figures, "
+                    "write report.md and a self-contained report.html, and print our figures "
+                    "beside the thesis's.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="experiments:\n"
+               "  exp1    the corner (thesis 3.1, Tables 2-4, Figs. 21-30)\n"
+               "  exp2    the classroom (thesis 3.2, Tables 5-7, Figs. 31-44; the default)\n"
+               "  table8  exp2 at faces {1000,3000,6000} x pixel {5,10,20} cm (Table 8)\n"
+               "  table9  time per stage per frame of exp1 and exp2 (Tables 9 and 10)")
+    p.add_argument("experiment", nargs="?", default="exp2", choices=EXPERIMENT_CHOICES,
+                   help="exp1, exp2 (default), table8 or table9")
     p.add_argument("--out", help="output folder (default ./floorbench-out/EXPERIMENT)")
+    p.add_argument("--seeds", type=int, default=1, metavar="N",
+                   help="run seeds SEED .. SEED+N-1 and report mean and spread (default 1)")
+    p.add_argument("--no-report", action="store_true",
+                   help="skip the figures and report.md / report.html")
+    p.add_argument("--faces-grid", default="1000,3000,6000", metavar="N,N,...",
+                   help="table8: face counts (default 1000,3000,6000)")
+    p.add_argument("--pixel-grid", default="0.05,0.1,0.2", metavar="M,M,...",
+                   help="table8: pixel sizes, metres (default 0.05,0.1,0.2)")
     add_sensor_options(p)
     add_map_options(p)
     p.set_defaults(func=run)
