@@ -85,7 +85,7 @@ def _repeat_capture(source: Path, out: Path, n_frames: int) -> Path:
 def _fast_frames(capture: Path, passes: int, seed: int) -> dict:
     import numpy as np
 
-    from kinect_model.ply import read_ply
+    from kinect_model.ply import read_ply_arrays
     from mapping.capture_io import read_capture
     from mapping.fast import IncrementalFloorMap, fast_params_from, map_frame_fast
     from mapping.params import PipelineParams
@@ -96,9 +96,9 @@ def _fast_frames(capture: Path, passes: int, seed: int) -> dict:
         floor_map = IncrementalFloorMap(params.pixel_size_m)
         for k, frame in enumerate(read_capture(capture)):
             t0 = time.perf_counter()
-            mesh = read_ply(frame.path)
+            vertices, faces = read_ply_arrays(frame.path)
             t1 = time.perf_counter()
-            result = map_frame_fast(mesh.vertices, mesh.faces, frame.translation_m,
+            result = map_frame_fast(vertices, faces, frame.translation_m,
                                     frame.rotation_deg, params, np.random.default_rng([seed, k]))
             t2 = time.perf_counter()
             floor_map.add(result.cells)
@@ -151,7 +151,7 @@ def _peer(capture: Path, passes: int, seed: int) -> dict:
                 f"{exc}); install the optional peer with `pip install open3d`"}
     import numpy as np
 
-    from kinect_model.ply import read_ply
+    from kinect_model.ply import read_ply_arrays
     from mapping.capture_io import read_capture
     from mapping.fast import fast_params_from, map_frame_fast
     from mapping.params import PipelineParams
@@ -161,8 +161,8 @@ def _peer(capture: Path, passes: int, seed: int) -> dict:
     for _ in range(passes):
         for k, frame in enumerate(read_capture(capture)):
             t0 = time.perf_counter()
-            mesh = read_ply(frame.path)
-            map_frame_fast(mesh.vertices, mesh.faces, frame.translation_m, frame.rotation_deg,
+            vertices, faces = read_ply_arrays(frame.path)
+            map_frame_fast(vertices, faces, frame.translation_m, frame.rotation_deg,
                            params, np.random.default_rng([seed, k]))
             ours_s = time.perf_counter() - t0
             peer_s = _open3d_frame(frame.path)

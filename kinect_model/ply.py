@@ -25,7 +25,7 @@ import numpy as np
 
 from kinect_model.errors import PlyFormatError
 
-__all__ = ["PlyMesh", "PlyEncoding", "read_ply", "write_ply"]
+__all__ = ["PlyMesh", "PlyEncoding", "read_ply", "read_ply_arrays", "write_ply"]
 
 PlyEncoding = Literal["binary_little_endian", "binary_big_endian", "ascii"]
 _ENCODINGS = ("binary_little_endian", "binary_big_endian", "ascii")
@@ -685,3 +685,72 @@ def read_ply(path: str | os.PathLike) -> PlyMesh:
         lengths, items = parsed["face"][1][_face_list(face).name]
         faces = _triangulate(lengths, items, vertices.shape[0], name)
     return PlyMesh(vertices, faces)
+
+
+def _is_grid_layout(header: _Header) -> bool:
+    """Binary little-endian, float x y z vertices and uchar/int triangle lists, nothing else:
+    the layout floorbench writes, readable as zero-copy views."""
+    if header.encoding != "binary_little_endian" or len(header.elements) != 2:
+        return False
+    vertex, face = header.elements
+    return (vertex.name == "vertex" and face.name == "face"
+            and [(q.name, q.type_code, q.count_code) for q in vertex.properties]
+            == [("x", "f4", None), ("y", "f4", None), ("z", "f4", None)]
+            and len(face.properties) == 1 and face.properties[0].count_code == "u1"
+            and face.properties[0].type_code in ("i4", "u4"))
+
+
+def read_ply_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read a PLY mesh as compact arrays, fast for the layout floorbench writes.
+
+    For a binary little-endian file of float ``x y z`` vertices and ``uchar``-counted integer
+    triangle lists (what :func:`write_ply` and Kinect Fusion Explorer write) the arrays are
+    read-only views of the file's bytes through ``numpy.frombuffer`` with a structured dtype,
+    checked (every face a triangle, every index in range, every coordinate finite) but not
+    copied; any other file goes through :func:`read_ply`. Same errors as :func:`read_ply`.
+
+    Returns
+    -------
+    vertices : (n, 3) float32, metres
+    faces : (m, 3) int32 (or int64 from the general reader)
+    """
+    name = os.fspath(path)
+    with open(path, "rb") as handle:
+        file_size = os.fstat(handle.fileno()).st_size
+        header = _read_header(handle, name)
+        if not _is_grid_layout(header):
+            mesh = None
+        else:
+            vertex, face = header.elements
+            needed = 12 * vertex.count + 13 * face.count
+            available = file_size - header.data_offset
+            if needed != available:
+                mesh = None  # truncated or padded: let the general reader say what is wrong
+            else:
+                buf = handle.read()
+                mesh = True
+    if mesh is None:
+        return read_ply_arrays_general(path)
+    vertices = np.frombuffer(buf, dtype="<f4", count=3 * vertex.count).reshape(-1, 3)
+    records = np.frombuffer(buf, dtype=np.dtype([("n", "u1"), ("i", "<i4", (3,))]),
+                            count=face.count, offset=12 * vertex.count)
+    faces = records["i"]
+    if face.count:
+        if not np.all(records["n"] == 3):
+            return read_ply_arrays_general(path)
+        lo, hi = int(faces.min()), int(faces.max())
+        if lo < 0 or hi >= vertex.count:
+            bad = int(np.flatnonzero(((faces < 0) | (faces >= vertex.count)).any(axis=1))[0])
+            raise _fail(name, f"face index out of range: face {bad} refers to vertex "
+                              f"{faces[bad].tolist()} but there are {vertex.count} vertices")
+    if not np.isfinite(vertices).all():
+        bad = int(np.flatnonzero(~np.isfinite(vertices).all(axis=1))[0])
+        raise _fail(name, f"vertex {bad} has a NaN or infinite coordinate "
+                          f"{vertices[bad].tolist()}")
+    return vertices, faces
+
+
+def read_ply_arrays_general(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`read_ply_arrays` through the general reader (polygon faces, other layouts)."""
+    mesh = read_ply(path)
+    return mesh.vertices.astype(np.float32), mesh.faces

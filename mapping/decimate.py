@@ -68,21 +68,17 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, target_faces: int
         raise ValueError(f"target_faces must be an integer >= 4, got {target_faces!r}")
     if len(faces) <= target_faces:
         return vertices, faces
-    reduced_v, reduced_f = _quadric_decimation(vertices, faces, target_faces)
-    if len(reduced_f) > STALL_FACTOR * target_faces:
-        # Exactly planar, noise-free meshes (simulated frames without noise) give every collapse
-        # a zero quadric error, and the fast-quadric algorithm then stalls far above the target
-        # (seen: 110 000 faces left of 611 000 for a target of 6000). A deterministic dither
-        # of DITHER_M, far below the sensor's resolution (2.9 mm depth steps at 1 m), breaks the
-        # ties; the quadric placement moves the kept vertices by no more than that.
-        rng = np.random.default_rng(0)
-        dithered = vertices + rng.normal(0.0, DITHER_M, vertices.shape)
-        reduced_v, reduced_f = _quadric_decimation(dithered, faces, target_faces)
-    return reduced_v, reduced_f
+    # Exactly planar, noise-free meshes (simulated frames without noise) give every collapse a
+    # zero quadric error, and the fast-quadric algorithm then stalls far above the target (seen:
+    # 110 000 faces left of 611 000 for a target of 6000, after 3 s). A deterministic dither of
+    # DITHER_M, far below the sensor's resolution (2.9 mm depth steps at 1 m), breaks the ties;
+    # the quadric placement moves the kept vertices by no more than that. It is applied to
+    # every mesh so that a noise-free frame costs what a noisy one does (one pass, ~0.5 s).
+    rng = np.random.default_rng(0)
+    dithered = vertices + rng.normal(0.0, DITHER_M, vertices.shape)
+    return _quadric_decimation(dithered, faces, target_faces)
 
 
-#: A result with more than this many times the target faces counts as a stalled decimation.
-STALL_FACTOR = 1.5
 #: Standard deviation of the tie-breaking dither, metres.
 DITHER_M = 1e-4
 

@@ -39,6 +39,11 @@ __all__ = ["FastParams", "FastFrameResult", "IncrementalFloorMap", "fit_floor_fa
            "map_frame_fast"]
 
 
+#: Index offsets of the second and third points of a local RANSAC triple (in a 640-wide
+#: organised frame: from the same row a few pixels on to a few rows down).
+LOCAL_STEP = (20, 3000)
+
+
 @dataclass(frozen=True)
 class FastParams:
     """Parameters of the fast mode.
@@ -67,8 +72,8 @@ class FastParams:
     """
 
     distance_threshold_m: float = 0.015
-    subsample: int = 4000
-    hypotheses: int = 200
+    subsample: int = 3000
+    hypotheses: int = 128
     refits: int = 1
     max_tilt_deg: float = 45.0
     min_floor_fraction: float = 0.02
@@ -177,8 +182,18 @@ def fit_floor_fast(vertices: np.ndarray, params: FastParams, rng) -> tuple[np.nd
         raise NoFloorFound(f"a frame of {len(vertices)} points has no floor")
     sample = vertices[rng.integers(0, len(vertices), size=min(params.subsample, len(vertices)))]
     sample = sample.astype(np.float32)
-    triples = sample[rng.integers(0, len(sample), size=(params.hypotheses, 3))]
-    normals, offsets = _plane_from_triples(triples.astype(np.float64))
+    # Half the hypotheses from three random points anywhere (the thesis's 2.3.1), half from
+    # three points close in the file's vertex order, which in a mesh means close in space:
+    # such a triple lies on the floor about as often as one point does, where three random
+    # points all do only (floor share)^3 of the time, so a frame with little floor in view
+    # still gets floor hypotheses.
+    n_global = params.hypotheses // 2
+    anywhere = vertices[rng.integers(0, len(vertices), size=(n_global, 3))]
+    first = rng.integers(0, len(vertices), size=params.hypotheses - n_global)
+    steps = rng.integers(LOCAL_STEP[0], LOCAL_STEP[1], size=(len(first), 2))
+    local = vertices[np.column_stack([first, (first[:, None] + steps) % len(vertices)])]
+    triples = np.concatenate([anywhere, local]).astype(np.float64)
+    normals, offsets = _plane_from_triples(triples)
     # floor-like: the normal close to the camera's up axis (+y) and the plane below the sensor
     floor_like = normals[:, 1] >= math.cos(math.radians(params.max_tilt_deg))
     if not floor_like.any():
@@ -237,25 +252,21 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     x = floor_cam @ to_map[0] + offset[0]                      # 1-D arrays: fast reductions
     y = floor_cam @ to_map[1] + offset[1]
     p = params.pixel_size_m
+    ix = np.floor(x / p).astype(np.int64)
+    iy = np.floor(y / p).astype(np.int64)
+    # the frame's own raster, one pixel of margin for face-centre cells beyond the points
+    x0, y0 = int(ix.min()) - 1, int(iy.min()) - 1
+    shape = (int(ix.max()) - x0 + 2, int(iy.max()) - y0 + 2)
+    holds_point = np.zeros(shape, dtype=bool)
+    holds_point[ix - x0, iy - y0] = True
     if params.raster_rule == "points":
-        ix = np.floor(x / p).astype(np.int64)
-        iy = np.floor(y / p).astype(np.int64)
+        local = holds_point
     else:
-        all_x = np.asarray(vertices) @ to_map[0] + offset[0]
-        all_y = np.asarray(vertices) @ to_map[1] + offset[1]
-        floor_corners = [c[on_floor] for c in corners]
-        ix, iy = _cells_with_centre_inside([all_x[c] for c in floor_corners],
-                                           [all_y[c] for c in floor_corners], p)
-        if len(ix) == 0:
-            raise NoFloorFound("the floor faces hold no pixel centre")
+        local = _face_centre_raster(holds_point, inliers, corners, on_floor, (x, y), (ix, iy),
+                                    p, (x0, y0))
 
     # the region of 2.4 on the raster: the connected component holding the seed, the floor
     # point nearest the centroid of the consensus (2.4.1)
-    x0, y0 = int(ix.min()), int(iy.min())
-    shape = (int(ix.max()) - x0 + 1, int(iy.max()) - y0 + 1)
-    flat = (ix - x0) * shape[1] + (iy - y0)
-    local = np.zeros(shape, dtype=bool)
-    local.flat[flat] = True
     structure = ndimage.generate_binary_structure(2, 1 if params.connectivity == 4 else 2)
     labels, _ = ndimage.label(local, structure=structure)
     centroid = floor_cam.mean(axis=0)
@@ -269,12 +280,58 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     if seed_label == 0:  # the seed point's pixel centre is off the floor: its nearest region
         _, (nx, ny) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
         seed_label = labels[nx[sx, sy], ny[sx, sy]]
-    kept_cells = np.argwhere(labels == seed_label) + np.array([x0, y0])
-    px = np.clip(np.floor(x / p).astype(np.int64) - x0, 0, shape[0] - 1)
-    py = np.clip(np.floor(y / p).astype(np.int64) - y0, 0, shape[1] - 1)
-    keep = labels[px, py] == seed_label                          # (k,) per floor point
+    region = labels == seed_label
+    kept_cells = np.argwhere(region) + np.array([x0, y0])
+    # the region's floor points: those in its pixels or in pixels at its edge (whose centre the
+    # floor does not reach)
+    near_region = ndimage.binary_dilation(region, structure=np.ones((3, 3), bool))
+    keep = near_region[ix - x0, iy - y0]                          # (k,) per floor point
     floor_xy = np.column_stack([x[keep], y[keep]]).astype(np.float32)
     return FastFrameResult(plane, n_floor_faces, floor_xy, kept_cells)
+
+
+def _face_centre_raster(holds_point: np.ndarray, inliers: np.ndarray, corners: list,
+                        on_floor: np.ndarray, xy: tuple, cells: tuple, pixel_size_m: float,
+                        origin: tuple[int, int]) -> np.ndarray:
+    """The frame's raster under the face-centre rule: a pixel is floor when its centre lies in
+    a floor face.
+
+    A pixel whose 3 x 3 neighbourhood all holds floor points sits inside the dense floor mesh
+    of a full-resolution frame, so its centre is covered: it is taken as floor without a test.
+    Only the floor faces whose first corner lies near the edge of the points raster are tested
+    exactly (:func:`_cells_with_centre_inside`): a few tens of thousands instead of every one.
+
+    Parameters
+    ----------
+    holds_point : (X, Y) bool
+        The frame's raster under the points rule, cell ``(ix - x0, iy - y0)``.
+    inliers : (n,) bool
+        The vertices on the floor plane; ``xy`` and ``cells`` hold their map coordinates in
+        vertex order.
+    corners : three (m,) int
+        The faces' corner indices.
+    on_floor : (m,) bool
+    xy : two (k,) float, metres
+    cells : two (k,) int
+    """
+    x0, y0 = origin
+    interior = ndimage.binary_erosion(holds_point, structure=np.ones((3, 3), bool))
+    near_edge = ndimage.binary_dilation(holds_point & ~interior,
+                                        structure=np.ones((3, 3), bool))
+    # the position of each floor-plane vertex in the inlier arrays (a floor face's corners are
+    # all inliers, so their map coordinates are already computed)
+    position = np.cumsum(inliers, dtype=np.int64) - 1
+    floor_faces = np.flatnonzero(on_floor)
+    first = position[corners[0][floor_faces]]
+    candidates = floor_faces[near_edge[cells[0][first] - x0, cells[1][first] - y0]]
+    at = [position[corner[candidates]] for corner in corners]
+    cx, cy = _cells_with_centre_inside([xy[0][a] for a in at], [xy[1][a] for a in at],
+                                       pixel_size_m)
+    raster = interior
+    cx, cy = cx - x0, cy - y0
+    ok = (cx >= 0) & (cx < raster.shape[0]) & (cy >= 0) & (cy < raster.shape[1])
+    raster[cx[ok], cy[ok]] = True
+    return raster
 
 
 def _cells_with_centre_inside(xs: list[np.ndarray], ys: list[np.ndarray], pixel_size_m: float
@@ -416,7 +473,7 @@ def map_capture_fast(capture_dir, params=None, progress=None):
     """
     import time
 
-    from kinect_model.ply import read_ply
+    from kinect_model.ply import read_ply_arrays
     from mapping.capture_io import read_capture
     from mapping.contour import floor_geometry, trace_contours
     from mapping.params import PipelineParams
@@ -429,11 +486,11 @@ def map_capture_fast(capture_dir, params=None, progress=None):
     results, warnings = [], []
     for index, frame in enumerate(frames_in):
         clock = time.perf_counter()
-        mesh = read_ply(frame.path)
+        vertices, faces = read_ply_arrays(frame.path)
         read_s = time.perf_counter() - clock
         clock = time.perf_counter()
         try:
-            mapped = map_frame_fast(mesh.vertices, mesh.faces, frame.translation_m,
+            mapped = map_frame_fast(vertices, faces, frame.translation_m,
                                     frame.rotation_deg, fast, np.random.default_rng(
                                         [params.seed, index]))
         except NoFloorFound as exc:
@@ -446,8 +503,8 @@ def map_capture_fast(capture_dir, params=None, progress=None):
         add_s = time.perf_counter() - clock
         plane = None if mapped is None else [float(v) for v in mapped.floor_plane]
         results.append(FrameResult(
-            file=frame.file, n_vertices=len(mesh.vertices), n_faces=len(mesh.faces),
-            n_faces_decimated=len(mesh.faces), planes=[] if plane is None else [plane],
+            file=frame.file, n_vertices=len(vertices), n_faces=len(faces),
+            n_faces_decimated=len(faces), planes=[] if plane is None else [plane],
             floor_plane=plane, n_floor_faces=0 if mapped is None else mapped.n_floor_faces,
             sensor_height_m=None if plane is None else plane[3],
             rotation_deg=None if mapped is None else float(frame.rotation_deg),
