@@ -15,7 +15,9 @@ map.json, schema_version 1::
      "frames": [FrameResult.to_dict(), ...],
      "n_frames": int, "n_frames_used": int,
      "timings_s": {"per_frame": [{stage: s}], "total": {stage: s, "all": s}},
-     "warnings": [str, ...], "notes": [str, ...]}
+     "warnings": [str, ...], "notes": [str, ...],
+     "map_planes": [MapPlane.to_dict(), ...],    # planes merged across frames (floor, walls)
+     "wall_segments_m": [[[x0, y0], [x1, y1]], ...]}  # the walls' traces on the floor
 
 Both files are written atomically (a temporary file in the same folder, then ``os.replace``).
 With ``write_map(..., artifacts=True)`` a third file, ``artifacts.npz``, holds every used
@@ -104,6 +106,9 @@ def map_to_dict(result: MapResult, *, capture_dir: str | None = None) -> dict:
         "timings_s": result.timings_s,
         "warnings": list(result.warnings),
         "notes": list(result.notes),
+        "map_planes": [plane.to_dict() for plane in result.map_planes],
+        "wall_segments_m": [np.asarray(s, dtype=float).tolist()
+                            for s in result.wall_segments_m],
     }
 
 
@@ -122,6 +127,9 @@ def _render_png(result: MapResult) -> bytes:
     contour = np.asarray(result.contour_m)
     axes.plot(contour[:, 0], contour[:, 1], color="tab:red", linewidth=1.2,
               label="contour (floor pixels in blue)")
+    for k, segment in enumerate(result.wall_segments_m):
+        axes.plot(segment[:, 0], segment[:, 1], color="black", linewidth=2.0,
+                  label="walls (merged planes)" if k == 0 else None)
     axes.plot([0.0], [0.0], marker="^", color="tab:blue", linestyle="none",
               label="first sensor")
     axes.set_xlabel("x (m)  [first sensor's back]")

@@ -157,7 +157,8 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
                 min_wall_fraction: float = 0.0,
                 translation_a: Sequence[float] | None = None,
                 translation_b: Sequence[float] | None = None,
-                rotation_a_deg: float = 0.0) -> list[WallMatch]:
+                rotation_a_deg: float = 0.0,
+                max_offset_residual_m: float | None = None) -> list[WallMatch]:
     """Match the walls of two consecutive frames by nearest normal given the odometry prior.
 
     Each wall of frame b is paired with the wall of frame a whose normal is nearest to it once
@@ -182,6 +183,10 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
         Odometry translations of the two frames (for the offset tie-break).
     rotation_a_deg : float, degrees
         Heading used for frame a.
+    max_offset_residual_m : float, optional, metres
+        With the translations: pairs whose offsets differ by more than this are not the same
+        wall (a parallel plane further away is another surface), so they take no wall of
+        frame a away from a better pair.
 
     Returns
     -------
@@ -226,7 +231,9 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
     order = np.argsort(-size_b[walls_b], kind="stable")
     for jb in order:
         free = [ia for ia in range(len(walls_a)) if ia not in taken and
-                residual[jb, ia] <= gate_deg]
+                residual[jb, ia] <= gate_deg and
+                (max_offset_residual_m is None or offsets is None
+                 or offsets[jb, ia] <= max_offset_residual_m)]
         if not free:
             continue
         best_residual = min(residual[jb, ia] for ia in free)

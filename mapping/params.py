@@ -20,15 +20,18 @@ __all__ = [
     "ContourParams",
     "DecimationParams",
     "FloorParams",
+    "MapPlanesParams",
     "MergeParams",
     "PipelineParams",
     "RansacParams",
     "RasterParams",
+    "PoseParams",
     "RegionGrowingParams",
 ]
 
 RasterFill = Literal["triangles", "points"]
 RotationSource = Literal["odometry", "planes"]
+PoseSource = Literal["odometry", "planes", "icp"]
 LevellingFallback = Literal["manifest", "skip"]
 CommonPolygon = Literal["contour_with_holes", "outer_contour"]
 CommonTest = Literal["all_vertices", "centroid"]
@@ -211,6 +214,98 @@ class MergeParams:
 
 
 @dataclass(frozen=True)
+class PoseParams:
+    """The pose between consecutive frames from their planes (thesis ch. 4's future work).
+
+    Used when ``PipelineParams.pose_source`` is ``"planes"`` or ``"icp"`` (see
+    :mod:`mapping.pose`).
+
+    Parameters
+    ----------
+    min_angle_deg : float, degrees
+        Plane normals closer than this to parallel fix no further rotation axis or translation
+        component (two walls 10 deg apart leave the translation along them to the odometry).
+    icp_iterations : int
+        Point-to-plane ICP iterations (``pose_source="icp"``).
+    icp_max_distance_m : float, metres
+        Pairs further apart are not the same surface.
+    icp_trim_fraction : float in (0, 1]
+        Share of the nearest pairs kept each iteration (the frames overlap only in part).
+    icp_max_points : int
+        Floor and wall points per frame given to ICP (evenly subsampled).
+    extra_planes : int
+        Planes smaller than the thesis's RANSAC keeps looked for among the points of none of
+        its planes, for the pose only (a side wall seen at an angle, the side of a desk: the
+        thesis's planes in a corridor-like view are all parallel and leave the translation
+        along them open).
+    extra_plane_fraction : float in (0, 1]
+        Share of the frame's points such a plane needs.
+    extra_sample_points : int
+        Those planes are looked for in an even subsample of this many points of the
+        full-resolution frame.
+    match_gate_deg : float, degrees
+        A plane of the new frame matches the previous frame's plane whose normal is nearest
+        once the odometry's rotation is applied, within this.
+    match_offset_gate_m : float, metres
+        ... and whose offset, both planes put into the map frame by the previous pose and the
+        odometry's step, is within this (a parallel plane further away is another surface).
+    """
+
+    min_angle_deg: float = 20.0
+    icp_iterations: int = 15
+    icp_max_distance_m: float = 0.10
+    icp_trim_fraction: float = 0.8
+    icp_max_points: int = 4000
+    extra_planes: int = 4
+    extra_plane_fraction: float = 0.02
+    extra_sample_points: int = 20000
+    match_gate_deg: float = 10.0
+    match_offset_gate_m: float = 0.25
+
+    def __post_init__(self) -> None:
+        _check_range(self, "min_angle_deg", 1.0, 89.0)
+        _check_int(self, "icp_iterations", 1)
+        _check_positive(self, "icp_max_distance_m")
+        _check_positive(self, "icp_trim_fraction")
+        if self.icp_trim_fraction > 1:
+            _fail(self, "icp_trim_fraction", "in (0, 1]", self.icp_trim_fraction)
+        _check_int(self, "icp_max_points", 10)
+        _check_int(self, "extra_planes", 0)
+        _check_positive(self, "extra_plane_fraction")
+        if self.extra_plane_fraction > 1:
+            _fail(self, "extra_plane_fraction", "in (0, 1]", self.extra_plane_fraction)
+        _check_int(self, "extra_sample_points", 100)
+        _check_range(self, "match_gate_deg", 0.0, 180.0)
+        _check_positive(self, "match_offset_gate_m")
+
+
+@dataclass(frozen=True)
+class MapPlanesParams:
+    """Merging the planes of all frames into the map's planes (thesis ch. 4's future work).
+
+    Two planes (in the common map frame) are the same surface when their normals are within
+    ``angle_deg`` and their offsets within ``offset_m``; they become one map plane whose extent
+    covers both.
+
+    Parameters
+    ----------
+    angle_deg : float, degrees
+    offset_m : float, metres
+    max_points_per_plane : int
+        Points of each frame's plane kept for the extents (evenly subsampled).
+    """
+
+    angle_deg: float = 5.0
+    offset_m: float = 0.05
+    max_points_per_plane: int = 500
+
+    def __post_init__(self) -> None:
+        _check_range(self, "angle_deg", 0.0, 90.0)
+        _check_positive(self, "offset_m")
+        _check_int(self, "max_points_per_plane", 2)
+
+
+@dataclass(frozen=True)
 class CommonPointsParams:
     """Removal of common points between frames (thesis 2.8, MATLAB's ``inpolygon``).
 
@@ -319,8 +414,16 @@ class PipelineParams:
     rotation_source : {"odometry", "planes"}
         Where each frame's rotation about z comes from (thesis 2.5): the odometry, or the
         previous frame's rotation plus the angle between matching walls of the two frames.
+        Only with ``pose_source="odometry"``.
     seed : int
         Seed of RANSAC's random sampling; frame ``k`` uses ``np.random.default_rng([seed, k])``.
+    pose_source : {"odometry", "planes", "icp"}
+        Where each frame's rotation *and* translation come from: the odometry (translation;
+        rotation by ``rotation_source``), the planes matched with the previous frame (floor
+        and walls; :mod:`mapping.pose`, the odometry for what they leave open), or those
+        refined by point-to-plane ICP on the floor and wall points.
+    pose, map_planes
+        Parameters of the plane-based pose and of merging planes across frames.
     """
 
     decimation: DecimationParams = field(default_factory=DecimationParams)
@@ -333,11 +436,15 @@ class PipelineParams:
     merge: MergeParams = field(default_factory=MergeParams)
     common_points: CommonPointsParams = field(default_factory=CommonPointsParams)
     contour: ContourParams = field(default_factory=ContourParams)
+    pose_source: PoseSource = "odometry"
+    pose: PoseParams = field(default_factory=PoseParams)
+    map_planes: MapPlanesParams = field(default_factory=MapPlanesParams)
 
     _SECTIONS = {"decimation": DecimationParams, "ransac": RansacParams,
                  "region_growing": RegionGrowingParams, "raster": RasterParams,
                  "floor": FloorParams, "merge": MergeParams,
-                 "common_points": CommonPointsParams, "contour": ContourParams}
+                 "common_points": CommonPointsParams, "contour": ContourParams,
+                 "pose": PoseParams, "map_planes": MapPlanesParams}
 
     def __post_init__(self) -> None:
         for name, cls in self._SECTIONS.items():
@@ -345,6 +452,7 @@ class PipelineParams:
                 _fail(self, name, f"a {cls.__name__}", getattr(self, name))
         if self.rotation_source not in ("odometry", "planes"):
             _fail(self, "rotation_source", "'odometry' or 'planes'", self.rotation_source)
+        _check_choice(self, "pose_source", ("odometry", "planes", "icp"))
         _check_int(self, "seed", 0)
 
     def to_dict(self) -> dict[str, Any]:

@@ -38,8 +38,10 @@ from mapping.floor import (
     sensor_tilt_deg,
 )
 from mapping.map_io import read_map, write_map
-from mapping.merge import match_walls, transform_to_map
+from mapping.map_planes import PlaneObservation, merge_planes
+from mapping.merge import match_walls, rotation_z, transform_to_map
 from mapping.params import PipelineParams
+from mapping.pose import estimate_relative_pose, refine_icp, yaw_deg_of
 from mapping.ransac import Plane, find_planes
 from mapping.region_growing import grow_region
 from mapping.results import MAP_FRAME, STAGES, FrameArtifacts, FrameResult, MapResult
@@ -87,7 +89,9 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
               previous_plane_sizes: np.ndarray | None = None,
               previous_odometry_rotation_deg: float | None = None,
               previous_translation_m: tuple[float, float] | None = None,
-              keep_artifacts: bool = False) -> FrameResult:
+              keep_artifacts: bool = False,
+              previous_result: FrameResult | None = None,
+              previous_input: FrameInput | None = None) -> FrameResult:
     """Find one frame's floor and bring it into the map frame (thesis 2.2 - 2.5).
 
     Parameters
@@ -109,6 +113,10 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
         That frame's odometry translation (separates parallel walls by offset).
     keep_artifacts : bool
         Attach a :class:`FrameArtifacts` (``kept_after_common_removal`` still None).
+    previous_result, previous_input : FrameResult and FrameInput, optional
+        The previous used frame's result and input: needed for ``params.pose_source`` other
+        than ``"odometry"`` (the pose from the planes matched with it, chained onto its pose)
+        and for ``FrameResult.pose``.
 
     Returns
     -------
@@ -126,6 +134,7 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
 
     mesh = read_ply(frame.path)
     vertices, faces = mesh.vertices, mesh.faces
+    raw_vertices = vertices
     n_vertices, n_faces = len(vertices), len(faces)
     timings["read"], clock = time.perf_counter() - clock, time.perf_counter()
 
@@ -154,6 +163,29 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
                                 for p in planes]).reshape(-1, 4)
     plane_sizes = np.array([len(p.inliers) for p in planes], dtype=np.int64)
 
+    levelled = vertices @ rotation_cam_to_lev.T
+    extra_planes, extra_points = (_extra_planes(raw_vertices, planes, params, rng)
+                                  if params.pose_source != "odometry" else ([], []))
+    all_planes = planes + extra_planes
+    all_points = [levelled[p.inliers] for p in planes] + \
+        [points @ rotation_cam_to_lev.T for points in extra_points]
+    pose_levelled = np.array([np.append(rotation_cam_to_lev @ p.normal, p.offset)
+                              for p in all_planes]).reshape(-1, 4)
+    pose_sizes = np.array([len(p.inliers) for p in all_planes], dtype=np.int64)
+    icp_points = _icp_points(all_points, all_planes, pose_levelled, floor, params)
+    chained = params.pose_source != "odometry" and previous_result is not None \
+        and previous_input is not None
+    odometry_step = None
+    if previous_input is not None:
+        odometry_step = _odometry_step(previous_input, frame)
+    translation_a, translation_b = previous_translation_m, frame.translation_m
+    if chained:
+        # The offset tie-break of the wall matching with the poses being estimated: the
+        # previous frame where it was put, this one predicted by the odometry's step.
+        translation_a = tuple(previous_result.translation_m)
+        translation_b = tuple(np.asarray(translation_a) + rotation_z(
+            previous_result.rotation_deg)[:2, :2] @ odometry_step[1][:2])
+
     matches = []
     if previous_planes_levelled is not None:
         prior = frame.rotation_deg - (previous_odometry_rotation_deg
@@ -164,15 +196,32 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
             gate_deg=params.merge.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
             sizes_a=previous_plane_sizes, sizes_b=plane_sizes,
             min_wall_fraction=params.merge.min_wall_fraction,
-            translation_a=previous_translation_m, translation_b=frame.translation_m,
+            translation_a=translation_a, translation_b=translation_b,
             rotation_a_deg=previous_rotation_deg or 0.0)
     estimated = matches[0].angle_deg if matches else None
+    pose_matches = []
+    if chained:
+        pose_matches = match_walls(
+            previous_result.pose_planes_levelled, pose_levelled, prior_deg=prior,
+            gate_deg=params.pose.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
+            translation_a=translation_a, translation_b=translation_b,
+            rotation_a_deg=previous_rotation_deg or 0.0,
+            max_offset_residual_m=params.pose.match_offset_gate_m)
     rotation, rotation_from = frame.rotation_deg, "odometry"
-    if params.rotation_source == "planes" and previous_rotation_deg is not None \
+    translation = tuple(float(v) for v in frame.translation_m)
+    relative = None
+    if chained:
+        relative = _pose_from_planes(previous_result, floor.offset, pose_levelled,
+                                     pose_matches, odometry_step, params, icp_points)
+        rotation = previous_result.rotation_deg + yaw_deg_of(relative[0].rotation)
+        rotation_from = relative[1]
+        translation = tuple(float(v) for v in np.asarray(previous_result.translation_m)
+                            + rotation_z(previous_result.rotation_deg)[:2, :2]
+                            @ relative[0].translation[:2])
+    elif params.rotation_source == "planes" and previous_rotation_deg is not None \
             and estimated is not None:
         rotation, rotation_from = previous_rotation_deg + estimated, "planes"
-    levelled = vertices @ rotation_cam_to_lev.T
-    vertices_map = transform_to_map(levelled, frame.translation_m, rotation)
+    vertices_map = transform_to_map(levelled, translation, rotation)
     triangles_map = vertices_map[faces[region]]
     timings["merge"] = time.perf_counter() - clock
 
@@ -185,6 +234,15 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
                                    floor_faces=region)
     seed_info = {"vertex": seed.vertex, "face": seed.face, "case": seed.case,
                  "point_m": [float(v) for v in vertices[seed.vertex]], "in_box": seed.in_box}
+    pose = None
+    if previous_result is not None and previous_input is not None:
+        pose = _pose_record(previous_result, previous_input, frame, floor, rotation_cam_to_lev,
+                            rotation, translation, rotation_from, relative,
+                            pose_matches if chained else matches, params)
+    floor_index = next((k for k, p in enumerate(planes) if p is floor), None)
+    plane_points = [_subsample(points, params.map_planes.max_points_per_plane)
+                    for points in all_points]
+    common["translation_m"] = [float(v) for v in translation]
     return FrameResult(**common, floor_plane=[float(v) for v in floor.abcd],
                        n_floor_faces=len(region), sensor_height_m=floor.offset,
                        rotation_deg=float(rotation), estimated_rotation_deg=estimated,
@@ -194,7 +252,123 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
                        rotation_matches=[m.to_dict(used=(i == 0))
                                          for i, m in enumerate(matches)],
                        artifacts=artifacts, floor_triangles_map=triangles_map,
-                       planes_levelled=planes_levelled, plane_sizes=plane_sizes)
+                       planes_levelled=planes_levelled, plane_sizes=plane_sizes,
+                       pose=pose, plane_points_levelled=plane_points, floor_index=floor_index,
+                       icp_points_levelled=icp_points, pose_planes=_planes_list(extra_planes),
+                       pose_planes_levelled=pose_levelled, pose_plane_sizes=pose_sizes)
+
+
+def _extra_planes(raw_vertices: np.ndarray, planes: list[Plane], params: PipelineParams,
+                  rng: np.random.Generator) -> tuple[list[Plane], list[np.ndarray]]:
+    """Smaller planes than the thesis's RANSAC keeps (a side wall, a desk's side), for the pose
+    only: RANSAC on an even subsample of the full-resolution frame (whose point density, unlike
+    the decimated mesh's, follows the surfaces' image area) without the points on the thesis's
+    planes. Returns the planes and each one's points (camera frame)."""
+    p = params.pose
+    if p.extra_planes == 0:
+        return [], []
+    sample = _subsample(raw_vertices, p.extra_sample_points)
+    free = np.ones(len(sample), dtype=bool)
+    for plane in planes:
+        free &= np.abs(sample @ plane.normal + plane.offset) > params.ransac.distance_threshold_m
+    points = sample[free]
+    if len(points) < 3:
+        return [], []
+    fraction = min(1.0, p.extra_plane_fraction * len(sample) / len(points))
+    ransac = dataclasses.replace(params.ransac, min_consensus_fraction=fraction,
+                                 max_planes=p.extra_planes)
+    found = find_planes(points, ransac, np.random.default_rng(rng.integers(2 ** 63)))
+    return found, [points[q.inliers] for q in found]
+
+
+def _subsample(points: np.ndarray, most: int) -> np.ndarray:
+    """At most ``most`` rows of ``points``, evenly spaced (deterministic)."""
+    if len(points) <= most:
+        return points
+    return points[np.linspace(0, len(points) - 1, most).astype(np.int64)]
+
+
+def _odometry_step(before: FrameInput, after: FrameInput) -> tuple[float, np.ndarray]:
+    """The odometry's heading change and translation from ``before`` to ``after``, in the
+    levelled frame of ``before`` (z = 0): ``(dtheta_deg, (3,) metres)``."""
+    delta = np.asarray(after.translation_m, dtype=np.float64) - np.asarray(before.translation_m)
+    step = rotation_z(-before.rotation_deg)[:2, :2] @ delta
+    return after.rotation_deg - before.rotation_deg, np.append(step, 0.0)
+
+
+def _icp_points(points_per_plane: list[np.ndarray], planes: list[Plane],
+                planes_levelled: np.ndarray, floor: Plane, params: PipelineParams) -> np.ndarray:
+    """Floor and wall points of a frame with their planes' normals, (n, 6), levelled frame."""
+    if params.pose_source != "icp":
+        return np.zeros((0, 6))
+    wall_sin = np.sin(np.radians(params.merge.wall_max_tilt_deg))
+    chunks = []
+    for k, plane in enumerate(planes):
+        normal = planes_levelled[k, :3]
+        if plane is not floor and abs(normal[2]) > wall_sin:
+            continue
+        points = points_per_plane[k]
+        chunks.append(np.column_stack([points, np.broadcast_to(normal, points.shape)]))
+    if not chunks:
+        return np.zeros((0, 6))
+    return _subsample(np.concatenate(chunks), params.pose.icp_max_points)
+
+
+def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: np.ndarray,
+                      matches, odometry_step, params: PipelineParams, icp_points: np.ndarray):
+    """This frame's pose in the previous used frame's levelled frame from the floor and the
+    matched walls, the odometry's step for what they leave open; ``(RelativePose, source)``."""
+    rows_a = [[0.0, 0.0, 1.0, previous.sensor_height_m]]
+    rows_b = [[0.0, 0.0, 1.0, height_m]]
+    for match in matches:
+        rows_a.append(previous.pose_planes_levelled[match.plane_a])
+        rows_b.append(planes_levelled[match.plane_b])
+    relative = estimate_relative_pose(np.array(rows_a), np.array(rows_b),
+                                      prior_rotation=rotation_z(odometry_step[0]),
+                                      prior_translation=odometry_step[1],
+                                      min_angle_deg=params.pose.min_angle_deg)
+    source = "planes" if relative.rotation_axes_from_planes == 3 else "odometry"
+    if params.pose_source == "icp" and len(previous.icp_points_levelled) and len(icp_points):
+        p = params.pose
+        rotation, translation = refine_icp(
+            icp_points[:, :3], previous.icp_points_levelled[:, :3],
+            previous.icp_points_levelled[:, 3:], relative.rotation, relative.translation,
+            iterations=p.icp_iterations, max_distance_m=p.icp_max_distance_m,
+            trim_fraction=p.icp_trim_fraction, free=(False, False, True, True, True, True))
+        relative = dataclasses.replace(relative, rotation=rotation, translation=translation)
+        source = "icp"
+    return relative, source
+
+
+def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: FrameInput,
+                 floor: Plane, rotation_cam_to_lev: np.ndarray, rotation_deg: float,
+                 translation_m, rotation_from: str, relative, matches,
+                 params: PipelineParams) -> dict:
+    """``FrameResult.pose`` (see :class:`mapping.results.FrameResult`)."""
+    previous_levelling = levelling_rotation(np.asarray(previous.floor_plane[:3]))
+    yaw = rotation_deg - previous.rotation_deg
+    step_xy = rotation_z(-previous.rotation_deg)[:2, :2] @ (
+        np.asarray(translation_m) - np.asarray(previous.translation_m))
+    t_levelled = np.append(step_xy, floor.offset - previous.sensor_height_m)
+    rotation_cam = previous_levelling.T @ rotation_z(yaw) @ rotation_cam_to_lev
+    translation_cam = previous_levelling.T @ t_levelled
+    if relative is None:
+        translation_from = "odometry"
+    else:
+        horizontal = relative[0].translation_axes_from_planes - 1
+        translation_from = ("icp" if relative[1] == "icp" else
+                            "planes" if horizontal >= 2 else
+                            "planes+odometry" if horizontal == 1 else "odometry")
+    record = {"source": params.pose_source, "rotation_from": rotation_from,
+              "translation_from": translation_from, "previous_file": previous.file,
+              "n_walls": len(matches),
+              "odometry": {"translation_m": [float(v) for v in frame.translation_m],
+                           "rotation_deg": float(frame.rotation_deg)},
+              "relative_camera": {"rotation": rotation_cam.tolist(),
+                                  "translation_m": [float(v) for v in translation_cam]}}
+    if relative is not None:
+        record["relative_levelled"] = relative[0].to_dict()
+    return record
 
 
 def _raster_of(triangles_map: np.ndarray, params: PipelineParams):
@@ -296,7 +470,8 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
             else previous_input.rotation_deg,
             previous_translation_m=None if previous_input is None
             else previous_input.translation_m,
-            keep_artifacts=keep_artifacts)
+            keep_artifacts=keep_artifacts, previous_result=previous,
+            previous_input=previous_input)
         if result.skipped is not None:
             warnings.append(f"frame {index} ({frame.file}) skipped: {result.skipped}")
         else:
@@ -325,6 +500,9 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     geometry = floor_geometry(raster)
     subpixel = (subpixel_contour(xy, raster, params.contour.subpixel_supersample)
                 if params.contour.subpixel else None)
+    map_planes = merge_planes(_plane_observations(results, params),
+                              angle_deg=params.map_planes.angle_deg,
+                              offset_m=params.map_planes.offset_m)
     contour_s = time.perf_counter() - clock
 
     per_frame = [r.timings_s for r in results]
@@ -335,7 +513,35 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                      floor_area_m2=float(geometry.area), raster=raster, frames=results,
                      timings_s={"per_frame": per_frame, "total": total}, warnings=warnings,
                      params=params, contour_holes_m=contours.holes_m,
-                     contour_subpixel_m=subpixel, notes=notes)
+                     contour_subpixel_m=subpixel, notes=notes, map_planes=map_planes)
+
+
+def _plane_observations(results: list[FrameResult], params: PipelineParams
+                        ) -> list[PlaneObservation]:
+    """Every used frame's planes in the common map frame, the vertical measured from the first
+    used frame's sensor (so the floors of all frames coincide at ``z = -h_0``)."""
+    used = [(k, r) for k, r in enumerate(results) if r.skipped is None]
+    if not used:
+        return []
+    reference_height = used[0][1].sensor_height_m
+    wall_sin = np.sin(np.radians(params.merge.wall_max_tilt_deg))
+    observations = []
+    for k, result in used:
+        turn = rotation_z(result.rotation_deg)
+        shift = np.array([*result.translation_m, result.sensor_height_m - reference_height])
+        planes = (result.pose_planes_levelled if len(result.pose_planes_levelled)
+                  else result.planes_levelled)
+        sizes = result.pose_plane_sizes if len(result.pose_planes_levelled) \
+            else result.plane_sizes
+        for j, (plane, points) in enumerate(zip(planes, result.plane_points_levelled)):
+            normal = turn @ plane[:3]
+            kind = ("floor" if j == result.floor_index else
+                    "wall" if abs(normal[2]) <= wall_sin else "other")
+            observations.append(PlaneObservation(
+                frame=k, plane=j, kind=kind,
+                abcd=np.append(normal, plane[3] - normal @ shift),
+                points=points @ turn.T + shift, n_points=int(sizes[j])))
+    return observations
 
 
 def _remove_common(result: FrameResult, kept: list[np.ndarray], params: PipelineParams

@@ -142,6 +142,21 @@ class FrameResult:
         Floor faces left after the removal of common points (2.8); None when it was off.
     artifacts : FrameArtifacts or None
         Only with ``map_capture(..., keep_artifacts=True)``; see the module docstring.
+    pose_planes : list of [A, B, C, D]
+        Smaller planes found for the pose only (``pose_source`` planes or icp), camera frame,
+        among the points of none of ``planes`` (``PoseParams.extra_plane_fraction``); the map
+        planes' observations index ``planes + pose_planes``.
+    pose : dict or None
+        How the frame was placed in the map (None for the first used frame and skipped ones):
+        ``{"source"`` (``PipelineParams.pose_source``), ``"rotation_from"``,
+        ``"translation_from"`` (``"planes"``, ``"icp"``, ``"planes+odometry"`` or
+        ``"odometry"``), ``"previous_file"``, ``"n_walls"`` (walls matched),
+        ``"odometry": {"translation_m", "rotation_deg"}`` (the capture's, as read),
+        ``"relative_levelled"`` (:meth:`mapping.pose.RelativePose.to_dict` in the previous
+        frame's levelled frame; absent with ``source="odometry"``) and
+        ``"relative_camera": {"rotation", "translation_m"}``: this frame's camera pose in the
+        previous used frame's camera frame (Kinect axes, ``p_prev = R p + t``) as the map used
+        it, with the vertical from the two floor heights.``}``
     """
 
     file: str
@@ -172,6 +187,21 @@ class FrameResult:
     planes_levelled: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)), repr=False)
     plane_sizes: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64),
                                     repr=False)
+    pose: dict | None = None
+    # Not serialised: per plane a subsample of its consensus set in the levelled frame
+    # (for the map planes), the floor's index in ``planes`` (None with the manifest fallback),
+    # and the floor and wall points with their plane normals, (n, 6) levelled (for ICP).
+    plane_points_levelled: list = field(default_factory=list, repr=False)
+    floor_index: int | None = field(default=None, repr=False)
+    icp_points_levelled: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)),
+                                            repr=False)
+    pose_planes: list[list[float]] = field(default_factory=list)
+    # The planes the pose is estimated from (``planes`` then ``pose_planes``), levelled, and
+    # their consensus sizes; empty with ``pose_source="odometry"``.
+    pose_planes_levelled: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)),
+                                             repr=False)
+    pose_plane_sizes: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64),
+                                         repr=False)
 
     def to_dict(self) -> dict:
         """JSON-ready dict (without the arrays)."""
@@ -186,6 +216,7 @@ class FrameResult:
             "tilt_deg": self.tilt_deg, "seed": self.seed, "rotation_from": self.rotation_from,
             "rotation_matches": self.rotation_matches,
             "n_floor_faces_kept": self.n_floor_faces_kept,
+            "pose": self.pose, "pose_planes": self.pose_planes,
         }
 
 
@@ -221,6 +252,9 @@ class MapResult:
     notes : list of str
         Expected events worth knowing (a frame merged with the odometry's rotation because it
         shares no wall with the previous one).
+    map_planes : list of MapPlane
+        The planes of all frames merged across frames (:mod:`mapping.map_planes`): floor,
+        walls, others, each with its extent; walls with their 2D segment.
     """
 
     contour_m: np.ndarray
@@ -234,3 +268,9 @@ class MapResult:
     contour_holes_m: list[np.ndarray] = field(default_factory=list)
     contour_subpixel_m: np.ndarray | None = None
     notes: list[str] = field(default_factory=list)
+    map_planes: list = field(default_factory=list)
+
+    @property
+    def wall_segments_m(self) -> list[np.ndarray]:
+        """The 2D traces of the map's walls, each (2, 2) float64, metres, map frame."""
+        return [p.segment_m for p in self.map_planes if p.segment_m is not None]

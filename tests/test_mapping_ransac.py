@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mapping.decimate import decimate
+from mapping.decimate import DITHER_M, decimate
 from mapping.params import RansacParams
 from mapping.ransac import find_planes, fit_plane_lstsq, fit_plane_ransac, normalise_plane
 from mapping.synthetic import grid_mesh
@@ -88,7 +88,8 @@ def test_decimate_reduces_and_keeps_a_plane_flat_and_facing_up():
     vertices, faces = grid_mesh([0, 0, 0], [2, 0, 0], [0, 2, 0], 40, 40)   # 3200 faces, z = 0
     new_vertices, new_faces = decimate(vertices, faces, 500)
     assert len(new_faces) <= 500
-    np.testing.assert_allclose(new_vertices[:, 2], 0.0, atol=1e-9)
+    # flat to the tie-breaking dither (DITHER_M = 0.1 mm, a few sigma at most)
+    np.testing.assert_allclose(new_vertices[:, 2], 0.0, atol=6 * DITHER_M)
     tri = new_vertices[new_faces]
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     assert np.all(normals[:, 2] > 0)

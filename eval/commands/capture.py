@@ -5,20 +5,30 @@ from __future__ import annotations
 from pathlib import Path
 
 from eval.commands.common import console, load_scene, progress_bar
-from eval.commands.sensor_options import (add_sensor_options, encoding_from_args, mesh_from_args,
-                                          noise_from_args, spec_from_args)
+from eval.commands.sensor_options import (
+    add_sensor_options,
+    encoding_from_args,
+    mesh_from_args,
+    noise_from_args,
+    odometry_noise_from_args,
+    spec_from_args,
+)
 
 
 def do_capture(scene, out: Path, args, *, sensor: dict | None = None, quiet: bool = False):
     from sim.capture import write_capture
 
     mesh, fusion = mesh_from_args(args)
+    try:
+        odometry_noise = odometry_noise_from_args(args)
+    except ValueError as exc:      # the CLI turns it into one line and exit 2
+        raise ValueError(f"--odometry-noise/--odometry-drift: {exc}") from exc
     n = len(scene.trajectory(args.trajectory).poses)
     with progress_bar(f"capture {scene.name}", n, enabled=not quiet) as update:
         return write_capture(scene, out, spec=spec_from_args(args, sensor), trajectory=args.trajectory,
                              noise=noise_from_args(args), seed=args.seed,
                              encoding=encoding_from_args(args), progress=update, mesh=mesh,
-                             fusion=fusion)
+                             fusion=fusion, odometry_noise=odometry_noise)
 
 
 def run(args) -> int:

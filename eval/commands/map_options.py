@@ -50,6 +50,8 @@ def map_params_from_args(args, base: dict | None = None):
             data[section][key] = value
     if getattr(args, "rotation", None):
         data["rotation_source"] = args.rotation
+    if getattr(args, "pose", None):
+        data["pose_source"] = args.pose
     if getattr(args, "seed", None) is not None:
         data["seed"] = args.seed
     return PipelineParams.from_dict(data, where=where)
@@ -60,8 +62,8 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--params", metavar="FILE",
                        help="TOML file of pipeline parameters, tables [decimation], [ransac], "
                             "[floor], [region_growing], [merge], [common_points], [raster], "
-                            "[contour] and top-level rotation_source / seed (the flags below "
-                            "override it; every value used is written into map.json)")
+                            "[contour], [pose], [map_planes] and top-level rotation_source / "
+                            "pose_source / seed (the flags below override it; every value used is written into map.json)")
     group.add_argument("--faces", type=int, metavar="N",
                        help="decimate each frame to N faces (thesis 2.2; default 6000)")
     group.add_argument("--ransac-threshold", type=float, metavar="M",
@@ -75,6 +77,13 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--rotation", choices=["odometry", "planes"],
                        help="rotation between frames from the odometry or from matched wall "
                             "normals, odometry as the fallback (thesis 2.5; default odometry)")
+    group.add_argument("--pose", choices=["odometry", "planes", "icp"],
+                       help="frame poses from the odometry (rotation by --rotation), from the "
+                            "floor and the walls matched with the previous frame (full "
+                            "rotation by Kabsch, translation by least squares over the plane "
+                            "offsets, the odometry for what they leave open), or those refined "
+                            "by point-to-plane ICP on the floor and wall points (default "
+                            "odometry)")
     group.add_argument("--common-points", choices=["on", "off"],
                        help="remove the floor of each frame already inside the contour of the "
                             "frames before (thesis 2.8; default on)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 __all__ = ["parse_resolution", "noise_from_args", "spec_from_args", "mesh_from_args",
-           "encoding_from_args", "add_sensor_options"]
+           "encoding_from_args", "odometry_noise_from_args", "add_sensor_options"]
 
 _PRESETS = ("kinect-v1", "kinect-v1-near", "kinect-v1-fusion", "320x240", "80x60")
 _ENCODINGS = ("binary_little_endian", "binary_big_endian", "ascii")
@@ -54,6 +54,23 @@ def mesh_from_args(args) -> tuple[str, object]:
     return mode, FusionParams() if vpm is None else FusionParams(voxels_per_metre=vpm)
 
 
+def odometry_noise_from_args(args):
+    """The :class:`sim.odometry.OdometryNoise` of ``--odometry-noise`` / ``--odometry-drift``.
+
+    None when neither is given (the capture's odometry is then exact).
+    """
+    from sim.odometry import OdometryNoise
+
+    sigma = getattr(args, "odometry_noise", None)
+    drift = getattr(args, "odometry_drift", None)
+    if sigma is None and drift is None:
+        return None
+    sigma_m, sigma_deg = sigma if sigma is not None else (0.0, 0.0)
+    drift_scale, drift_deg = drift if drift is not None else (0.0, 0.0)
+    return OdometryNoise(sigma_translation_m=sigma_m, sigma_rotation_deg=sigma_deg,
+                         drift_scale=drift_scale, drift_rotation_deg=drift_deg)
+
+
 def encoding_from_args(args) -> str:
     if getattr(args, "ascii", False):
         return "ascii"
@@ -80,6 +97,15 @@ def add_sensor_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--voxels-per-metre", type=float, default=None, metavar="N",
                        help="TSDF voxels per metre for --mesh fusion (default 256, the "
                             "Explorer's; its 512x384x512 volume then spans 2 x 1.5 x 2 m)")
+    group.add_argument("--odometry-noise", type=float, nargs=2, default=None,
+                       metavar=("SIGMA_M", "SIGMA_DEG"),
+                       help="Gaussian odometry error per step: translation sigma per axis "
+                            "(metres) and heading sigma (degrees), e.g. 0.05 2; capture.json "
+                            "keeps the exact odometry in frames[k].true_odometry (default: exact)")
+    group.add_argument("--odometry-drift", type=float, nargs=2, default=None,
+                       metavar=("SCALE", "DEG"),
+                       help="systematic odometry error per step: translation scale error "
+                            "(0.02 = 2%% long) and heading bias (degrees)")
     group.add_argument("--trajectory", default=None, help="the scene's trajectory (default its first)")
     group.add_argument("--ply-encoding", choices=_ENCODINGS, default="binary_little_endian",
                        help="PLY encoding of the frames (default binary_little_endian)")

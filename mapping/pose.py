@@ -1,0 +1,317 @@
+"""The pose between two frames from the planes they share (the thesis's future work, ch. 4).
+
+A plane ``n . p + d = 0`` seen in frame b is ``n_a = R n_b``, ``d_a = d_b - n_a . t`` in frame a
+when ``p_a = R p_b + t``. So the matched planes' normals give the rotation (Kabsch: the SVD of
+their cross-covariance; two non-parallel normals fix all three axes) and their offsets give the
+translation by least squares, ``n_a,i . t = d_b,i - d_a,i``: the floor fixes the vertical, two
+non-parallel walls the horizontal. Components the planes do not fix (one plane: the rotation
+about its normal; parallel walls: the translation along them) are taken from a prior, the
+odometry. :func:`refine_icp` optionally refines the result by point-to-plane ICP on the plane
+points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "RelativePose",
+    "estimate_relative_pose",
+    "kabsch",
+    "refine_icp",
+    "rotation_angle_deg",
+    "yaw_deg_of",
+]
+
+
+def _check_rotation(name: str, value) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.shape != (3, 3) or not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be a finite (3, 3) rotation, got shape {array.shape}")
+    return array
+
+
+def _check_vector(name: str, value) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.shape != (3,) or not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
+    return array
+
+
+def rotation_angle_deg(rotation: np.ndarray) -> float:
+    """The angle of a rotation matrix (its geodesic distance from identity), degrees.
+
+    Parameters
+    ----------
+    rotation : (3, 3) float
+
+    Returns
+    -------
+    float in [0, 180]
+    """
+    rotation = _check_rotation("rotation", rotation)
+    return math.degrees(math.acos(float(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def yaw_deg_of(rotation: np.ndarray) -> float:
+    """Heading of a rotation about z (counter-clockwise), degrees: ``atan2(R10, R00)``."""
+    rotation = _check_rotation("rotation", rotation)
+    return math.degrees(math.atan2(rotation[1, 0], rotation[0, 0]))
+
+
+def kabsch(a: np.ndarray, b: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """The rotation ``R`` minimising ``sum_i w_i |a_i - R b_i|^2`` (Kabsch / Umeyama, no scale).
+
+    Parameters
+    ----------
+    a, b : (k, 3) float
+        Corresponding directions (here unit plane normals), ``k >= 2`` and not all parallel
+        for a unique answer.
+    weights : (k,) float, optional
+        Non-negative; equal by default.
+
+    Returns
+    -------
+    (3, 3) float64
+        A proper rotation (``det = +1``).
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape != b.shape or len(a) < 1:
+        raise ValueError(f"a and b must have the same shape (k, 3), got {a.shape} and {b.shape}")
+    w = np.ones(len(a)) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (len(a),) or np.any(w < 0) or not np.all(np.isfinite(w)):
+        raise ValueError(f"weights must be {len(a)} finite numbers >= 0, got {weights!r}")
+    covariance = (a * w[:, None]).T @ b                   # sum w a b^T
+    u, _, vt = np.linalg.svd(covariance)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
+def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation about ``a x b`` taking unit ``a`` onto unit ``b`` (Rodrigues)."""
+    axis = np.cross(a, b)
+    sin, cos = float(np.linalg.norm(axis)), float(a @ b)
+    if sin < 1e-12:
+        return np.eye(3)
+    k = axis / sin
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + sin * kx + (1.0 - cos) * (kx @ kx)
+
+
+@dataclass(frozen=True)
+class RelativePose:
+    """Frame b's pose in frame a: ``p_a = rotation @ p_b + translation``.
+
+    Attributes
+    ----------
+    rotation : (3, 3) float64
+    translation : (3,) float64, metres
+    rotation_axes_from_planes : int
+        3 (two or more non-parallel normals fixed the rotation), 2 (one plane: its normal's
+        tilt from the planes, the turn about it from the prior) or 0 (no plane: the prior).
+    translation_axes_from_planes : int
+        Rank of the matched normals (0-3): how many translation components the offsets fixed;
+        the others are the prior's.
+    n_planes : int
+        Plane pairs used.
+    normal_residual_deg : float or None
+        Largest angle between ``n_a`` and ``R n_b`` over the pairs, degrees.
+    offset_residual_m : float or None
+        Largest ``|d_b - d_a - n_a . t|`` over the pairs, metres.
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    rotation_axes_from_planes: int
+    translation_axes_from_planes: int
+    n_planes: int
+    normal_residual_deg: float | None = None
+    offset_residual_m: float | None = None
+
+    def to_dict(self) -> dict:
+        """JSON-ready (rotation as a nested list)."""
+        return {"rotation": self.rotation.tolist(),
+                "translation_m": [float(v) for v in self.translation],
+                "rotation_axes_from_planes": self.rotation_axes_from_planes,
+                "translation_axes_from_planes": self.translation_axes_from_planes,
+                "n_planes": self.n_planes, "normal_residual_deg": self.normal_residual_deg,
+                "offset_residual_m": self.offset_residual_m}
+
+
+def _as_planes(name: str, value) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64).reshape(-1, 4) if np.size(value) else \
+        np.zeros((0, 4))
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite [A, B, C, D] rows")
+    norms = np.linalg.norm(array[:, :3], axis=1)
+    if np.any(norms < 1e-9):
+        raise ValueError(f"{name} has a plane with a zero normal")
+    return array / norms[:, None]
+
+
+def estimate_relative_pose(planes_a: np.ndarray, planes_b: np.ndarray, *,
+                           prior_rotation: np.ndarray | None = None,
+                           prior_translation: np.ndarray | None = None,
+                           weights: np.ndarray | None = None,
+                           min_angle_deg: float = 20.0) -> RelativePose:
+    """Frame b's pose in frame a from planes matched between the two (module docstring).
+
+    Parameters
+    ----------
+    planes_a, planes_b : (k, 4) float
+        Row ``i`` of both is the same surface: ``[A, B, C, D]`` with ``A x + B y + C z + D = 0``
+        in frame a and in frame b (normalised here; the normals must point the same way
+        relative to the surface in both, e.g. towards the sensors).
+    prior_rotation : (3, 3) float, optional
+        The rotation to fall back on for what the normals do not fix (identity by default).
+    prior_translation : (3,) float, optional, metres
+        The same for the translation (zero by default).
+    weights : (k,) float, optional
+        Per pair, for Kabsch and the least squares (equal by default).
+    min_angle_deg : float, degrees
+        Normals closer than this to parallel do not count as fixing a further axis.
+
+    Returns
+    -------
+    RelativePose
+    """
+    a, b = _as_planes("planes_a", planes_a), _as_planes("planes_b", planes_b)
+    if a.shape != b.shape:
+        raise ValueError(f"planes_a and planes_b must pair up row by row, got {len(a)} and "
+                         f"{len(b)} planes")
+    if not 0 < min_angle_deg < 90:
+        raise ValueError(f"min_angle_deg must be in (0, 90), got {min_angle_deg!r}")
+    r0 = np.eye(3) if prior_rotation is None else _check_rotation("prior_rotation",
+                                                                  prior_rotation)
+    t0 = np.zeros(3) if prior_translation is None else _check_vector("prior_translation",
+                                                                     prior_translation)
+    w = np.ones(len(a)) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (len(a),) or np.any(w <= 0) or not np.all(np.isfinite(w)):
+        raise ValueError(f"weights must be {len(a)} finite numbers > 0, got {weights!r}")
+    if len(a) == 0:
+        return RelativePose(r0, t0, 0, 0, 0)
+
+    na, nb = a[:, :3], b[:, :3]
+    # Rank of the normals: singular values of unit rows; two rows alpha apart have
+    # s_min = sqrt(1 - cos alpha).
+    threshold = math.sqrt(1.0 - math.cos(math.radians(min_angle_deg)))
+    singular = np.linalg.svd(na, compute_uv=False)
+    rank = int(np.sum(singular >= threshold))
+    if rank >= 2:
+        rotation, rotation_axes = kabsch(na, nb, w), 3
+    else:
+        # One direction: tilt the prior so that the (mean) normal matches; keep its turn.
+        mean_b = (r0 @ (nb * w[:, None]).sum(axis=0))
+        mean_a = (na * w[:, None]).sum(axis=0)
+        rotation = _minimal_rotation(mean_b / np.linalg.norm(mean_b),
+                                     mean_a / np.linalg.norm(mean_a)) @ r0
+        rotation_axes = 2
+
+    # n_a . t = d_b - d_a, solved in the subspace the normals span; the prior elsewhere.
+    sw = np.sqrt(w / w.max())
+    design = na * sw[:, None]
+    target = (b[:, 3] - a[:, 3] - na @ t0) * sw
+    u, s, vt = np.linalg.svd(design, full_matrices=False)
+    keep = s >= threshold * sw.max()
+    translation = t0 + vt[keep].T @ ((u[:, keep].T @ target) / s[keep])
+
+    turned = nb @ rotation.T
+    normal_residual = float(np.degrees(np.arccos(np.clip(np.sum(turned * na, axis=1),
+                                                         -1, 1))).max())
+    offset_residual = float(np.abs(b[:, 3] - a[:, 3] - na @ translation).max())
+    return RelativePose(rotation, translation, rotation_axes, int(keep.sum()), len(a),
+                        normal_residual, offset_residual)
+
+
+def refine_icp(points_b: np.ndarray, points_a: np.ndarray, normals_a: np.ndarray,
+               rotation: np.ndarray, translation: np.ndarray, *, iterations: int = 15,
+               max_distance_m: float = 0.10, trim_fraction: float = 0.8,
+               free: tuple[bool, bool, bool, bool, bool, bool] = (True,) * 6,
+               min_eigen_ratio: float = 1e-2) -> tuple[np.ndarray, np.ndarray]:
+    """Refine ``p_a = R p_b + t`` by point-to-plane ICP (Chen and Medioni), numpy + scipy.
+
+    Each iteration pairs every point of b (moved by the current pose) with its nearest point
+    of a (a k-d tree), keeps the pairs nearer than ``max_distance_m`` and, of those, the
+    ``trim_fraction`` nearest (the frames overlap only in part), and solves the linearised
+    ``sum ((R p + t - q) . n_q)^2`` for a small rotation and translation.
+
+    Parameters
+    ----------
+    points_b : (m, 3) float, metres, frame b
+    points_a : (n, 3) float, metres, frame a
+    normals_a : (n, 3) float
+        Unit normal at each point of a (its plane's).
+    rotation, translation : (3, 3) and (3,) float
+        The starting pose (from :func:`estimate_relative_pose`).
+    iterations : int
+    max_distance_m : float, metres
+    trim_fraction : float in (0, 1]
+    free : 6 bools
+        Which of (rotation about x, y, z, translation along x, y, z) may change; e.g. only
+        ``(False, False, True, True, True, True)`` in levelled frames, whose tilt is fixed.
+    min_eigen_ratio : float
+        Directions of the normal equations with an eigenvalue below this share of the largest
+        are left where the starting pose put them (the points do not constrain them).
+
+    Returns
+    -------
+    rotation : (3, 3) float64
+    translation : (3,) float64, metres
+        Unchanged when fewer than 6 pairs are found.
+    """
+    from scipy.spatial import cKDTree
+
+    pb = np.asarray(points_b, dtype=np.float64).reshape(-1, 3)
+    pa = np.asarray(points_a, dtype=np.float64).reshape(-1, 3)
+    na = np.asarray(normals_a, dtype=np.float64).reshape(-1, 3)
+    if len(na) != len(pa):
+        raise ValueError(f"normals_a must have one row per point of points_a ({len(pa)}), "
+                         f"got {len(na)}")
+    rotation = _check_rotation("rotation", rotation).copy()
+    translation = _check_vector("translation", translation).copy()
+    if not 0 < trim_fraction <= 1:
+        raise ValueError(f"trim_fraction must be in (0, 1], got {trim_fraction!r}")
+    if not max_distance_m > 0:
+        raise ValueError(f"max_distance_m must be > 0, got {max_distance_m!r}")
+    mask = np.asarray(free, dtype=bool)
+    if mask.shape != (6,):
+        raise ValueError(f"free must be 6 bools, got {free!r}")
+    if len(pb) < 6 or len(pa) < 6 or not mask.any():
+        return rotation, translation
+    tree = cKDTree(pa)
+    for _ in range(iterations):
+        moved = pb @ rotation.T + translation
+        distance, index = tree.query(moved, distance_upper_bound=max_distance_m)
+        ok = np.isfinite(distance)
+        if ok.sum() < 6:
+            break
+        p, q, n = moved[ok], pa[index[ok]], na[index[ok]]
+        residual = np.sum((p - q) * n, axis=1)
+        order = np.argsort(np.abs(residual))[:max(6, int(trim_fraction * len(residual)))]
+        p, n, residual = p[order], n[order], residual[order]
+        jacobian = np.column_stack([np.cross(p, n), n])[:, mask]
+        # Directions the surfaces do not constrain (along parallel walls, across a floor) have
+        # near-zero curvature: no step there, rather than one driven by the overlap's edges.
+        eigenvalues, eigenvectors = np.linalg.eigh(jacobian.T @ jacobian)
+        good = eigenvalues > min_eigen_ratio * eigenvalues.max()
+        gradient = eigenvectors.T @ (jacobian.T @ -residual)
+        step = eigenvectors[:, good] @ (gradient[good] / eigenvalues[good])
+        full = np.zeros(6)
+        full[mask] = step
+        omega, delta = full[:3], full[3:]
+        angle = float(np.linalg.norm(omega))
+        if angle > 0:
+            k = omega / angle
+            kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            increment = np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * (kx @ kx)
+        else:
+            increment = np.eye(3)
+        rotation = increment @ rotation
+        translation = increment @ translation + delta
+        if angle < 1e-6 and np.linalg.norm(delta) < 1e-6:
+            break
+    return rotation, translation
