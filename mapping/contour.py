@@ -7,7 +7,10 @@ thesis's ``x0 = min(x) + (j - 1) p``, ``y0 = max(y) - (i - 1) p`` with 1-based `
 row 0 is at the largest y and column 0 at the smallest x. Back to coordinates, the pixel centre
 is ``x = x_min + (j + 1/2) p``, ``y = y_max - (i + 1/2) p``; the thesis's own back conversion,
 ``x = min(x) + p j``, ``y = max(y) - p i`` (1-based), is the pixel's corner at (max x, min y)
-and is available as ``pixel_to_world="thesis"``.
+and is available as ``pixel_to_world="thesis"``. ``pixel_to_world="edges"`` gives the traced
+region's outline along its pixels' outer edges (the boundary of the union of its pixel squares):
+where a pixel is floor when its centre lies on the floor, that is where the floor's edge lies on
+average, while the centres of the boundary pixels sit half a pixel inside it.
 
 The outer boundary is traced as MATLAB's ``bwtraceboundary`` does (:func:`trace_boundary`,
 Moore-neighbour tracing); the holes are traced the same way on the hole's pixels.
@@ -22,6 +25,7 @@ import numpy as np
 import shapely
 from scipy import ndimage
 from shapely.geometry import MultiPolygon, Polygon
+from shapely.geometry.polygon import orient
 from skimage.draw import polygon as draw_polygon
 from skimage.measure import find_contours
 
@@ -298,7 +302,8 @@ def _to_world(raster: Raster, px: np.ndarray, pixel_to_world: str) -> np.ndarray
     if pixel_to_world == "thesis":       # x = min(x) + p j, y = max(y) - p i, 1-based i, j
         rows, cols = rows + 0.5, cols + 0.5
     elif pixel_to_world != "centre":
-        raise ValueError(f"pixel_to_world must be 'centre' or 'thesis', got {pixel_to_world!r}")
+        raise ValueError("pixel_to_world must be 'centre', 'thesis' or 'edges', got "
+                         f"{pixel_to_world!r}")
     return raster.pixel_to_xy(rows, cols)
 
 
@@ -325,7 +330,7 @@ def trace_contours(raster: Raster, *, connectivity: int = 8, first_step: str = "
     connectivity : {4, 8}
     first_step, direction : str
         See :func:`trace_boundary`.
-    pixel_to_world : {"centre", "thesis"}
+    pixel_to_world : {"centre", "thesis", "edges"}
     min_hole_pixels : int
 
     Returns
@@ -341,6 +346,9 @@ def trace_contours(raster: Raster, *, connectivity: int = 8, first_step: str = "
     component = labels == (int(np.argmax(sizes)) + 1)
     outer_px = trace_boundary(component, _start_pixel(component), first_step, connectivity,
                               direction=direction)
+    if pixel_to_world == "edges":
+        return _edge_contours(raster, component, outer_px, connectivity, first_step, direction,
+                              min_hole_pixels)
     outer_m = _closed(_to_world(raster, outer_px, pixel_to_world))
     if signed_area(outer_m) < 0:
         outer_m = outer_m[::-1].copy()
@@ -359,6 +367,29 @@ def trace_contours(raster: Raster, *, connectivity: int = 8, first_step: str = "
             ring = ring[::-1].copy()
         holes_px.append(px)
         holes_m.append(ring)
+    return Contours(outer_px=outer_px, holes_px=holes_px, outer_m=outer_m, holes_m=holes_m)
+
+
+def _edge_contours(raster: Raster, component: np.ndarray, outer_px: np.ndarray,
+                   connectivity: int, first_step: str, direction: str,
+                   min_hole_pixels: int) -> Contours:
+    """:func:`trace_contours` with ``pixel_to_world="edges"``: the rings of the union of the
+    traced region's pixel squares (outer counter-clockwise, holes clockwise)."""
+    region = floor_geometry(Raster(component, raster.origin, raster.pixel_size_m))
+    polygon = max(getattr(region, "geoms", [region]), key=lambda g: g.area)
+    polygon = orient(polygon, sign=1.0)
+    outer_m = np.asarray(polygon.exterior.coords, dtype=np.float64)
+    min_area = min_hole_pixels * raster.pixel_size_m ** 2 - 1e-12
+    holes_m = [np.asarray(ring.coords, dtype=np.float64) for ring in polygon.interiors
+               if Polygon(ring).area >= min_area]
+    cross = ndimage.generate_binary_structure(2, 1)
+    full = np.ones((3, 3), dtype=bool)
+    filled = ndimage.binary_fill_holes(component, structure=cross if connectivity == 8 else full)
+    hole_labels, n_holes = ndimage.label(filled & ~component,
+                                         structure=cross if connectivity == 8 else full)
+    holes_px = [trace_boundary(hole_labels == k, _start_pixel(hole_labels == k), first_step, 8,
+                               direction=direction)
+                for k in range(1, n_holes + 1) if (hole_labels == k).sum() >= min_hole_pixels]
     return Contours(outer_px=outer_px, holes_px=holes_px, outer_m=outer_m, holes_m=holes_m)
 
 

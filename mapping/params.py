@@ -37,7 +37,7 @@ CommonPolygon = Literal["contour_with_holes", "outer_contour"]
 CommonTest = Literal["all_vertices", "centroid"]
 Direction = Literal["clockwise", "counterclockwise"]
 FirstStep = Literal["N", "NE", "E", "SE", "S", "SW", "W", "NW"]
-PixelToWorld = Literal["centre", "thesis"]
+PixelToWorld = Literal["edges", "centre", "thesis"]
 
 
 def _fail(cls: object, name: str, requirement: str, value: object) -> None:
@@ -372,10 +372,13 @@ class ContourParams:
     direction : {"clockwise", "counterclockwise"}
         Tracing direction on the image (row 0 at the top, which is the map's max y, so it is
         the direction in the map too). The ring is returned counter-clockwise either way.
-    pixel_to_world : {"centre", "thesis"}
-        Pixel ``(i, j)`` (0-based) to metres: its centre, ``x = x_min + (j + 1/2) p``,
-        ``y = y_max - (i + 1/2) p``; or the thesis's ``x = min(x) + p j``, ``y = max(y) - p i``
-        with its 1-based ``i, j``, the pixel's corner at (max x, min y), half a pixel off.
+    pixel_to_world : {"edges", "centre", "thesis"}
+        The traced region back to metres: ``"edges"`` (default), along the outer edges of its
+        pixels (the boundary of their union: the floor's edge on average, since a pixel is
+        floor when its centre is); ``"centre"``, the boundary pixels' centres,
+        ``x = x_min + (j + 1/2) p``, ``y = y_max - (i + 1/2) p``, half a pixel inside the
+        floor; or the thesis's ``x = min(x) + p j``, ``y = max(y) - p i`` with its 1-based
+        ``i, j``, the pixel's corner at (max x, min y).
     min_hole_pixels : int
         Holes of fewer pixels are not traced.
     subpixel : bool
@@ -387,7 +390,7 @@ class ContourParams:
     connectivity: int = 8
     first_step: FirstStep = "W"
     direction: Direction = "counterclockwise"
-    pixel_to_world: PixelToWorld = "centre"
+    pixel_to_world: PixelToWorld = "edges"
     min_hole_pixels: int = 1
     subpixel: bool = True
     subpixel_supersample: int = 5
@@ -396,7 +399,7 @@ class ContourParams:
         _check_choice(self, "connectivity", (4, 8))
         _check_choice(self, "first_step", ("N", "NE", "E", "SE", "S", "SW", "W", "NW"))
         _check_choice(self, "direction", ("clockwise", "counterclockwise"))
-        _check_choice(self, "pixel_to_world", ("centre", "thesis"))
+        _check_choice(self, "pixel_to_world", ("edges", "centre", "thesis"))
         _check_int(self, "min_hole_pixels", 1)
         if not isinstance(self.subpixel, bool):
             _fail(self, "subpixel", "a bool", self.subpixel)

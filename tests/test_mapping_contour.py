@@ -173,3 +173,22 @@ def test_trace_contours_starts_where_matlab_find_does_and_keeps_the_largest_regi
     assert contours.outer_px[0].tolist() == [2, 3]      # column-major first pixel of it
     assert contours.outer_px[1].tolist() == [3, 3]      # counterclockwise: down first
     np.testing.assert_allclose(contours.outer_m[0], [3.5, 3.5])
+
+
+def test_edges_contour_is_the_outline_of_the_floor_pixels():
+    from mapping.contour import Raster, signed_area, trace_contours
+
+    mask = np.zeros((6, 8), dtype=bool)
+    mask[1:5, 1:7] = True          # 4 x 6 pixels
+    mask[2, 3] = False             # a one-pixel hole
+    raster = Raster(mask, (10.0, 20.0), 0.5)
+    contours = trace_contours(raster, pixel_to_world="edges")
+    outer = contours.outer_m
+    assert signed_area(outer[:-1]) == pytest.approx(4 * 6 * 0.25)      # counter-clockwise
+    assert outer[:, 0].min() == pytest.approx(10.5) and outer[:, 0].max() == pytest.approx(13.5)
+    assert outer[:, 1].max() == pytest.approx(19.5) and outer[:, 1].min() == pytest.approx(17.5)
+    assert len(contours.holes_m) == 1
+    assert signed_area(contours.holes_m[0][:-1]) == pytest.approx(-0.25)   # clockwise
+    # the centre conversion of the same region lies half a pixel inside
+    centre = trace_contours(raster, pixel_to_world="centre").outer_m
+    assert centre[:, 0].min() == pytest.approx(10.75)

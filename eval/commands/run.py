@@ -26,7 +26,7 @@ from eval.commands.common import console, err_console, progress_bar
 from eval.commands.map_options import add_map_options, map_params_from_args
 from eval.commands.sensor_options import add_sensor_options, noise_from_args, spec_from_args
 
-EXPERIMENT_CHOICES = ["exp1", "exp2", "table8", "table9"]
+EXPERIMENT_CHOICES = ["exp1", "exp2", "table8", "table9", "real-tum"]
 
 
 def _capture_options(args) -> dict:
@@ -41,7 +41,31 @@ def _capture_options(args) -> dict:
         mesh, fusion = sensor_options.mesh_from_args(args)
         if mesh != "grid":
             options.update(mesh=mesh, fusion=fusion)
+    if hasattr(sensor_options, "odometry_noise_from_args"):
+        odometry_noise = sensor_options.odometry_noise_from_args(args)
+        if odometry_noise is not None:
+            options["odometry_noise"] = odometry_noise
     return options
+
+
+def _run_real_tum(out: Path, args) -> None:
+    """``run real-tum``: TUM fr3/cabinet mapped with the motion capture and with planes."""
+    from eval.atomic import write_text_atomic
+    from eval.real_tum import DEFAULT_DATA_DIR, report_section, run_real_tum
+
+    data = Path(args.data) if args.data else DEFAULT_DATA_DIR
+    if not (data / "depth").is_dir():
+        raise ValueError(f"{data}: no depth/ folder of the TUM fr3/cabinet sample; give it with "
+                         "--data DIR (../shared/realdata/tum_fr3_cabinet)")
+    pose = args.pose if getattr(args, "pose", None) in ("planes", "icp") else "planes"
+    console.print(f"[bold]Real data: TUM fr3/cabinet, motion capture vs --pose {pose}[/bold]")
+    with progress_bar("real-tum", 1) as update:
+        summary = run_real_tum(out, pose_source=pose, seed=args.seed, data_dir=data,
+                               progress=lambda done, total: update(done, total))
+    if not args.no_report:
+        text = "# floorbench real-tum\n\n" + report_section(summary) + "\n"
+        write_text_atomic(out / "report.md", text)
+    console.print(report_section(summary))
 
 
 def _seeds(args) -> list[int]:
@@ -241,6 +265,8 @@ def run(args) -> int:
         _run_table8(out, args)
     elif name == "table9":
         _run_table9(out, args)
+    elif name == "real-tum":
+        _run_real_tum(out, args)
     else:
         _run_experiment_command(name, out, args)
     elapsed = time.perf_counter() - started
@@ -263,9 +289,13 @@ def add_parser(sub) -> None:
                "  exp1    the corner (thesis 3.1, Tables 2-4, Figs. 21-30)\n"
                "  exp2    the classroom (thesis 3.2, Tables 5-7, Figs. 31-44; the default)\n"
                "  table8  exp2 at faces {1000,3000,6000} x pixel {5,10,20} cm (Table 8)\n"
-               "  table9  time per stage per frame of exp1 and exp2 (Tables 9 and 10)")
+               "  table9  time per stage per frame of exp1 and exp2 (Tables 9 and 10)\n"
+               "  real-tum  TUM RGB-D fr3/cabinet (real Kinect v1): floor height and plane "
+               "poses vs motion capture")
     p.add_argument("experiment", nargs="?", default="exp2", choices=EXPERIMENT_CHOICES,
-                   help="exp1, exp2 (default), table8 or table9")
+                   help="exp1, exp2 (default), table8, table9 or real-tum")
+    p.add_argument("--data", metavar="DIR",
+                   help="real-tum: the tum_fr3_cabinet folder (default ../shared/realdata/...)")
     p.add_argument("--out", help="output folder (default ./floorbench-out/EXPERIMENT)")
     p.add_argument("--seeds", type=int, default=1, metavar="N",
                    help="run seeds SEED .. SEED+N-1 and report mean and spread (default 1)")
