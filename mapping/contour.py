@@ -111,9 +111,10 @@ def rasterise(geometry_xy: np.ndarray, pixel_size_m: float) -> Raster:
     Parameters
     ----------
     geometry_xy : (m, 3, 2) float or (n, 2) float, metres, map frame
-        Floor triangles (each pixel whose centre lies in a triangle is set, and so is the pixel
-        of each triangle's centroid, so a triangle smaller than a pixel still counts), or floor
-        points (each pixel holding a point is set, the thesis's steps 1-3).
+        Floor triangles (each pixel whose centre lies in a triangle is set: a mesh without gaps
+        covers every centre inside it once, and no sliver along the edge adds a pixel the floor
+        does not reach), or floor points (each pixel holding a point is set, the thesis's steps
+        1-3).
     pixel_size_m : float, metres
 
     Returns
@@ -144,9 +145,9 @@ def _rasterise_on(data: np.ndarray, origin: tuple[float, float], shape: tuple[in
                   pixel_size_m: float) -> Raster:
     raster = Raster(mask=np.zeros(shape, dtype=bool), origin=origin, pixel_size_m=pixel_size_m)
     is_triangles = data.ndim == 3
-    points = data.mean(axis=1) if is_triangles else data
-    _mark_points(raster, points)
-    if is_triangles:
+    if not is_triangles:
+        _mark_points(raster, data)
+    else:
         rows, cols = raster.xy_to_pixel(data)
         for r, c in zip(rows, cols):
             rr, cc = draw_polygon(r, c, shape=shape)

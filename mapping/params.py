@@ -343,9 +343,8 @@ class RasterParams:
     pixel_size_m : float, metres
         Side of one square pixel.
     fill : {"triangles", "points"}
-        ``"triangles"`` marks every pixel whose centre lies in a floor triangle (plus the pixel of
-        each triangle's centroid, so that no triangle vanishes); ``"points"`` marks the pixels
-        holding a floor vertex, as the thesis does.
+        ``"triangles"`` marks every pixel whose centre lies in a floor triangle; ``"points"``
+        marks the pixels holding a floor vertex, as the thesis does.
     """
 
     pixel_size_m: float = 0.05

@@ -65,7 +65,7 @@ def _run_real_tum(out: Path, args) -> None:
     if not args.no_report:
         text = "# floorbench real-tum\n\n" + report_section(summary) + "\n"
         write_text_atomic(out / "report.md", text)
-    console.print(report_section(summary))
+    console.print(report_section(summary), markup=False)
 
 
 def _seeds(args) -> list[int]:
@@ -270,7 +270,11 @@ def run(args) -> int:
     else:
         _run_experiment_command(name, out, args)
     elapsed = time.perf_counter() - started
-    written = "metrics.json" + ("" if args.no_report else ", report.md, report.html")
+    if name == "real-tum":
+        written = "real_tum.json, real_tum.md, real_tum.png" + ("" if args.no_report
+                                                                else ", report.md")
+    else:
+        written = "metrics.json" + ("" if args.no_report else ", report.md, report.html")
     console.print(f"outputs in {out}/ ({written}); {elapsed:.1f} s in all")
     return 0
 
