@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kinect_model.atomic import replace_dir
 from kinect_model.errors import CaptureError
 from kinect_model.fusion import FusionParams, fusion_mesh
 from kinect_model.mesh import organized_mesh
@@ -356,19 +357,8 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
             "frames": frames,
         }
         (tmp / "capture.json").write_text(json.dumps(manifest, indent=2) + "\n")
-        _replace_dir(tmp, out_dir)
+        replace_dir(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return ImportSummary(out_dir, len(frames), tuple(n_vertices), tuple(n_faces))
-
-
-def _replace_dir(new: Path, target: Path) -> None:
-    if target.exists():
-        old = target.with_name(f".{target.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(target, old)
-        os.replace(new, target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(new, target)

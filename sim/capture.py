@@ -16,6 +16,7 @@ from typing import Callable, Literal
 
 import numpy as np
 
+from kinect_model.atomic import replace_dir
 from kinect_model.fusion import FusionParams, fusion_mesh
 from kinect_model.mesh import organized_mesh
 from kinect_model.noise import NoiseModel, NoNoise
@@ -178,20 +179,8 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         (tmp / "capture.json").write_text(json.dumps(manifest, indent=2) + "\n")
         geojson = ground_truth_geojson(scene, traj.poses, spec)
         (tmp / "ground_truth.geojson").write_text(json.dumps(geojson) + "\n")
-        _replace_dir(tmp, out_dir)
+        replace_dir(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return CaptureSummary(out_dir, len(frames), tuple(n_vertices), tuple(n_faces))
-
-
-def _replace_dir(new: Path, target: Path) -> None:
-    """Put the finished folder ``new`` at ``target``, replacing what was there."""
-    if target.exists():
-        old = target.with_name(f".{target.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(target, old)
-        os.replace(new, target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(new, target)
