@@ -189,6 +189,15 @@ class _Reader:
             raise self.fail(path, "must not be empty")
         return value
 
+    def name(self, value: Any, path: str) -> str:
+        """A name: non-empty, and safe as a file or folder name (outputs are named after
+        scenes and trajectories), so no path separator and no ``..``."""
+        value = self.string(value, path)
+        if "/" in value or "\\" in value or ".." in value or value != value.strip():
+            raise self.fail(path, f"must be a plain name without '/', '\\', '..' or surrounding "
+                                  f"spaces, got {value!r}")
+        return value
+
     def number(self, value: Any, path: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(path, f"must be a number, got {_kind(value)}")
@@ -253,7 +262,7 @@ def scene_from_dict(data: Any, *, source: str = "<dict>") -> Scene:
     """
     r = _Reader(str(source))
     data = r.obj(data, "", _SCENE_KEYS)
-    name = r.string(r.get(data, "name", ""), "name")
+    name = r.name(r.get(data, "name", ""), "name")
     description = r.string(r.get(data, "description", "", ""), "description", nonempty=False)
     outline, room = _read_outline(r, r.get(data, "outline", ""))
     wall_height = r.positive(r.get(data, "wall_height_m", ""), "wall_height_m")
@@ -321,14 +330,14 @@ def _read_obstacle(r: _Reader, value: Any, path: str, index: int, room: Polygon)
         obstacle = _read_box(r, value, path, index)
     elif kind == "cylinder":
         obj = r.obj(value, path, _CYLINDER_KEYS)
-        name = r.string(r.get(obj, "name", path, f"cylinder-{index}"), f"{path}.name")
+        name = r.name(r.get(obj, "name", path, f"cylinder-{index}"), f"{path}.name")
         center = r.pair(r.get(obj, "center", path), f"{path}.center")
         radius = r.positive(r.get(obj, "radius_m", path), f"{path}.radius_m")
         height = r.positive(r.get(obj, "height_m", path), f"{path}.height_m")
         obstacle = CylinderObstacle(name=name, center=center, radius_m=radius, height_m=height)
     elif kind == "polygon":
         obj = r.obj(value, path, _POLYGON_KEYS)
-        name = r.string(r.get(obj, "name", path, f"polygon-{index}"), f"{path}.name")
+        name = r.name(r.get(obj, "name", path, f"polygon-{index}"), f"{path}.name")
         vertices, _ = _read_ring(r, r.get(obj, "vertices", path), f"{path}.vertices")
         height = r.positive(r.get(obj, "height_m", path), f"{path}.height_m")
         obstacle = PolygonObstacle(name=name, vertices=vertices, height_m=height)
@@ -345,7 +354,7 @@ def _read_obstacle(r: _Reader, value: Any, path: str, index: int, room: Polygon)
 
 def _read_box(r: _Reader, value: Any, path: str, index: int) -> BoxObstacle:
     obj = r.obj(value, path, _BOX_KEYS)
-    name = r.string(r.get(obj, "name", path, f"box-{index}"), f"{path}.name")
+    name = r.name(r.get(obj, "name", path, f"box-{index}"), f"{path}.name")
     center = r.pair(r.get(obj, "center", path), f"{path}.center")
     size_path = f"{path}.size"
     sx, sy = r.pair(r.get(obj, "size", path), size_path)
@@ -359,7 +368,7 @@ def _read_box(r: _Reader, value: Any, path: str, index: int) -> BoxObstacle:
 def _read_wall(r: _Reader, value: Any, path: str, index: int, room: Polygon, wall_height: float,
                wall_thickness: float) -> InteriorWall:
     obj = r.obj(value, path, _WALL_KEYS)
-    name = r.string(r.get(obj, "name", path, f"wall-{index}"), f"{path}.name")
+    name = r.name(r.get(obj, "name", path, f"wall-{index}"), f"{path}.name")
     start = r.pair(r.get(obj, "start", path), f"{path}.start")
     end = r.pair(r.get(obj, "end", path), f"{path}.end")
     if start == end:
@@ -399,7 +408,7 @@ def _read_wall(r: _Reader, value: Any, path: str, index: int, room: Polygon, wal
 def _read_trajectory(r: _Reader, value: Any, path: str, room: Polygon, obstacles: list,
                      solids: list, wall_height: float) -> Trajectory:
     obj = r.obj(value, path, _TRAJECTORY_KEYS)
-    name = r.string(r.get(obj, "name", path), f"{path}.name")
+    name = r.name(r.get(obj, "name", path), f"{path}.name")
     items = r.array(r.get(obj, "poses", path), f"{path}.poses")
     if not items:
         raise r.fail(f"{path}.poses", "must hold at least one pose")
