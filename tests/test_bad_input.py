@@ -102,3 +102,26 @@ def test_a_broken_manifest_is_refused_naming_the_field(tmp_path, edit, message):
     (cap / "capture.json").write_text(json.dumps(manifest))
     line = one_error_line(cli("map", cap, "--out", tmp_path / "map"))
     assert re.search(message, line) and "capture.json" in line
+
+
+TUM = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "realdata" / \
+    "tum_fr3_cabinet"
+
+
+@pytest.mark.skipif(not (TUM / "depth").is_dir(), reason="../shared/realdata not present")
+@pytest.mark.parametrize("n_poses", [3, 8])
+def test_a_pose_list_shorter_or_longer_than_the_frames_is_refused(tmp_path, n_poses):
+    import shutil
+
+    depth = tmp_path / "depth"
+    depth.mkdir()
+    for k in range(5):
+        shutil.copy(TUM / "depth" / f"{k:04d}.png", depth)
+    poses = tmp_path / "poses.txt"
+    lines = (TUM / "groundtruth_keyframes.txt").read_text().splitlines()
+    poses.write_text("\n".join(lines[:n_poses]) + "\n")
+    line = one_error_line(cli("import-depth", depth, "--depth-scale", 5000, "--intrinsics",
+                              535.4, 539.2, 320.1, 247.6, "--poses", poses,
+                              "--out", tmp_path / "cap"))
+    assert f"poses.txt: {n_poses} poses for 5 depth images" in line
+    assert not (tmp_path / "cap").exists()
