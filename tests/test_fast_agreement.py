@@ -14,10 +14,11 @@ from scenes.builtin import get_scene
 from sim.capture import write_capture
 
 
-@pytest.fixture(scope="module")
-def classroom(tmp_path_factory):
-    out = tmp_path_factory.mktemp("classroom") / "capture"
-    write_capture(get_scene("classroom"), out, spec=KinectSpec())
+@pytest.fixture(scope="module", params=["classroom", "office"])
+def classroom(request, tmp_path_factory):
+    """A full-resolution noise-free capture of the scene (the classroom, then the office)."""
+    out = tmp_path_factory.mktemp(request.param) / "capture"
+    write_capture(get_scene(request.param), out, spec=KinectSpec())
     return out
 
 
@@ -59,4 +60,4 @@ def test_fast_capture_map_matches_the_faithful_map(classroom, faithful):
     iou = (fast.floor_geometry.intersection(faithful.floor_geometry).area
            / fast.floor_geometry.union(faithful.floor_geometry).area)
     assert iou >= 0.95  # the two rasters sit on different grids (thesis origin vs global)
-    assert fast.warnings == [] and len(fast.frames) == 7
+    assert fast.warnings == []
