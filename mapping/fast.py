@@ -111,15 +111,15 @@ class FastFrameResult:
     floor_plane : (4,) float
         ``[A, B, C, D]`` in the camera frame, unit normal towards the sensor (D > 0).
     n_floor_faces : int
-    floor_xy : (k, 2) float32, metres
-        The floor points of the kept region, map frame.
+    floor_xy : (k, 2) float32 or None, metres
+        The floor points of the kept region, map frame (``keep_points=True`` only).
     cells : (c, 2) int64
         ``(ix, iy)`` map cells of the kept region: ``x in [ix p, (ix + 1) p)``.
     """
 
     floor_plane: np.ndarray
     n_floor_faces: int
-    floor_xy: np.ndarray
+    floor_xy: np.ndarray | None
     cells: np.ndarray
 
 
@@ -215,7 +215,7 @@ def fit_floor_fast(vertices: np.ndarray, params: FastParams, rng) -> tuple[np.nd
 
 
 def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotation_deg: float,
-                   params: FastParams, rng) -> FastFrameResult:
+                   params: FastParams, rng, *, keep_points: bool = False) -> FastFrameResult:
     """Map one frame in fast mode: its floor region in the common map frame.
 
     Parameters
@@ -228,6 +228,9 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
         The frame's rotation about z into the map frame.
     params : FastParams
     rng : Generator or int
+    keep_points : bool
+        Also return the region's floor points (``floor_xy``); off by default, the map needs
+        only the cells.
 
     Raises
     ------
@@ -239,8 +242,10 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
         raise ValueError(f"faces must be (m, 3), got shape {faces.shape}")
     # a floor face has its three corners on the floor plane (so its normal is the floor's)
     corners = [faces[:, 0], faces[:, 1], faces[:, 2]]
-    on_floor = inliers[corners[0]] & inliers[corners[1]] & inliers[corners[2]]
-    n_floor_faces = int(np.count_nonzero(on_floor))
+    # (the second and third corners are only looked up for faces whose first one is on it)
+    maybe = np.flatnonzero(inliers[corners[0]])
+    floor_faces = maybe[inliers[corners[1][maybe]] & inliers[corners[2][maybe]]]
+    n_floor_faces = len(floor_faces)
     if n_floor_faces == 0:
         raise NoFloorFound("no face lies on the floor plane")
     # the floor points: every vertex on the floor plane (each is a corner of some face; those
@@ -262,7 +267,7 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     if params.raster_rule == "points":
         local = holds_point
     else:
-        local = _face_centre_raster(holds_point, inliers, corners, on_floor, (x, y), (ix, iy),
+        local = _face_centre_raster(holds_point, inliers, corners, floor_faces, (x, y), (ix, iy),
                                     p, (x0, y0))
 
     # the region of 2.4 on the raster: the connected component holding the seed, the floor
@@ -282,16 +287,18 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
         seed_label = labels[nx[sx, sy], ny[sx, sy]]
     region = labels == seed_label
     kept_cells = np.argwhere(region) + np.array([x0, y0])
-    # the region's floor points: those in its pixels or in pixels at its edge (whose centre the
-    # floor does not reach)
-    near_region = ndimage.binary_dilation(region, structure=np.ones((3, 3), bool))
-    keep = near_region[ix - x0, iy - y0]                          # (k,) per floor point
-    floor_xy = np.column_stack([x[keep], y[keep]]).astype(np.float32)
+    floor_xy = None
+    if keep_points:
+        # the region's floor points: those in its pixels or in pixels at its edge (whose centre
+        # the floor does not reach)
+        near_region = ndimage.binary_dilation(region, structure=np.ones((3, 3), bool))
+        keep = near_region[ix - x0, iy - y0]                      # (k,) per floor point
+        floor_xy = np.column_stack([x[keep], y[keep]]).astype(np.float32)
     return FastFrameResult(plane, n_floor_faces, floor_xy, kept_cells)
 
 
 def _face_centre_raster(holds_point: np.ndarray, inliers: np.ndarray, corners: list,
-                        on_floor: np.ndarray, xy: tuple, cells: tuple, pixel_size_m: float,
+                        floor_faces: np.ndarray, xy: tuple, cells: tuple, pixel_size_m: float,
                         origin: tuple[int, int]) -> np.ndarray:
     """The frame's raster under the face-centre rule: a pixel is floor when its centre lies in
     a floor face.
@@ -310,7 +317,8 @@ def _face_centre_raster(holds_point: np.ndarray, inliers: np.ndarray, corners: l
         vertex order.
     corners : three (m,) int
         The faces' corner indices.
-    on_floor : (m,) bool
+    floor_faces : (f,) int
+        Indices of the faces whose three corners are on the floor plane.
     xy : two (k,) float, metres
     cells : two (k,) int
     """
@@ -321,7 +329,6 @@ def _face_centre_raster(holds_point: np.ndarray, inliers: np.ndarray, corners: l
     # the position of each floor-plane vertex in the inlier arrays (a floor face's corners are
     # all inliers, so their map coordinates are already computed)
     position = np.cumsum(inliers, dtype=np.int64) - 1
-    floor_faces = np.flatnonzero(on_floor)
     first = position[corners[0][floor_faces]]
     candidates = floor_faces[near_edge[cells[0][first] - x0, cells[1][first] - y0]]
     at = [position[corner[candidates]] for corner in corners]

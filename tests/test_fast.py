@@ -67,7 +67,7 @@ def test_walls_only_has_no_floor():
 def test_frame_floor_area_and_place_in_the_map(tilt_deg, rule, cells):
     vertices, faces = floor_and_wall(tilt_deg)
     result = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(raster_rule=rule),
-                            rng=0)
+                            rng=0, keep_points=True)
     floor_map = IncrementalFloorMap(0.05)
     floor_map.add(result.cells)
     assert floor_map.area_m2 == pytest.approx(cells * 0.05 ** 2)
@@ -81,7 +81,8 @@ def test_frame_floor_area_and_place_in_the_map(tilt_deg, rule, cells):
 
 def test_odometry_moves_and_turns_the_frame():
     vertices, faces = floor_and_wall()
-    result = map_frame_fast(vertices, faces, [-0.7, -1.4], 90.0, FastParams(), rng=0)
+    result = map_frame_fast(vertices, faces, [-0.7, -1.4], 90.0, FastParams(), rng=0,
+                            keep_points=True)
     # rotated by +90 deg about z: (x, y) -> (-y, x), then translated
     assert result.floor_xy[:, 0].min() == pytest.approx(-1.01 - 0.7, abs=0.02)
     assert result.floor_xy[:, 1].max() == pytest.approx(-1.03 - 1.4, abs=0.02)
@@ -89,7 +90,8 @@ def test_odometry_moves_and_turns_the_frame():
 
 def test_only_the_seed_region_is_kept():
     vertices, faces = floor_and_wall(gap=True)
-    result = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(), rng=0)
+    result = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(), rng=0,
+                            keep_points=True)
     assert result.floor_xy[:, 1].max() < 1.1  # the patch at camera x >= 2 m is left out
 
 
