@@ -79,14 +79,23 @@ def organized_mesh(depth: np.ndarray, spec: KinectSpec, *,
     keep = np.stack([_spans_surface((a, c, b), max_jump_ratio),
                      _spans_surface((b, c, d), max_jump_ratio)], axis=-1)  # (H-1, W-1, 2)
 
-    corner_a = np.arange(height * width, dtype=np.int64).reshape(height, width)[:-1, :-1]
-    corner_a = corner_a[..., None, None]
+    # the kept triangles in row-major block order, (a, c, b) before (b, c, d) in each block
+    kept = np.flatnonzero(keep.ravel())
+    block, second = np.divmod(kept, 2)
+    row, col = np.divmod(block, width - 1)
+    corner_a = row * width + col
     # pixel offsets of (a, c, b) and (b, c, d) from corner a
     offsets = np.array([[0, width, 1], [1, width, width + 1]], dtype=np.int64)
-    faces = (corner_a + offsets)[keep]                 # row-major block order, (m, 3)
+    faces = corner_a[:, None] + offsets[second]            # (m, 3)
 
-    used = np.zeros(height * width, dtype=bool)
-    used[faces.ravel()] = True
+    # a pixel is used when one of the (up to six) kept triangles around it has it as a corner
+    first, other = keep[..., 0], keep[..., 1]              # (a, c, b) and (b, c, d) per block
+    used = np.zeros((height, width), dtype=bool)
+    used[:-1, :-1] |= first                                # a
+    used[1:, :-1] |= first | other                         # c
+    used[:-1, 1:] |= first | other                         # b
+    used[1:, 1:] |= other                                  # d
+    used = used.ravel()
     new_index = np.cumsum(used) - 1
     vertices = depth.ravel()[used][:, None] * spec.pixel_rays().reshape(-1, 3)[used]
     return vertices, new_index[faces]
