@@ -67,9 +67,11 @@ def incidence_angle(normals: np.ndarray, spec: KinectSpec) -> np.ndarray:
         raise ValueError(f"normals must have shape ({spec.height}, {spec.width}, 3), got "
                          f"{normals.shape}")
     rays = spec.pixel_rays()
-    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
-    length = np.linalg.norm(normals, axis=-1)
-    dot = np.abs(np.einsum("vuk,vuk->vu", normals, rays))
+    # component by component: numpy's norm over a last axis of 3 is a slow reduction
+    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]
+    nx, ny, nz = normals[..., 0], normals[..., 1], normals[..., 2]
+    length = np.sqrt(nx * nx + ny * ny + nz * nz) * np.sqrt(rx * rx + ry * ry + rz * rz)
+    dot = np.abs(nx * rx + ny * ry + nz * rz)
     cos = np.divide(dot, length, out=np.zeros_like(dot), where=length > 0)
     return np.arccos(np.clip(cos, 0.0, 1.0))
 
