@@ -7,25 +7,17 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
+
+from kinect_model.atomic import write_bytes_atomic as _write_bytes_atomic
 
 __all__ = ["write_bytes_atomic", "write_text_atomic", "write_json_atomic"]
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """:func:`kinect_model.atomic.write_bytes_atomic`, creating the folder if needed."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    _write_bytes_atomic(path, data)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:

@@ -1,5 +1,6 @@
-"""Atomic outputs shared by every layer: a folder finished in a temporary sibling and renamed
-into place, so a reader finds the previous complete folder or the new one, never half of one.
+"""Atomic outputs shared by every layer: a file or a folder finished in a temporary sibling and
+renamed into place, so a reader finds the previous complete output or the new one, never half
+of one.
 
 It sits in the lowest layer (``kinect_model`` imports nothing of the project) so that the
 sensor's importer, ``sim``'s captures and ``eval`` can all use it.
@@ -9,9 +10,34 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 from pathlib import Path
 
-__all__ = ["replace_dir"]
+__all__ = ["replace_dir", "write_bytes_atomic"]
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes, *, mode: int | None = None) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder, flushed to disk
+    and renamed over ``path``. The folder must exist.
+
+    Parameters
+    ----------
+    mode : int, optional
+        Permission bits of the file (the temporary file is created ``0o600``).
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        if mode is not None:
+            os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def replace_dir(new: Path, target: Path) -> None:

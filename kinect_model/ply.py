@@ -16,13 +16,12 @@ from __future__ import annotations
 
 import os
 import struct
-import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from kinect_model.atomic import write_bytes_atomic
 from kinect_model.errors import PlyFormatError
 
 __all__ = ["PlyMesh", "PlyEncoding", "read_ply", "read_ply_arrays", "write_ply"]
@@ -146,24 +145,8 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, 
         records["n"] = 3
         records["v"] = faces
         payload = header + vertices32.astype(order + "f4").tobytes() + records.tobytes()
-    _write_atomically(Path(path), payload)
-
-
-def _write_atomically(path: Path, payload: bytes) -> None:
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(payload)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp_name, 0o644)  # mkstemp creates 0600; a capture is meant to be shared
-        os.replace(tmp_name, path)
-    except BaseException:
-        try:
-            os.unlink(tmp_name)
-        except FileNotFoundError:
-            pass
-        raise
+    # 0o644: a capture is meant to be shared
+    write_bytes_atomic(path, payload, mode=0o644)
 
 
 # --------------------------------------------------------------------------------------------

@@ -482,8 +482,9 @@ def map_capture_fast(capture_dir, params=None, progress=None):
 
     from kinect_model.ply import read_ply_arrays
     from mapping.capture_io import read_capture
-    from mapping.contour import floor_geometry, trace_contours
+    from mapping.contour import floor_geometry
     from mapping.params import PipelineParams
+    from mapping.pipeline import trace_map_contours
     from mapping.results import FrameResult, MapResult
 
     params = PipelineParams() if params is None else params
@@ -526,10 +527,7 @@ def map_capture_fast(capture_dir, params=None, progress=None):
         raise NoFloorFound(f"{capture_dir}: no floor found in any of {len(results)} frames")
     clock = time.perf_counter()
     raster = floor_map.to_raster()
-    c = params.contour
-    contours = trace_contours(raster, connectivity=c.connectivity, first_step=c.first_step,
-                              direction=c.direction, pixel_to_world=c.pixel_to_world,
-                              min_hole_pixels=c.min_hole_pixels)
+    contours = trace_map_contours(raster, params)
     geometry = floor_geometry(raster)
     contour_s = time.perf_counter() - clock
     per_frame = [r.timings_s for r in results]

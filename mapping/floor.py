@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kinect_model.errors import NoFloorFound
+from kinect_model.mesh import face_normals  # thesis 2.1; re-exported for mapping
 from mapping.params import RegionGrowingParams
 from mapping.ransac import Plane
 
@@ -86,28 +87,6 @@ def identify_floor(planes: Sequence[Plane], *, max_tilt_deg: float = 60.0,
     near_best = [plane for angle, plane in candidates
                  if angle <= best_angle + parallel_tolerance_deg]
     return max(near_best, key=lambda plane: plane.offset)
-
-
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Unit normals of triangles, ``e1 x e2`` of thesis 2.1 (zero for degenerate faces).
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-
-    Returns
-    -------
-    (m, 3) float64
-        Oriented by the winding (counter-clockwise seen from the side the normal points to).
-    """
-    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
-    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 1])
-    norms = np.linalg.norm(normals, axis=1)
-    out = np.zeros_like(normals)
-    good = norms > 0
-    out[good] = normals[good] / norms[good, None]
-    return out
 
 
 @dataclass(frozen=True)

@@ -29,13 +29,12 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import shapely.geometry
 
+from kinect_model.atomic import write_bytes_atomic
 from kinect_model.errors import FloorbenchError
 from mapping.contour import Raster
 from mapping.results import MAP_FRAME, FrameArtifacts, MapResult
@@ -59,22 +58,6 @@ _ARTIFACT_FIELDS = ("vertices", "faces", "plane_labels", "floor_faces",
                     "kept_after_common_removal")
 RASTER_CONVENTION = ("row 0 at y_max, column 0 at x_min; pixel (i, j) covers "
                      "x in [x_min + j p, x_min + (j+1) p], y in [y_max - (i+1) p, y_max - i p]")
-
-
-def _write_atomically(path: Path, payload: bytes) -> None:
-    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as out:
-            out.write(payload)
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(temp, path)
-    except BaseException:
-        try:
-            os.unlink(temp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def map_to_dict(result: MapResult, *, capture_dir: str | None = None) -> dict:
@@ -188,9 +171,9 @@ def write_map(result: MapResult, out_dir: str | Path, *, capture_dir: str | None
     payload = json.dumps(map_to_dict(result, capture_dir=capture_dir), indent=1,
                          allow_nan=False)
     if artifacts:
-        _write_atomically(out / ARTIFACTS_NPZ, _artifacts_npz(result))
-    _write_atomically(png_path, _render_png(result))
-    _write_atomically(json_path, (payload + "\n").encode("utf-8"))
+        write_bytes_atomic(out / ARTIFACTS_NPZ, _artifacts_npz(result))
+    write_bytes_atomic(png_path, _render_png(result))
+    write_bytes_atomic(json_path, (payload + "\n").encode("utf-8"))
     return json_path, png_path
 
 

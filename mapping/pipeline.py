@@ -378,7 +378,9 @@ def _raster_of(triangles_map: np.ndarray, params: PipelineParams):
     return xy, rasterise(xy, params.raster.pixel_size_m)
 
 
-def _contours(raster, params: PipelineParams):
+def trace_map_contours(raster, params: PipelineParams):
+    """The outer contour and holes of a map's raster with the contour settings of ``params``
+    (thesis 2.6); shared by the faithful pipeline and the fast mode."""
     c = params.contour
     return trace_contours(raster, connectivity=c.connectivity, first_step=c.first_step,
                           direction=c.direction, pixel_to_world=c.pixel_to_world,
@@ -410,7 +412,7 @@ def remove_common_points(triangles_map: np.ndarray, previous_triangles_map: np.n
     if len(previous_triangles_map) == 0 or len(triangles_map) == 0:
         return np.ones(len(triangles_map), dtype=bool)
     _, raster = _raster_of(previous_triangles_map, params)
-    contours = _contours(raster, params)
+    contours = trace_map_contours(raster, params)
     holes = contours.holes_m if params.common_points.polygon == "contour_with_holes" else []
     polygon = contour_polygon(contours.outer_m, holes)
     xy = triangles_map[:, :, :2]
@@ -496,7 +498,7 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
 
     clock = time.perf_counter()
     xy, raster = _raster_of(np.concatenate(kept), params)
-    contours = _contours(raster, params)
+    contours = trace_map_contours(raster, params)
     geometry = floor_geometry(raster)
     subpixel = (subpixel_contour(xy, raster, params.contour.subpixel_supersample)
                 if params.contour.subpixel else None)

@@ -41,7 +41,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +48,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 from shapely.validation import explain_validity
 
+from kinect_model.atomic import write_bytes_atomic
 from kinect_model.errors import SceneError
 from kinect_model.spec import TILT_LIMIT_DEG
 from scenes.geometry import interior_wall_pieces
@@ -503,13 +503,5 @@ def save_scene_file(scene: Scene, path: str | os.PathLike) -> None:
     path = Path(path)
     data = scene_to_dict(scene)
     scene_from_dict(data, source=f"scene {scene.name!r}")  # refuse to write an invalid scene
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            json.dump(data, handle, indent=2, allow_nan=False)
-            handle.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    write_bytes_atomic(path, text.encode("utf-8"))

@@ -22,7 +22,7 @@ from kinect_model.spec import KINECT_V1, TILT_LIMIT_DEG, KinectSpec
 from scenes.model import Pose, Scene
 from sim.mjcf import scene_to_mjcf
 
-__all__ = ["DepthRenderer", "PROJECTOR_TOLERANCE_M", "RENDERERS", "make_renderer"]
+__all__ = ["DepthRenderer", "PROJECTOR_TOLERANCE_M", "RENDERERS", "RayCaster", "make_renderer"]
 
 #: The depth backends by name.
 RENDERERS = ("raycast",)
@@ -59,16 +59,7 @@ class DepthRenderer:
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)  # places the static geoms
 
-        rays = spec.pixel_rays().reshape(-1, 3)             # depth-1 rays, camera frame
-        self._ray_length = np.linalg.norm(rays, axis=1)      # metres along a ray per metre of depth
-        self._unit_rays = rays / self._ray_length[:, None]
-        self._rays = rays
-        # nothing beyond the farthest in-range reading (at the image corner) matters
-        self._cutoff = float(spec.max_range_m * self._ray_length.max() * 1.01)
-        n = rays.shape[0]
-        self._geomid = np.empty(n, dtype=np.int32)
-        self._dist = np.empty(n, dtype=np.float64)
-        self._normal = np.empty(3 * n, dtype=np.float64)
+        self._caster = RayCaster(self.model, self.data, spec)
 
     def render(self, pose: Pose) -> np.ndarray:
         """Depth image seen from ``pose``.
@@ -122,24 +113,7 @@ class DepthRenderer:
         shape = (self.spec.height, self.spec.width)
         if depth.shape != shape:
             raise ValueError(f"depth must have shape {shape}, got {depth.shape}")
-        valid = (depth > 0).reshape(-1)
-        visible = np.zeros(valid.shape, dtype=bool)
-        n = int(valid.sum())
-        if n == 0:
-            return visible.reshape(shape)
-        rotation = pose.camera_to_world()
-        projector = pose.position + rotation[:, 0] * self.spec.baseline_m
-        points = depth.reshape(-1)[valid, None].astype(np.float64) * self._rays[valid]
-        offsets = points @ rotation.T + (pose.position - projector)   # projector -> point, world
-        length = np.linalg.norm(offsets, axis=1)
-        vec = np.ascontiguousarray(offsets / length[:, None]).reshape(-1)
-        geomid = np.empty(n, dtype=np.int32)
-        dist = np.empty(n, dtype=np.float64)
-        mujoco.mj_multiRay(self.model, self.data, projector, vec, None, 1, -1, geomid, dist,
-                           None, n, float(length.max() * 1.01 + PROJECTOR_TOLERANCE_M))
-        blocked = (geomid >= 0) & (dist < length * (1.0 - 1e-3) - PROJECTOR_TOLERANCE_M)
-        visible[valid] = ~blocked
-        return visible.reshape(shape)
+        return self._caster.projector_visibility(pose, depth)
 
     def render_noisy(self, pose: Pose, noise, rng=None) -> np.ndarray:
         """Depth seen from ``pose`` through a noise model, rendering only what it needs.
@@ -167,22 +141,92 @@ class DepthRenderer:
 
     def _cast(self, pose: Pose, *, with_normals: bool):
         _check_pose(pose)
+        depth, normals, _ = self._caster.cast(pose, with_normals=with_normals)
+        return depth, normals
+
+
+class RayCaster:
+    """The Kinect's rays cast into a compiled MuJoCo model with ``mujoco.mj_multiRay``.
+
+    Shared by :class:`DepthRenderer` (a scene alone) and the navigation robot
+    (``sim.envs.robot``, whose own body is excluded from what the sensor sees).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+    data : mujoco.MjData
+        Forwarded, so the geoms are in place.
+    spec : KinectSpec
+    exclude_body : int
+        Body id the rays pass through (``-1``: none).
+    """
+
+    def __init__(self, model, data, spec: KinectSpec, *, exclude_body: int = -1) -> None:
+        self.model, self.data, self.spec = model, data, spec
+        self.exclude_body = int(exclude_body)
+        rays = spec.pixel_rays().reshape(-1, 3)             # depth-1 rays, camera frame
+        self._ray_length = np.linalg.norm(rays, axis=1)      # metres along a ray per metre of depth
+        self._unit_rays = rays / self._ray_length[:, None]
+        self._rays = rays
+        # nothing beyond the farthest in-range reading (at the image corner) matters
+        self._cutoff = float(spec.max_range_m * self._ray_length.max() * 1.01)
+        n = rays.shape[0]
+        self._geomid = np.empty(n, dtype=np.int32)
+        self._dist = np.empty(n, dtype=np.float64)
+        self._normal = np.empty(3 * n, dtype=np.float64)
+
+    def cast(self, pose: Pose, *, with_normals: bool = False):
+        """Depth from ``pose``; the pose is not checked here.
+
+        Returns
+        -------
+        depth : (H, W) float32, metres along the optical axis, 0 = no reading
+        normals : (H, W, 3) float64 unit vectors, camera frame (zero where no reading), or None
+        geomid : (H, W) int32
+            The geom each reading hit, ``-1`` where there is no reading.
+        """
         rotation = pose.camera_to_world()
         vec = np.ascontiguousarray(self._unit_rays @ rotation.T).reshape(-1)
         n = self._dist.shape[0]
-        mujoco.mj_multiRay(self.model, self.data, pose.position, vec, None, 1, -1,
-                           self._geomid, self._dist, self._normal if with_normals else None, n,
-                           self._cutoff)
+        mujoco.mj_multiRay(self.model, self.data, pose.position, vec, None, 1,
+                           self.exclude_body, self._geomid, self._dist,
+                           self._normal if with_normals else None, n, self._cutoff)
         depth = self._dist / self._ray_length
         valid = ((self._geomid >= 0) & (depth >= self.spec.min_range_m)
                  & (depth <= self.spec.max_range_m))
         shape = (self.spec.height, self.spec.width)
+        geomid = np.where(valid, self._geomid, -1).reshape(shape)
         depth = np.where(valid, depth, 0.0).astype(np.float32).reshape(shape)
         if not with_normals:
-            return depth, None
+            return depth, None, geomid
         normals = self._normal.reshape(-1, 3) @ rotation   # world -> camera: R.T @ n per row
         normals[~valid] = 0.0
-        return depth, normals.reshape(*shape, 3)
+        return depth, normals.reshape(*shape, 3), geomid
+
+    def projector_visibility(self, pose: Pose, depth: np.ndarray,
+                             tolerance_m: float = PROJECTOR_TOLERANCE_M) -> np.ndarray:
+        """Which readings of ``depth`` the IR projector lights (a second ray cast); see
+        :meth:`DepthRenderer.projector_visibility`."""
+        depth = np.asarray(depth)
+        shape = (self.spec.height, self.spec.width)
+        valid = (depth > 0).reshape(-1)
+        visible = np.zeros(valid.shape, dtype=bool)
+        n = int(valid.sum())
+        if n == 0:
+            return visible.reshape(shape)
+        rotation = pose.camera_to_world()
+        projector = pose.position + rotation[:, 0] * self.spec.baseline_m
+        points = depth.reshape(-1)[valid, None].astype(np.float64) * self._rays[valid]
+        offsets = points @ rotation.T + (pose.position - projector)   # projector -> point, world
+        length = np.linalg.norm(offsets, axis=1)
+        vec = np.ascontiguousarray(offsets / length[:, None]).reshape(-1)
+        geomid = np.empty(n, dtype=np.int32)
+        dist = np.empty(n, dtype=np.float64)
+        mujoco.mj_multiRay(self.model, self.data, projector, vec, None, 1, self.exclude_body,
+                           geomid, dist, None, n, float(length.max() * 1.01 + tolerance_m))
+        blocked = (geomid >= 0) & (dist < length * (1.0 - 1e-3) - tolerance_m)
+        visible[valid] = ~blocked
+        return visible.reshape(shape)
 
 
 def make_renderer(scene: Scene, spec: KinectSpec = KINECT_V1, *,

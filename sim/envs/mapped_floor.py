@@ -51,6 +51,7 @@ import shapely
 from gymnasium import spaces
 
 from kinect_model.errors import NoFloorFound
+from kinect_model.mesh import organized_mesh
 from kinect_model.noise import NoiseModel, NoNoise, noise_from_name
 from kinect_model.spec import KINECT_V1, KinectSpec, spec_from_preset
 from mapping.fast import FastParams, map_frame_fast
@@ -312,7 +313,6 @@ class MappedFloorEnv(gym.Env):
         self._needs = self.noise.required_inputs()
         self._fixed: tuple[Episode, ...] | None = None
         self._rays = self.kinect_spec.pixel_rays().reshape(-1, 3)
-        self._mesh_faces = _grid_faces(self.kinect_spec.height, self.kinect_spec.width)
 
         if action_type == "discrete":
             self.action_space = spaces.Discrete(4)
@@ -544,7 +544,7 @@ class MappedFloorEnv(gym.Env):
             self._observed[idx[inside, 0], idx[inside, 1]] = True
 
         new_true = new_false = 0
-        vertices, faces = self._mesh(depth)
+        vertices, faces = organized_mesh(depth, self.kinect_spec)
         odometry = self._pose_map()
         try:
             result = map_frame_fast(vertices, faces, odometry[:2], math.degrees(odometry[2]),
@@ -562,20 +562,6 @@ class MappedFloorEnv(gym.Env):
             self._floor[idx[:, 0], idx[:, 1]] = True
             self._outside_cells += outside
         self._last_new = (new_true, new_false)
-
-    def _mesh(self, depth: np.ndarray):
-        """:func:`kinect_model.mesh.organized_mesh` with the pixel rays and faces cached."""
-        d = depth.reshape(-1).astype(np.float64)
-        a, b, c = d[self._mesh_faces[:, 0]], d[self._mesh_faces[:, 1]], d[self._mesh_faces[:, 2]]
-        low = np.minimum(np.minimum(a, b), c)    # column-wise: a reduction over axis 1 of a
-        high = np.maximum(np.maximum(a, b), c)   # (m, 3) array is ten times slower
-        keep = (low > 0) & (high - low <= 0.05 * low)
-        faces = self._mesh_faces[keep]
-        used = np.zeros(d.shape[0], dtype=bool)
-        used[faces.ravel()] = True
-        new_index = np.cumsum(used) - 1
-        vertices = d[used, None] * self._rays[used]
-        return vertices, new_index[faces]
 
     def _rasterise_observed_truth(self, pose: Pose) -> None:
         seen = observed_floor(self.scene, pose, self.kinect_spec)
@@ -769,13 +755,6 @@ class MappedFloorEnv(gym.Env):
         out = np.ascontiguousarray(np.transpose(rgb, (1, 0, 2))[::-1])
         scale = max(1, math.ceil(256 / max(out.shape[:2])))
         return np.repeat(np.repeat(out, scale, axis=0), scale, axis=1)
-
-
-def _grid_faces(height: int, width: int) -> np.ndarray:
-    """All faces of :func:`kinect_model.mesh.organized_mesh`'s pixel grid, (m, 3) int64."""
-    corner = np.arange(height * width, dtype=np.int64).reshape(height, width)[:-1, :-1]
-    offsets = np.array([[0, width, 1], [1, width, width + 1]], dtype=np.int64)
-    return (corner[..., None, None] + offsets).reshape(-1, 3)
 
 
 class MappedFloorNavEnv(MappedFloorEnv):

@@ -26,6 +26,7 @@ import numpy as np
 from kinect_model.spec import TILT_LIMIT_DEG, KinectSpec
 from scenes.model import Pose, Scene
 from sim.mjcf import scene_to_mjcf
+from sim.render import RayCaster
 
 __all__ = ["MotionResult", "RobotParams", "RobotSim", "robot_mjcf"]
 
@@ -155,15 +156,7 @@ class RobotSim:
         self.body_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "robot")
         self.geom_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "robot_base")
         self.floor_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        rays = spec.pixel_rays().reshape(-1, 3)
-        self._rays = rays
-        self._ray_length = np.linalg.norm(rays, axis=1)
-        self._unit_rays = rays / self._ray_length[:, None]
-        self._cutoff = float(spec.max_range_m * self._ray_length.max() * 1.01)
-        n = len(rays)
-        self._geomid = np.empty(n, dtype=np.int32)
-        self._dist = np.empty(n, dtype=np.float64)
-        self._normal = np.empty(3 * n, dtype=np.float64)
+        self._caster = RayCaster(self.model, self.data, spec, exclude_body=self.body_id)
         self.set_pose(0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ state
@@ -263,44 +256,11 @@ class RobotSim:
         hit_floor : (H, W) bool
             Readings on the floor geom.
         """
-        rotation = pose.camera_to_world()
-        vec = np.ascontiguousarray(self._unit_rays @ rotation.T).reshape(-1)
-        n = self._dist.shape[0]
-        mujoco.mj_multiRay(self.model, self.data, pose.position, vec, None, 1, self.body_id,
-                           self._geomid, self._dist, self._normal if with_normals else None, n,
-                           self._cutoff)
-        depth = self._dist / self._ray_length
-        valid = ((self._geomid >= 0) & (depth >= self.spec.min_range_m)
-                 & (depth <= self.spec.max_range_m))
-        shape = (self.spec.height, self.spec.width)
-        depth = np.where(valid, depth, 0.0).astype(np.float32).reshape(shape)
-        hit_floor = (valid & (self._geomid == self.floor_id)).reshape(shape)
-        normals = None
-        if with_normals:
-            normals = self._normal.reshape(-1, 3) @ rotation
-            normals[~valid] = 0.0
-            normals = normals.reshape(*shape, 3)
+        depth, normals, geomid = self._caster.cast(pose, with_normals=with_normals)
+        hit_floor = geomid == self.floor_id
         return depth, normals, hit_floor
 
     def projector_visibility(self, pose: Pose, depth: np.ndarray,
                              tolerance_m: float = 1e-3) -> np.ndarray:
         """Which readings the IR projector lights (as ``DepthRenderer.projector_visibility``)."""
-        shape = (self.spec.height, self.spec.width)
-        valid = (np.asarray(depth) > 0).reshape(-1)
-        visible = np.zeros(valid.shape, dtype=bool)
-        n = int(valid.sum())
-        if n == 0:
-            return visible.reshape(shape)
-        rotation = pose.camera_to_world()
-        projector = pose.position + rotation[:, 0] * self.spec.baseline_m
-        points = np.asarray(depth).reshape(-1)[valid, None].astype(np.float64) * self._rays[valid]
-        offsets = points @ rotation.T + (pose.position - projector)
-        length = np.linalg.norm(offsets, axis=1)
-        vec = np.ascontiguousarray(offsets / length[:, None]).reshape(-1)
-        geomid = np.empty(n, dtype=np.int32)
-        dist = np.empty(n, dtype=np.float64)
-        mujoco.mj_multiRay(self.model, self.data, projector, vec, None, 1, self.body_id, geomid,
-                           dist, None, n, float(length.max() * 1.01 + tolerance_m))
-        blocked = (geomid >= 0) & (dist < length * (1.0 - 1e-3) - tolerance_m)
-        visible[valid] = ~blocked
-        return visible.reshape(shape)
+        return self._caster.projector_visibility(pose, depth, tolerance_m)
