@@ -366,6 +366,12 @@ class Table8Cell:
         value = self.score.get("contour_error_subpixel_cm")
         return None if value is None else float(value)
 
+    @property
+    def contour_error_phase_mean_cm(self) -> float | None:
+        """The pixel contour's error averaged over grid placements, when it was measured."""
+        value = self.score.get("contour_error_phase_mean_cm")
+        return None if value is None else float(value)
+
 
 def _decimated_capture(capture_dir: Path, out_dir: Path, target_faces: int,
                        progress: Callable[[], None] | None = None) -> None:
@@ -403,6 +409,7 @@ def _decimated_capture(capture_dir: Path, out_dir: Path, target_faces: int,
 def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams, *,
                faces: Sequence[int] = (1000, 3000, 6000),
                pixel_sizes_m: Sequence[float] = (0.05, 0.10, 0.20),
+               phase_samples: int = 3,
                progress: ProgressCallback | None = None) -> list[Table8Cell]:
     """Map one capture at every (faces, pixel size) of Table 8 and score each map.
 
@@ -418,6 +425,10 @@ def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams,
     params : PipelineParams
     faces : sequence of int
     pixel_sizes_m : sequence of float, metres
+    phase_samples : int >= 0
+        Each cell's pixel contour is also scored at ``phase_samples ** 2`` placements of the
+        raster grid (:func:`eval.score.phase_averaged_contour_error`), giving
+        ``contour_error_phase_mean_cm`` and ``contour_error_phase_std_cm``; 0 skips it.
     progress : callable(done, total), optional
 
     Returns
@@ -426,7 +437,7 @@ def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams,
         In ``faces``-major order.
     """
     from eval.atomic import write_json_atomic
-    from eval.score import score_capture_map
+    from eval.score import phase_averaged_contour_error, score_capture_map
     from mapping.capture_io import read_capture
     from mapping.pipeline import map_capture, write_map
 
@@ -436,6 +447,8 @@ def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams,
         raise ValueError(f"faces must be face counts >= 4, got {faces!r}")
     if not pixel_sizes_m or any(not p > 0 for p in pixel_sizes_m):
         raise ValueError(f"pixel_sizes_m must be sizes > 0, got {pixel_sizes_m!r}")
+    if isinstance(phase_samples, bool) or not isinstance(phase_samples, int) or phase_samples < 0:
+        raise ValueError(f"phase_samples must be an integer >= 0, got {phase_samples!r}")
     capture_dir, out = Path(capture_dir), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     n_frames = len(read_capture(capture_dir))
@@ -459,8 +472,13 @@ def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams,
             data["raster"]["pixel_size_m"] = pixel
             cell_params = PipelineParams.from_dict(data)
             map_dir = out / f"faces_{n_faces}" / f"pixel_{100 * pixel:g}cm" / "map"
-            write_map(map_capture(decimated, cell_params), map_dir, capture_dir=str(decimated))
+            result = map_capture(decimated, cell_params)
+            write_map(result, map_dir, capture_dir=str(decimated))
             score = score_capture_map(decimated, map_dir).to_dict()
+            if phase_samples:
+                phased = phase_averaged_contour_error(decimated, result, samples=phase_samples)
+                score["contour_error_phase_mean_cm"] = phased["mean_cm"]
+                score["contour_error_phase_std_cm"] = phased["std_cm"]
             score["extra"] = {**score.get("extra", {}), "faces": n_faces, "pixel_size_m": pixel}
             write_json_atomic(map_dir.parent / "metrics.json", score)
             cells.append(Table8Cell(n_faces, pixel, THESIS_TABLE8.get((n_faces, round(pixel, 4))),

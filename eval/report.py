@@ -444,6 +444,7 @@ def table8_sections(cells_per_seed: list[list], setup: str) -> list[Section]:
     for index, cell in enumerate(first):
         seeds = [cells[index] for cells in cells_per_seed]
         pixel = mean_std([c.contour_error_cm for c in seeds], 2)
+        phased = mean_std([c.contour_error_phase_mean_cm for c in seeds], 2)
         sub_values = [c.contour_error_subpixel_cm for c in seeds]
         sub = mean_std(sub_values, 2)
         exact = mean_std([c.score.get("contour_error_exact_cm") for c in seeds], 2)
@@ -451,28 +452,44 @@ def table8_sections(cells_per_seed: list[list], setup: str) -> list[Section]:
         if subpixel_known and cell.thesis_cm is not None:
             at_or_below.append(sum(sub_values) / len(sub_values) <= cell.thesis_cm)
         rows.append([str(cell.faces), f"{100 * cell.pixel_size_m:g} cm", fmt(cell.thesis_cm, 2),
-                     pixel, sub, exact, iou])
+                     pixel, phased, sub, exact, iou])
     blocks = [Paragraph(setup), Table(
         ["faces", "pixel size", "thesis error (cm)", "our error, pixel contour (cm)",
-         "our error, sub-pixel contour (cm)", "exact error (cm)", "iou"], rows,
+         "pixel contour, mean over grid phases (cm)", "our error, sub-pixel contour (cm)",
+         "exact error (cm)", "iou"], rows,
         caption="Table 8: contour error (thesis 2.7) by faces after decimation and pixel size")]
-    trend_rows = []
-    for seed_index, cells in enumerate(cells_per_seed):
-        trends = table8_trends(cells)
-        trend_rows.append([str(seed_index), fmt(trends["grows_with_pixel"]),
-                           fmt(trends["more_faces_no_worse"])])
-    if len(cells_per_seed) > 1:
-        from eval.experiments import Table8Cell
+    phase_known = all(c.contour_error_phase_mean_cm is not None
+                      for cells in cells_per_seed for c in cells)
+    for key, caption in [("contour_error_cm", "The thesis's trends, pixel contour"),
+                         ("contour_error_phase_mean_cm",
+                          "The thesis's trends, pixel contour averaged over grid phases")]:
+        if key != "contour_error_cm" and not phase_known:
+            continue
+        trend_rows = []
+        for seed_index, cells in enumerate(cells_per_seed):
+            trends = table8_trends(cells, key)
+            trend_rows.append([str(seed_index), fmt(trends["grows_with_pixel"]),
+                               fmt(trends["more_faces_no_worse"])])
+        if len(cells_per_seed) > 1:
+            from eval.experiments import Table8Cell
 
-        mean_cells = [Table8Cell(c.faces, c.pixel_size_m, c.thesis_cm, {"contour_error_cm": sum(
-            cells[i].contour_error_cm for cells in cells_per_seed) / len(cells_per_seed)})
-            for i, c in enumerate(first)]
-        trends = table8_trends(mean_cells)
-        trend_rows.append(["mean", fmt(trends["grows_with_pixel"]),
-                           fmt(trends["more_faces_no_worse"])])
-    blocks.append(Table(["seed #", "error grows with pixel size at every face count",
-                         "most faces no worse than fewest at every pixel size"], trend_rows,
-                        caption="The thesis's trends, pixel contour"))
+            mean_cells = [Table8Cell(c.faces, c.pixel_size_m, c.thesis_cm, {key: sum(
+                cells[i].score[key] for cells in cells_per_seed) / len(cells_per_seed)})
+                for i, c in enumerate(first)]
+            trends = table8_trends(mean_cells, key)
+            trend_rows.append(["mean", fmt(trends["grows_with_pixel"]),
+                               fmt(trends["more_faces_no_worse"])])
+        blocks.append(Table(["seed #", "error grows with pixel size at every face count",
+                             "most faces no worse than fewest at every pixel size"], trend_rows,
+                            caption=caption))
+    if phase_known:
+        blocks.append(Paragraph(
+            "The thesis's binary image starts at the floor's min(x) and max(y), so one pixel "
+            "edge sits on the floor's extreme points and where the others fall is luck: at 10-20 "
+            "cm pixels half a pixel along a whole wall outweighs a centimetre of better floor. "
+            "The grid-phase column re-rasterises the same merged floor with the grid shifted "
+            "by fractions of a pixel and averages the thesis's error over those placements "
+            "(its spread over placements is in metrics.json)."))
     if subpixel_known:
         blocks.append(Paragraph(
             f"Sub-pixel contour at or below the thesis's value in {sum(at_or_below)} of "

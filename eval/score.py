@@ -15,12 +15,13 @@ import numpy as np
 import shapely
 from shapely.geometry import shape
 
-from eval.metrics import THESIS_GT_PIXEL_SIZE_M, MapScore, map_to_world, score_map
+from eval.metrics import THESIS_GT_PIXEL_SIZE_M, MapScore, contour_error_cm, map_to_world, score_map
 from kinect_model.errors import CaptureError
-from mapping.pipeline import read_map
+from mapping.contour import rasterise
+from mapping.pipeline import read_map, trace_map_contours
 from scenes.ground_truth import load_ground_truth
 
-__all__ = ["score_capture_map"]
+__all__ = ["phase_averaged_contour_error", "score_capture_map"]
 
 
 def _read_manifest(capture_dir: Path) -> dict:
@@ -86,3 +87,60 @@ def score_capture_map(capture_dir: str | os.PathLike, map_dir: str | os.PathLike
                      used_rotation_deg=used, true_yaw_deg=true_yaw,
                      timings_s=the_map.get("timings_s", {}), gt_pixel_size_m=gt_pixel_size_m,
                      contour_subpixel_world=subpixel_world)
+
+
+def phase_averaged_contour_error(capture_dir: str | os.PathLike, result, *, samples: int = 3,
+                                 gt_pixel_size_m: float = THESIS_GT_PIXEL_SIZE_M) -> dict:
+    """The thesis's contour error (2.7) of a map's pixel contour, averaged over grid placements.
+
+    The thesis's binary image starts at the floor's ``min(x)`` and ``max(y)``, so a pixel edge
+    falls on the floor's extreme points; where the other edges fall is luck, and at 10-20 cm
+    pixels that luck (up to half a pixel on a whole wall) outweighs a centimetre of better floor.
+    Here the merged floor of ``result`` is rasterised again with its grid shifted by
+    ``(u, v)`` for ``u, v`` in ``{0, 1/samples, ..., (samples - 1)/samples}`` of a pixel
+    (:func:`mapping.contour.rasterise`'s ``phase``), each raster's contour traced with the
+    map's own contour settings and scored; the mean is the error to expect from an arbitrary
+    grid placement, the spread how much the placement alone moves it.
+
+    Parameters
+    ----------
+    capture_dir : path
+        The simulated capture the map was made from (true poses and ground truth).
+    result : mapping.results.MapResult
+        As :func:`mapping.pipeline.map_capture` returns it (its frames hold the merged floor
+        triangles after common-point removal).
+    samples : int >= 1
+        Phases per axis; ``samples ** 2`` rasters in all (``(0, 0)`` is the thesis's own).
+    gt_pixel_size_m : float, metres
+
+    Returns
+    -------
+    dict
+        ``mean_cm``, ``std_cm``, ``min_cm``, ``max_cm`` over the phases, and ``samples``.
+    """
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+    capture_dir = Path(capture_dir)
+    manifest = _read_manifest(capture_dir)
+    gt_path = capture_dir / "ground_truth.geojson"
+    if not gt_path.exists():
+        raise CaptureError(f"{gt_path}: no such file; only simulated captures can be scored")
+    truth = load_ground_truth(gt_path)["observed_floor"]
+    first_pose = manifest["frames"][0]["true_pose"]
+    params = result.params
+    kept = [frame.floor_triangles_map for frame in result.frames
+            if frame.skipped is None and len(frame.floor_triangles_map)]
+    xy = np.concatenate(kept)[:, :, :2]
+    if params.raster.fill == "points":
+        xy = xy.reshape(-1, 2)
+    errors = []
+    for v in range(samples):
+        for u in range(samples):
+            raster = rasterise(xy, params.raster.pixel_size_m, phase=(u / samples, v / samples))
+            outer = trace_map_contours(raster, params).outer_m
+            errors.append(contour_error_cm(map_to_world(outer, first_pose), truth,
+                                           gt_pixel_size_m=gt_pixel_size_m))
+    errors = np.asarray(errors)
+    return {"mean_cm": float(errors.mean()), "std_cm": float(errors.std()),
+            "min_cm": float(errors.min()), "max_cm": float(errors.max()),
+            "samples": int(samples)}

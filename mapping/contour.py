@@ -105,7 +105,8 @@ def _pixel_count(extent: float, pixel_size_m: float) -> int:
     return max(1, math.ceil(extent / pixel_size_m - _EXTENT_SLACK))
 
 
-def rasterise(geometry_xy: np.ndarray, pixel_size_m: float) -> Raster:
+def rasterise(geometry_xy: np.ndarray, pixel_size_m: float, *,
+              phase: tuple[float, float] = (0.0, 0.0)) -> Raster:
     """World coordinates to pixels: embed the floor in a binary image (thesis 2.6).
 
     Parameters
@@ -116,6 +117,12 @@ def rasterise(geometry_xy: np.ndarray, pixel_size_m: float) -> Raster:
         does not reach), or floor points (each pixel holding a point is set, the thesis's steps
         1-3).
     pixel_size_m : float, metres
+    phase : (2,) float in [0, 1), pixels
+        ``(column, row)`` shift of the pixel grid: the thesis's grid (``(0, 0)``) starts at
+        ``min(x)`` and ``max(y)`` of the data, which puts a pixel edge on the floor's extreme
+        points; a phase ``(u, v)`` starts it at ``min(x) - u p`` and ``max(y) + v p`` (one more
+        column and row, so the data still fits). Averaging an error over phases removes the
+        luck of where the grid happens to fall (see :func:`eval.score.phase_averaged_contour_error`).
 
     Returns
     -------
@@ -134,10 +141,20 @@ def rasterise(geometry_xy: np.ndarray, pixel_size_m: float) -> Raster:
     if not np.all(np.isfinite(data)):
         raise ValueError("geometry_xy must be finite (found NaN or inf)")
 
+    try:
+        shift = tuple(float(v) for v in phase)
+    except (TypeError, ValueError):
+        shift = ()
+    if len(shift) != 2 or not all(0.0 <= v < 1.0 for v in shift):
+        raise ValueError(f"phase must be two numbers in [0, 1), got {phase!r}")
+
     flat = data.reshape(-1, 2)
     x_min, y_min = flat.min(axis=0)
     x_max, y_max = flat.max(axis=0)
     shape = (_pixel_count(y_max - y_min, pixel_size_m), _pixel_count(x_max - x_min, pixel_size_m))
+    if shift != (0.0, 0.0):
+        x_min, y_max = x_min - shift[0] * pixel_size_m, y_max + shift[1] * pixel_size_m
+        shape = (shape[0] + 1, shape[1] + 1)
     return _rasterise_on(data, (float(x_min), float(y_max)), shape, float(pixel_size_m))
 
 

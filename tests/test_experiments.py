@@ -86,6 +86,30 @@ def test_table8_maps_every_cell_from_one_decimation_per_face_count(tmp_path):
     md = (tmp_path / "report.md").read_text()
     assert "Table 8" in md and "| 3000 | 10 cm | 4.29 |" in md
     assert len(metrics["trends_pixel_contour"]) == 1
+    # the grid-phase mean: 3 x 3 placements whose (0, 0) is the thesis's own raster
+    assert len(metrics["trends_pixel_contour_phase_mean"]) == 1
+    assert all(c["contour_error_phase_mean_cm"] > 0 for c in cells.values())
+    assert "mean over grid phases" in md
+
+
+def test_the_grid_phase_average_of_one_placement_is_the_thesis_error(tmp_path):
+    from eval.score import phase_averaged_contour_error, score_capture_map
+    from mapping.params import PipelineParams
+    from mapping.pipeline import map_capture, write_map
+
+    assert main(["capture", "classroom-v1", "--resolution", "160x120", "--trajectory",
+                 "thesis-table5", "--out", str(tmp_path / "cap")]) == 0
+    params = PipelineParams.from_dict({"decimation": {"target_faces": 1000},
+                                       "raster": {"pixel_size_m": 0.1}})
+    result = map_capture(tmp_path / "cap", params)
+    write_map(result, tmp_path / "map", capture_dir=str(tmp_path / "cap"))
+    thesis = score_capture_map(tmp_path / "cap", tmp_path / "map").contour_error_cm
+    one = phase_averaged_contour_error(tmp_path / "cap", result, samples=1)
+    assert one["mean_cm"] == pytest.approx(thesis, abs=1e-12) and one["std_cm"] == 0.0
+    nine = phase_averaged_contour_error(tmp_path / "cap", result, samples=3)
+    assert nine["min_cm"] <= thesis <= nine["max_cm"] and nine["samples"] == 3
+    with pytest.raises(ValueError, match="samples must be an integer >= 1"):
+        phase_averaged_contour_error(tmp_path / "cap", result, samples=0)
 
 
 def test_table9_times_both_experiments_beside_the_thesis(tmp_path):

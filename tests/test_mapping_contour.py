@@ -32,6 +32,21 @@ def test_a_1_by_2_m_rectangle_at_5_cm_is_20_by_40_pixels():
     np.testing.assert_allclose(raster.extent, (-3.0, -1.0, -0.5, 0.5))
 
 
+def test_a_grid_phase_shifts_the_pixels_and_keeps_the_floor():
+    # 10 cm pixels shifted by 0.4 of a pixel: the grid starts 4 cm left of and above the floor,
+    # so the centres fall at x = -2.99, -2.89, ... and y = 0.49, 0.39, ...: still 20 x 10 floor
+    # pixels, in a raster one pixel larger each way.
+    raster = rasterise(_rectangle_triangles(-3.0, -0.5, 2.0, 1.0), 0.1, phase=(0.4, 0.4))
+    assert raster.shape == (11, 21)
+    np.testing.assert_allclose(raster.origin, (-3.04, 0.54))
+    assert raster.mask[:10, :20].all() and raster.mask.sum() == 200
+    # a shift past the floor's far edge by more than half a pixel drops that column of centres
+    shifted = rasterise(_rectangle_triangles(-3.0, -0.5, 2.05, 1.0), 0.1, phase=(0.6, 0.0))
+    assert shifted.mask.sum(axis=1).max() == 20  # centres at -3.01 (out) ... -0.91 (out)
+    with pytest.raises(ValueError, match="phase must be two numbers in"):
+        rasterise(_rectangle_triangles(0, 0, 1, 1), 0.1, phase=(1.0, 0.0))
+
+
 def test_contour_of_the_rectangle_has_its_area_and_place():
     raster = rasterise(_rectangle_triangles(-3.0, -0.5, 2.0, 1.0), 0.05)
     contour = trace_outer_contour(raster)

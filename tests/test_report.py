@@ -93,7 +93,22 @@ def test_table8_section_sets_our_errors_beside_the_thesis():
     seeds = [grid(errors, sub), grid({k: v + 0.2 for k, v in errors.items()}, sub)]
     [section] = table8_sections(seeds, "two seeds")
     md = render_markdown("t8", [section])
-    assert "| 1000 | 5 cm | 3.75 | 1.10 ± 0.14 | 0.50 ± 0.00 |" in md
+    assert "| 1000 | 5 cm | 3.75 | 1.10 ± 0.14 | - | 0.50 ± 0.00 |" in md
     # 5.0 > 4.68 in one cell: three of four at or below the thesis
     assert "at or below the thesis's value in 3 of 4 cells" in md
     assert md.count("| yes | yes |") == 3 and "| mean | yes | yes |" in md
+    assert "averaged over grid phases" not in md  # not measured: no such table
+
+
+def test_table8_section_checks_the_trends_of_the_grid_phase_mean_too():
+    errors = {(1000, 0.05): 1.0, (1000, 0.1): 2.0, (6000, 0.05): 0.8, (6000, 0.1): 2.1}
+    # the thesis's placement says 6000 faces are worse at 10 cm; over placements they are not
+    phased = {(1000, 0.05): 1.2, (1000, 0.1): 2.4, (6000, 0.05): 1.1, (6000, 0.1): 2.3}
+    cells = grid(errors)
+    for cell in cells:
+        cell.score["contour_error_phase_mean_cm"] = phased[(cell.faces, cell.pixel_size_m)]
+    [section] = table8_sections([cells], "one seed")
+    md = render_markdown("t8", [section])
+    assert "| 6000 | 10 cm | 3.30 | 2.10 | 2.30 |" in md
+    pixel, phase = md.split("averaged over grid phases")
+    assert "| 0 | yes | no |" in pixel and "| 0 | yes | yes |" in phase

@@ -184,14 +184,16 @@ def _run_table8(out: Path, args) -> None:
         params = dataclasses.replace(base, seed=seed, rotation_source=rotation)
         with progress_bar(f"table8 seed {seed}: decimate and map each cell", 1) as update:
             grids.append(run_table8(seed_out / "capture", seed_out / "table8", params,
-                                    faces=faces, pixel_sizes_m=pixels, progress=update))
+                                    faces=faces, pixel_sizes_m=pixels,
+                                    phase_samples=args.phase_samples, progress=update))
 
     cells = []
     for index, cell in enumerate(grids[0]):
         seeds_cells = [grid[index] for grid in grids]
         entry = {"faces": cell.faces, "pixel_size_m": cell.pixel_size_m,
                  "thesis_cm": cell.thesis_cm}
-        for key in ("contour_error_cm", "contour_error_subpixel_cm", "contour_error_exact_cm",
+        for key in ("contour_error_cm", "contour_error_phase_mean_cm",
+                    "contour_error_subpixel_cm", "contour_error_exact_cm",
                     "contour_error_exact_subpixel_cm", "iou", "false_floor_m2"):
             values = [c.score.get(key) for c in seeds_cells]
             entry[key] = (None if any(v is None for v in values)
@@ -202,7 +204,9 @@ def _run_table8(out: Path, args) -> None:
         "schema_version": 1, "kind": "floorbench-table8", "seeds": seeds, "cells": cells,
         "trends_pixel_contour": [table8_trends(grid) for grid in grids],
         "trends_subpixel_contour": [table8_trends(grid, "contour_error_subpixel_cm")
-                                    for grid in grids]})
+                                    for grid in grids],
+        "trends_pixel_contour_phase_mean": [table8_trends(grid, "contour_error_phase_mean_cm")
+                                            for grid in grids]})
     sensor = spec.to_dict()
     setup = (f"Experiment 2's capture ({sensor.get('width')}x{sensor.get('height')}, noise "
              f"`{noise.to_dict().get('name')}`, seeds {seeds}) decimated once per face count and "
@@ -216,10 +220,11 @@ def _run_table8(out: Path, args) -> None:
         rows.append([cell.faces, f"{100 * cell.pixel_size_m:g} cm",
                      "-" if cell.thesis_cm is None else f"{cell.thesis_cm:.2f}",
                      mean_std([c.contour_error_cm for c in seeds_cells], 2),
+                     mean_std([c.contour_error_phase_mean_cm for c in seeds_cells], 2),
                      mean_std([c.contour_error_subpixel_cm for c in seeds_cells], 2)])
     _print_table("Table 8: contour error (cm), thesis vs floorbench",
                  ["faces", "pixel", "thesis", "floorbench (pixel contour)",
-                  "floorbench (sub-pixel)"], rows)
+                  "pixel contour, grid-phase mean", "floorbench (sub-pixel)"], rows)
 
 
 def _run_table9(out: Path, args) -> None:
@@ -309,6 +314,10 @@ def add_parser(sub) -> None:
                    help="table8: face counts (default 1000,3000,6000)")
     p.add_argument("--pixel-grid", default="0.05,0.1,0.2", metavar="M,M,...",
                    help="table8: pixel sizes, metres (default 0.05,0.1,0.2)")
+    p.add_argument("--phase-samples", type=int, default=3, metavar="N",
+                   help="table8: also score each cell's pixel contour with the raster grid "
+                        "shifted to N x N sub-pixel placements and report the mean, which "
+                        "removes the luck of where the grid falls (default 3; 0: off)")
     add_sensor_options(p)
     add_map_options(p)
     p.set_defaults(func=run)
