@@ -16,7 +16,15 @@ on whole arrays:
    2.4 done on the raster. A pixel is floor when its centre lies in a floor face (the rule the
    faithful pipeline's triangle fill follows, so both modes draw the same floor), or, with
    ``raster_rule="points"``, when a floor point falls in it (thesis 2.6 read literally; it
-   widens the floor by up to a pixel along its edge).
+   widens the floor by up to a pixel along its edge). Under the face-centre rule a pixel
+   amid floor points (all 3 x 3 around it hold some) is floor without a test; the others are
+   found exactly, from the few floor faces whose corners lie on both sides of a pixel-centre
+   line along x and along y (:func:`_floor_faces_over_centres`, one integer code per floor
+   point gathered once per face corner).
+
+The per-vertex work is float32 (the frame's own precision) with no float64 copy of the frame:
+plane distances, the refit's moments around a point near the floor's centroid, map positions
+relative to the frame's translation in whole pixels; the exact face test is float64.
 5. An incremental map (:class:`IncrementalFloorMap`): each frame's component is OR-ed into one
    raster that grows as needed, so a capture costs linearly in its frames (the thesis's step 2.8
    recomputes the contour over all earlier frames and grows quadratically).
@@ -136,25 +144,139 @@ def _plane_from_triples(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return normals, offsets
 
 
-def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares plane of ``points`` (n, 3): the normal of least variance.
+def _as_points(vertices: np.ndarray) -> np.ndarray:
+    """The vertices as a C-contiguous ``(n, 3)`` float32 array (no copy when they are one)."""
+    vertices = np.asarray(vertices)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must be (n, 3), got shape {vertices.shape}")
+    return np.ascontiguousarray(vertices, dtype=np.float32)
 
-    The scatter matrix comes from the raw moments (one BLAS product, no centred copy); in
-    float64 with coordinates of a few metres that loses nothing that matters here.
+
+#: How close to a pixel-centre line (in pixels) a floor point counts as on it
+#: (:func:`_floor_faces_over_centres`): well above the float32 rounding of its map position.
+_ON_LINE = 1e-4
+
+#: Rows per block of the blocked float32 sums (:func:`_column_sums`, :func:`_minus`).
+_BLOCK = 256
+
+
+def _column_sums(points: np.ndarray) -> np.ndarray:
+    """``(3,)`` float64 column sums of C-contiguous ``(n, 3)`` float32 ``points``.
+
+    Blocked: each of ``3 * _BLOCK`` float32 accumulators sums one column over every
+    ``_BLOCK``-th row (a reduction over the rows of an ``(n / _BLOCK, 3 * _BLOCK)`` view, fast
+    in numpy), then the accumulators are added in float64; far more accurate than one float32
+    accumulator per column, as fast, and without a float64 copy.
+    """
+    whole = len(points) // _BLOCK * _BLOCK
+    sums = points[:whole].reshape(-1, 3 * _BLOCK).sum(axis=0).reshape(_BLOCK, 3)
+    return sums.sum(axis=0, dtype=np.float64) + points[whole:].sum(axis=0, dtype=np.float64)
+
+
+def _minus(points: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """``points - point`` for C-contiguous ``(n, 3)`` float32 ``points`` and a ``(3,)`` point,
+    on rows of ``3 * _BLOCK`` values (numpy's broadcasting over rows of 3 is slow)."""
+    point = point.astype(points.dtype)
+    out = np.empty_like(points)
+    whole = len(points) // _BLOCK * _BLOCK
+    np.subtract(points[:whole].reshape(-1, 3 * _BLOCK), np.tile(point, _BLOCK),
+                out=out[:whole].reshape(-1, 3 * _BLOCK))
+    np.subtract(points[whole:], point, out=out[whole:])
+    return out
+
+
+def _refit(points: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares plane of ``points`` (n, 3) float32: the normal of least variance.
+
+    The points are first moved by ``reference`` (3,), a point near their centroid, so that the
+    float32 sums for their mean (:func:`_column_sums`) and scatter matrix (one BLAS product)
+    add small numbers and lose nothing that matters here (no float64 copy of the points).
     """
     n = len(points)
-    centroid = points.sum(axis=0, dtype=np.float64) / n
-    moments = (points.T @ points).astype(np.float64) / n
-    _, vectors = np.linalg.eigh(moments - np.outer(centroid, centroid))
+    reference = reference.astype(np.float32).astype(np.float64)
+    centred = _minus(points, reference)
+    mean = _column_sums(centred) / n
+    moments = (centred.T @ centred).astype(np.float64) / n
+    _, vectors = np.linalg.eigh(moments - np.outer(mean, mean))
     normal = vectors[:, 0]
-    offset = -float(normal @ centroid)
+    offset = -float(normal @ (mean + reference))
     if offset < 0:
         normal, offset = -normal, -offset
     return normal, offset
 
 
+def _signed_distance(points: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+    """``points @ normal + offset`` in float32, ``(n,)`` metres (points float32)."""
+    distance = points @ normal.astype(np.float32)
+    distance += np.float32(offset)
+    return distance
+
+
+def _near_plane(points: np.ndarray, normal: np.ndarray, offset: float,
+                threshold_m: float) -> np.ndarray:
+    """``(n,)`` bool: the points within ``threshold_m`` of the plane."""
+    distance = _signed_distance(points, normal, offset)
+    np.abs(distance, out=distance)
+    return distance < np.float32(threshold_m)
+
+
+def _fit_plane(vertices: np.ndarray, points: np.ndarray, params: FastParams, rng
+               ) -> tuple[np.ndarray, float]:
+    """The floor plane ``(normal (3,) float64, offset)`` by batched RANSAC and refits.
+
+    ``vertices`` are the caller's array (the hypotheses' triples are read from it in its own
+    precision), ``points`` the same coordinates as float32 (:func:`_as_points`).
+    """
+    rng = np.random.default_rng(rng)
+    n = len(points)
+    if n < 3:
+        raise NoFloorFound(f"a frame of {n} points has no floor")
+    sample = points.take(rng.integers(0, n, size=min(params.subsample, n)), axis=0)
+    # Half the hypotheses from three random points anywhere (the thesis's 2.3.1), half from
+    # three points close in the file's vertex order, which in a mesh means close in space:
+    # such a triple lies on the floor about as often as one point does, where three random
+    # points all do only (floor share)^3 of the time, so a frame with little floor in view
+    # still gets floor hypotheses.
+    n_global = params.hypotheses // 2
+    anywhere = vertices[rng.integers(0, n, size=(n_global, 3))]
+    first = rng.integers(0, n, size=params.hypotheses - n_global)
+    steps = rng.integers(LOCAL_STEP[0], LOCAL_STEP[1], size=(len(first), 2))
+    local = vertices[np.column_stack([first, (first[:, None] + steps) % n])]
+    triples = np.concatenate([anywhere, local]).astype(np.float64)
+    normals, offsets = _plane_from_triples(triples)
+    # floor-like: the normal close to the camera's up axis (+y) and the plane below the sensor
+    floor_like = normals[:, 1] >= math.cos(math.radians(params.max_tilt_deg))
+    if not floor_like.any():
+        raise NoFloorFound("no floor-like plane among the RANSAC hypotheses")
+    normals, offsets = normals[floor_like], offsets[floor_like]
+    # (h, s): one row per hypothesis, so the support is a reduction along contiguous rows
+    distances = normals.astype(np.float32) @ sample.T
+    distances += offsets.astype(np.float32)[:, None]
+    np.abs(distances, out=distances)
+    support = np.count_nonzero(distances < np.float32(params.distance_threshold_m), axis=1)
+    best = int(np.argmax(support))
+    if support[best] < max(1.0, params.min_floor_fraction * len(sample)):
+        raise NoFloorFound(f"the best floor-like plane holds {support[best]} of {len(sample)} "
+                           "sampled points")
+    normal, offset = normals[best], float(offsets[best])
+    # near the inliers' centroid: the centroid of the best hypothesis's sampled inliers
+    reference = sample[distances[best] < params.distance_threshold_m].mean(axis=0,
+                                                                           dtype=np.float64)
+    for _ in range(params.refits):
+        inliers = np.compress(_near_plane(points, normal, offset, params.distance_threshold_m),
+                              points, axis=0)
+        if len(inliers) < 3:  # (float32 rounding could move the sample's last few out)
+            break
+        normal, offset = _refit(inliers, reference)
+    return normal, offset
+
+
 def fit_floor_fast(vertices: np.ndarray, params: FastParams, rng) -> tuple[np.ndarray, np.ndarray]:
     """The floor plane of a frame by batched RANSAC over floor-like hypotheses.
+
+    The hypotheses are scored on a random subsample of ``params.subsample`` vertices; the
+    best is refit by least squares on all of its inliers (``params.refits`` times). Distances
+    are computed in float32.
 
     Parameters
     ----------
@@ -174,43 +296,10 @@ def fit_floor_fast(vertices: np.ndarray, params: FastParams, rng) -> tuple[np.nd
     NoFloorFound
         When no floor-like plane gathers ``min_floor_fraction`` of the subsample.
     """
-    rng = np.random.default_rng(rng)
     vertices = np.asarray(vertices)
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise ValueError(f"vertices must be (n, 3), got shape {vertices.shape}")
-    if len(vertices) < 3:
-        raise NoFloorFound(f"a frame of {len(vertices)} points has no floor")
-    sample = vertices[rng.integers(0, len(vertices), size=min(params.subsample, len(vertices)))]
-    sample = sample.astype(np.float32)
-    # Half the hypotheses from three random points anywhere (the thesis's 2.3.1), half from
-    # three points close in the file's vertex order, which in a mesh means close in space:
-    # such a triple lies on the floor about as often as one point does, where three random
-    # points all do only (floor share)^3 of the time, so a frame with little floor in view
-    # still gets floor hypotheses.
-    n_global = params.hypotheses // 2
-    anywhere = vertices[rng.integers(0, len(vertices), size=(n_global, 3))]
-    first = rng.integers(0, len(vertices), size=params.hypotheses - n_global)
-    steps = rng.integers(LOCAL_STEP[0], LOCAL_STEP[1], size=(len(first), 2))
-    local = vertices[np.column_stack([first, (first[:, None] + steps) % len(vertices)])]
-    triples = np.concatenate([anywhere, local]).astype(np.float64)
-    normals, offsets = _plane_from_triples(triples)
-    # floor-like: the normal close to the camera's up axis (+y) and the plane below the sensor
-    floor_like = normals[:, 1] >= math.cos(math.radians(params.max_tilt_deg))
-    if not floor_like.any():
-        raise NoFloorFound("no floor-like plane among the RANSAC hypotheses")
-    normals, offsets = normals[floor_like], offsets[floor_like]
-    distances = np.abs(sample @ normals.T.astype(np.float32) + offsets.astype(np.float32))
-    support = np.count_nonzero(distances < params.distance_threshold_m, axis=0)
-    best = int(np.argmax(support))
-    if support[best] < params.min_floor_fraction * len(sample):
-        raise NoFloorFound(f"the best floor-like plane holds {support[best]} of {len(sample)} "
-                           "sampled points")
-    normal, offset = normals[best], float(offsets[best])
-    points = vertices
-    for _ in range(params.refits):
-        inliers = np.abs(points @ normal + offset) < params.distance_threshold_m
-        normal, offset = _refit(np.compress(inliers, points, axis=0))
-    inliers = np.abs(points @ normal + offset) < params.distance_threshold_m
+    points = _as_points(vertices)
+    normal, offset = _fit_plane(vertices, points, params, rng)
+    inliers = _near_plane(points, normal, offset, params.distance_threshold_m)
     return np.append(normal, offset), inliers
 
 
@@ -236,51 +325,64 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
     ------
     NoFloorFound
     """
-    plane, inliers = fit_floor_fast(vertices, params, rng)
+    vertices = np.asarray(vertices)
+    points = _as_points(vertices)
+    normal, offset = _fit_plane(vertices, points, params, rng)
     faces = np.asarray(faces)
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces must be (m, 3), got shape {faces.shape}")
-    # a floor face has its three corners on the floor plane (so its normal is the floor's)
-    corners = [faces[:, 0], faces[:, 1], faces[:, 2]]
-    # (the second and third corners are only looked up for faces whose first one is on it)
-    maybe = np.flatnonzero(inliers[corners[0]])
-    floor_faces = maybe[inliers[corners[1][maybe]] & inliers[corners[2][maybe]]]
-    n_floor_faces = len(floor_faces)
-    if n_floor_faces == 0:
-        raise NoFloorFound("no face lies on the floor plane")
+    plane = np.append(normal, offset)
+    to_map = rotation_z(rotation_deg) @ levelling_rotation(normal)
+    shift = np.asarray(translation_m, dtype=np.float64)
+    inliers = _near_plane(points, normal, offset, params.distance_threshold_m)
     # the floor points: every vertex on the floor plane (each is a corner of some face; those
-    # whose faces all reach off the plane sit on the floor's edge, still floor)
-    floor_cam = np.compress(inliers, np.asarray(vertices), axis=0)
-
-    to_map = rotation_z(rotation_deg) @ levelling_rotation(plane[:3])
-    offset = np.asarray(translation_m, dtype=np.float64)
-    x = floor_cam @ to_map[0] + offset[0]                      # 1-D arrays: fast reductions
-    y = floor_cam @ to_map[1] + offset[1]
+    # whose faces all reach off the plane sit on the floor's edge, still floor), in the
+    # levelled and turned frame: rows x, y and height, one float32 BLAS product (the exact
+    # face test below redoes its few corners in float64)
+    floor_cam = np.compress(inliers, points, axis=0)
+    if len(floor_cam) == 0:
+        raise NoFloorFound("no face lies on the floor plane")
+    floor_x, floor_y, floor_z = to_map.astype(np.float32) @ floor_cam.T   # before the shift
     p = params.pixel_size_m
-    ix = np.floor(x / p).astype(np.int64)
-    iy = np.floor(y / p).astype(np.int64)
-    # the frame's own raster, one pixel of margin for face-centre cells beyond the points
-    x0, y0 = int(ix.min()) - 1, int(iy.min()) - 1
-    shape = (int(ix.max()) - x0 + 2, int(iy.max()) - y0 + 2)
+    # in pixels; the translation split into whole pixels and a fraction, so that the float32
+    # values stay small (and precise) wherever the frame sits in the map
+    whole = np.floor(shift / p)
+    fraction = (shift / p - whole).astype(np.float32)
+    scaled = [floor_x / np.float32(p), floor_y / np.float32(p)]
+    scaled[0] += fraction[0]
+    scaled[1] += fraction[1]
+    cell = [np.floor(values) for values in scaled]     # + whole: the floor points' cells
+    # the frame's own raster, one pixel of margin around the cells of its floor points
+    low = [float(values.min()) - 1 for values in cell]
+    x0, y0 = int(low[0] + whole[0]), int(low[1] + whole[1])
+    shape = (int(cell[0].max() - low[0]) + 2, int(cell[1].max() - low[1]) + 2)
+    at = (cell[0] - np.float32(low[0])).astype(np.intp)
+    at *= shape[1]
+    at += (cell[1] - np.float32(low[1])).astype(np.intp)   # (k,) flat raster index per point
     holds_point = np.zeros(shape, dtype=bool)
-    holds_point[ix - x0, iy - y0] = True
+    holds_point.reshape(-1)[at] = True
+    corners = [faces[:, 0], faces[:, 1], faces[:, 2]]
     if params.raster_rule == "points":
+        n_floor_faces = _floor_faces(inliers, corners)
         local = holds_point
     else:
-        local = _face_centre_raster(holds_point, inliers, corners, floor_faces, (x, y), (ix, iy),
-                                    p, (x0, y0))
+        n_floor_faces, local = _face_centre_raster(holds_point, inliers, corners, points,
+                                                   scaled, to_map, shift, p, (x0, y0))
+    if n_floor_faces == 0:
+        raise NoFloorFound("no face lies on the floor plane")
+    if not local.any():
+        raise NoFloorFound(f"no pixel centre lies in any of the {n_floor_faces} floor faces")
 
     # the region of 2.4 on the raster: the connected component holding the seed, the floor
     # point nearest the centroid of the consensus (2.4.1)
     structure = ndimage.generate_binary_structure(2, 1 if params.connectivity == 4 else 2)
     labels, _ = ndimage.label(local, structure=structure)
-    centroid = floor_cam.mean(axis=0)
     # nearest of a strided sample of the floor points: the seed only picks the region
-    stride = max(1, len(floor_cam) // 2000)
-    near = floor_cam[::stride] - centroid
-    seed = stride * int(np.argmin(np.einsum("ij,ij->i", near, near)))
-    sx = min(max(int(np.floor(x[seed] / p)) - x0, 0), shape[0] - 1)
-    sy = min(max(int(np.floor(y[seed] / p)) - y0, 0), shape[1] - 1)
+    # ((x, y, z) is an orthonormal frame: the nearest in the camera frame too)
+    stride = max(1, len(floor_x) // 2000)
+    near = [values[::stride] - values.mean() for values in (floor_x, floor_y, floor_z)]
+    seed = stride * int(np.argmin(near[0] * near[0] + near[1] * near[1] + near[2] * near[2]))
+    sx, sy = divmod(int(at[seed]), shape[1])
     seed_label = labels[sx, sy]
     if seed_label == 0:  # the seed point's pixel centre is off the floor: its nearest region
         _, (nx, ny) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
@@ -292,53 +394,141 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
         # the region's floor points: those in its pixels or in pixels at its edge (whose centre
         # the floor does not reach)
         near_region = ndimage.binary_dilation(region, structure=np.ones((3, 3), bool))
-        keep = near_region[ix - x0, iy - y0]                      # (k,) per floor point
-        floor_xy = np.column_stack([x[keep], y[keep]]).astype(np.float32)
+        keep = near_region.reshape(-1)[at]                      # (k,) per floor point
+        floor_xy = np.column_stack([floor_x[keep] + np.float32(shift[0]),
+                                    floor_y[keep] + np.float32(shift[1])])
     return FastFrameResult(plane, n_floor_faces, floor_xy, kept_cells)
 
 
+def _floor_faces(inliers: np.ndarray, corners: list) -> int:
+    """How many faces have their three corners on the floor plane."""
+    on = inliers.take(corners[0])
+    on &= inliers.take(corners[1])
+    on &= inliers.take(corners[2])
+    return int(np.count_nonzero(on))
+
+
 def _face_centre_raster(holds_point: np.ndarray, inliers: np.ndarray, corners: list,
-                        floor_faces: np.ndarray, xy: tuple, cells: tuple, pixel_size_m: float,
-                        origin: tuple[int, int]) -> np.ndarray:
+                        points: np.ndarray, scaled: list, to_map: np.ndarray,
+                        shift: np.ndarray, pixel_size_m: float, origin: tuple[int, int]
+                        ) -> tuple[int, np.ndarray]:
     """The frame's raster under the face-centre rule: a pixel is floor when its centre lies in
     a floor face.
 
     A pixel whose 3 x 3 neighbourhood all holds floor points sits inside the dense floor mesh
-    of a full-resolution frame, so its centre is covered: it is taken as floor without a test.
-    Only the floor faces whose first corner lies near the edge of the points raster are tested
-    exactly (:func:`_cells_with_centre_inside`): a few tens of thousands instead of every one.
+    of a full-resolution frame: it is floor without a test (a centre that falls in a hole of a
+    vertex or two pushed off the plane by noise is still floor, as in the faithful pipeline's
+    decimated mesh). Every other pixel is floor when its centre lies in a floor face, found
+    exactly (in float64) from the few faces that can hold a centre
+    (:func:`_floor_faces_over_centres`).
 
     Parameters
     ----------
     holds_point : (X, Y) bool
         The frame's raster under the points rule, cell ``(ix - x0, iy - y0)``.
     inliers : (n,) bool
-        The vertices on the floor plane; ``xy`` and ``cells`` hold their map coordinates in
-        vertex order.
+        The vertices on the floor plane.
     corners : three (m,) int
         The faces' corner indices.
-    floor_faces : (f,) int
-        Indices of the faces whose three corners are on the floor plane.
-    xy : two (k,) float, metres
-    cells : two (k,) int
+    points : (n, 3) float32, camera frame, metres
+    scaled : two (k,) float32, pixels
+        ``x / p`` and ``y / p`` of the floor points up to a whole number of pixels (their
+        fraction of a pixel is right); overwritten.
+    to_map : (3, 3) float64
+        Camera frame to the map frame's axes.
+    shift : (2,) float64, metres
+        The frame's translation in the map.
+    pixel_size_m : float
+    origin : (int, int)
+        ``(x0, y0)``: the map cell of raster pixel ``(0, 0)``.
+
+    Returns
+    -------
+    n_floor_faces : int
+    raster : (X, Y) bool
     """
-    x0, y0 = origin
-    interior = ndimage.binary_erosion(holds_point, structure=np.ones((3, 3), bool))
-    near_edge = ndimage.binary_dilation(holds_point & ~interior,
-                                        structure=np.ones((3, 3), bool))
-    # the position of each floor-plane vertex in the inlier arrays (a floor face's corners are
-    # all inliers, so their map coordinates are already computed)
-    position = np.cumsum(inliers, dtype=np.int64) - 1
-    first = position[corners[0][floor_faces]]
-    candidates = floor_faces[near_edge[cells[0][first] - x0, cells[1][first] - y0]]
-    at = [position[corner[candidates]] for corner in corners]
-    cx, cy = _cells_with_centre_inside([xy[0][a] for a in at], [xy[1][a] for a in at],
-                                       pixel_size_m)
-    raster = interior
-    cx, cy = cx - x0, cy - y0
-    ok = (cx >= 0) & (cx < raster.shape[0]) & (cy >= 0) & (cy < raster.shape[1])
-    raster[cx[ok], cy[ok]] = True
-    return raster
+    for values in scaled:
+        values -= np.float32(0.5)                # the centre lines at whole numbers
+    n_floor_faces, candidates = _floor_faces_over_centres(inliers, corners, *scaled)
+    raster = ndimage.binary_erosion(holds_point, structure=np.ones((3, 3), bool))
+    if len(candidates):
+        # (indexing, not take: take would first copy the whole strided corner column)
+        xy = [to_map[:2] @ points.take(corner[candidates], axis=0).astype(np.float64).T
+              + shift[:, None] for corner in corners]             # (2, c) each
+        cx, cy = _cells_with_centre_inside([c[0] for c in xy], [c[1] for c in xy],
+                                           pixel_size_m)
+        cx, cy = cx - origin[0], cy - origin[1]
+        ok = (cx >= 0) & (cx < raster.shape[0]) & (cy >= 0) & (cy < raster.shape[1])
+        raster[cx[ok], cy[ok]] = True
+    return n_floor_faces, raster
+
+
+def _floor_faces_over_centres(inliers: np.ndarray, corners: list, line_x: np.ndarray,
+                              line_y: np.ndarray) -> tuple[int, np.ndarray]:
+    """The floor faces, and those of them that may hold a pixel centre.
+
+    A floor face has its three corners on the floor plane. A face can hold the centre of a
+    pixel only if its corners lie on both sides of the centre's line ``x = (i + 1/2) p`` (or
+    on it) and on both sides of its line along y: the index of the centre line below a
+    corner, ``floor(x / p - 1/2)``, differs between its corners along both axes. The small
+    faces of a full-resolution frame rarely do (a few thousand of a few hundred thousand), so
+    only those go to the exact test. A corner within ``_ON_LINE`` pixel of a centre line (the
+    float32 values here may put it on the wrong side) gets an index of its own, so that every
+    face reaching it from either side is tested (a face whose three corners all lie that
+    close to one line is a sliver narrower than a float32 rounding of the map, and skipped).
+
+    Each floor point gets one integer code, its two centre-line indices side by side in its
+    bits (the vertices off the plane get -1, all bits set); a face's three codes, gathered
+    once, tell both whether it is a floor face (no -1 among them) and whether it straddles
+    centre lines (the bits in which its corners' codes differ).
+
+    Parameters
+    ----------
+    inliers : (n,) bool
+        The vertices on the floor plane.
+    corners : three (m,) int
+        The faces' first, second and third corner indices.
+    line_x, line_y : (k,) float32, pixels
+        ``x / p - 1/2`` and the same for y, of the floor points (the inliers, in vertex
+        order), up to a whole number of pixels: the centre lines are at whole numbers.
+
+    Returns
+    -------
+    n_floor_faces : int
+    candidates : (c,) int64
+        Indices of the floor faces that straddle a centre line along x and one along y.
+    """
+    fields = []
+    for values in (line_x, line_y):
+        below = np.floor(values)
+        on_line = values - below
+        on_line = (on_line < _ON_LINE) | (on_line > 1 - _ON_LINE)
+        below -= below.min()                   # from 0 up: a frame's floor spans a few metres
+        fields.append((below, on_line))
+    span = max(float(fields[0][0].max()), float(fields[1][0].max())) + 2
+    bits, dtype = (15, np.int32) if span < 2 ** 15 else (31, np.int64)
+    own = (1 << bits) - 1                      # the index of a corner on a line
+    packed = []
+    for below, on_line in fields:
+        below[on_line] = own
+        packed.append(below.astype(dtype))
+    packed[0] <<= bits
+    packed[0] |= packed[1]
+    code = np.full(len(inliers), -1, dtype=dtype)
+    code[inliers] = packed[0]
+    c0, c1, c2 = (code.take(corner) for corner in corners)
+    off_plane = c0 | c1
+    off_plane |= c2                            # negative: a corner off the plane
+    on_floor = off_plane >= 0
+    n_floor_faces = int(np.count_nonzero(on_floor))
+    c1 ^= c0
+    c2 ^= c0
+    c1 |= c2                                   # the bits in which the corners' codes differ
+    straddles = c1 >= (1 << bits)              # along x
+    straddles &= on_floor
+    c1 &= own
+    straddles &= c1 != 0                       # along y
+    return n_floor_faces, np.flatnonzero(straddles)
 
 
 def _cells_with_centre_inside(xs: list[np.ndarray], ys: list[np.ndarray], pixel_size_m: float
@@ -347,7 +537,7 @@ def _cells_with_centre_inside(xs: list[np.ndarray], ys: list[np.ndarray], pixel_
 
     Vectorised for the small faces of a full-resolution frame: each triangle is tested against
     the pixel centres inside its bounding box, faces grouped by how many there are per axis
-    (usually 0 or 1), so a face spanning several pixels is still filled.
+    (usually 1), so a face spanning several pixels is still filled.
 
     Parameters
     ----------
@@ -362,8 +552,11 @@ def _cells_with_centre_inside(xs: list[np.ndarray], ys: list[np.ndarray], pixel_
     count = np.maximum(np.floor(hi[0] / p - 0.5).astype(np.int64) - first[0],
                        np.floor(hi[1] / p - 0.5).astype(np.int64) - first[1]) + 1
     found_x, found_y = [], []
-    for k in np.unique(count[count > 0]):                        # usually just 1
-        group = np.flatnonzero(count == k)
+    if count.size and count.min() == count.max() == 1:            # the usual case
+        groups = [(1, slice(None))]
+    else:
+        groups = [(k, np.flatnonzero(count == k)) for k in np.unique(count[count > 0])]
+    for k, group in groups:
         ax, ay = xs[0][group], ys[0][group]
         e1x, e1y = xs[1][group] - ax, ys[1][group] - ay
         e2x, e2y = xs[2][group] - ax, ys[2][group] - ay

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from kinect_model.errors import NoFloorFound
-from mapping.fast import FastParams, IncrementalFloorMap, fit_floor_fast, map_frame_fast
+from mapping.fast import (
+    FastParams,
+    IncrementalFloorMap,
+    _cells_with_centre_inside,
+    _floor_faces_over_centres,
+    fit_floor_fast,
+    map_frame_fast,
+)
 from mapping.synthetic import grid_mesh, weld_meshes
 
 H = 0.62  # sensor height, metres
@@ -127,3 +134,73 @@ def test_empty_map_and_bad_parameters():
         IncrementalFloorMap(0.0)
     with pytest.raises(ValueError, match="connectivity"):
         FastParams(connectivity=6)
+
+
+def test_refit_is_precise_far_from_the_sensor():
+    # a noise-free floor 2-8 m away: the float32 refit must not lose the plane (a float32
+    # running sum of the coordinates tilts it by ~1e-4)
+    floor = grid_mesh(np.array([-2.0, -H, -8.0]), np.array([4.0, 0, 0]), np.array([0, 0, 6.0]),
+                      300, 300)[0]
+    vertices = tilt_about_x(floor, -20.0).astype(np.float32)
+    plane, inliers = fit_floor_fast(vertices, FastParams(), rng=0)
+    true_normal = tilt_about_x(np.array([[0.0, 1.0, 0.0]]), -20.0)[0]
+    assert np.linalg.norm(plane[:3] - true_normal) < 1e-5
+    assert plane[3] == pytest.approx(H, abs=2e-6)
+    assert inliers.all()
+
+
+def test_centre_prefilter_keeps_every_face_that_holds_a_centre():
+    # a jittered grid of 1.3 cm faces whose coordinates within 2 mm of a pixel-centre line are
+    # moved onto it (float32 then puts them on either side): testing only the prefilter's
+    # candidates finds the same pixel centres as testing every floor face
+    p = 0.05
+    rng = np.random.default_rng(5)
+    vertices, faces = grid_mesh(np.array([0.0, 0.0, 0.0]), np.array([1.0, 0, 0]),
+                                np.array([0, 1.0, 0]), 77, 77)
+    xy = vertices[:, :2] + rng.uniform(-0.004, 0.004, (len(vertices), 2))
+    line = np.round(xy / p - 0.5)
+    snap = np.abs(xy / p - 0.5 - line) < 0.04
+    xy[snap] = (line[snap] + 0.5) * p
+    assert snap.sum() > 500
+    xy = xy.astype(np.float32)
+    inliers = rng.random(len(xy)) > 0.02
+    corners = [faces[:, 0], faces[:, 1], faces[:, 2]]
+    lines = [xy[inliers, axis] / np.float32(p) - np.float32(0.5) for axis in (0, 1)]
+    n_floor, candidates = _floor_faces_over_centres(inliers, corners, *lines)
+    floor = np.flatnonzero(inliers[faces].all(axis=1))
+    assert n_floor == len(floor)
+    assert np.isin(candidates, floor).all()
+    assert len(candidates) < 0.25 * len(floor)
+
+    def centres(which):
+        xs = [xy[faces[which, k], 0].astype(np.float64) for k in range(3)]
+        ys = [xy[faces[which, k], 1].astype(np.float64) for k in range(3)]
+        return set(zip(*(a.tolist() for a in _cells_with_centre_inside(xs, ys, p))))
+
+    everything = centres(floor)
+    assert len(everything) > 0.9 * 20 * 20  # nearly all of the 20 x 20 centres of the square
+    assert centres(candidates) == everything
+
+
+def test_far_from_the_map_origin_the_cells_only_move():
+    # float32 coordinates 1000 km out would be 6 cm coarse: the frame's cells must still be
+    # those near the origin, moved by whole pixels (p = 1/16 m: the shift is exact)
+    vertices, faces = floor_and_wall(-10.0)
+    vertices = vertices + np.random.default_rng(4).normal(0, 0.003, vertices.shape)
+    params = FastParams(pixel_size_m=0.0625)
+    near = map_frame_fast(vertices, faces, [0.0, 0.0], 30.0, params, rng=2)
+    far = map_frame_fast(vertices, faces, [1.0e6, -2.5e5], 30.0, params, rng=2)
+    np.testing.assert_array_equal(far.cells, near.cells + [16_000_000, -4_000_000])
+    assert far.n_floor_faces == near.n_floor_faces
+
+
+def test_a_floor_between_pixel_centres_is_no_floor():
+    # a 4 cm floor patch that holds no pixel centre: no region, where a seed would otherwise
+    # pick up the empty raster
+    patch = grid_mesh(np.array([0.03, -H, -1.02]), np.array([0.04, 0, 0]),
+                      np.array([0, 0, 0.04]), 20, 20)
+    with pytest.raises(NoFloorFound, match="no pixel centre"):
+        map_frame_fast(*patch, [0.0, 0.0], 0.0, FastParams(), rng=0)
+    # the points rule marks the pixels the patch's points fall in
+    result = map_frame_fast(*patch, [0.0, 0.0], 0.0, FastParams(raster_rule="points"), rng=0)
+    assert len(result.cells) == 4
