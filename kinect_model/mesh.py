@@ -14,15 +14,20 @@ __all__ = ["depth_to_points", "organized_mesh", "face_normals"]
 
 
 def _check_depth(depth: np.ndarray, spec: KinectSpec) -> np.ndarray:
-    depth = np.asarray(depth, dtype=np.float64)
+    depth = np.asarray(depth)
     if depth.shape != (spec.height, spec.width):
         raise ValueError(f"depth must have shape (spec.height, spec.width) = "
                          f"({spec.height}, {spec.width}), got {depth.shape}")
+    depth = depth.astype(np.float64)                    # a copy: NaN is replaced below
+    low, high = float(depth.min()), float(depth.max())
+    if low >= 0 and np.isfinite(high):                  # the usual case: no NaN, no inf
+        return depth
     finite = np.isfinite(depth)
     if np.any(np.isinf(depth)) or np.any(depth[finite] < 0):
         raise ValueError("depth must be >= 0 (0 or NaN = no reading), got negative or infinite "
                          "values")
-    return np.where(finite, depth, 0.0)
+    depth[~finite] = 0.0
+    return depth
 
 
 def depth_to_points(depth: np.ndarray, spec: KinectSpec) -> np.ndarray:
@@ -76,36 +81,55 @@ def organized_mesh(depth: np.ndarray, spec: KinectSpec, *,
     height, width = depth.shape
     a, b = depth[:-1, :-1], depth[:-1, 1:]
     c, d = depth[1:, :-1], depth[1:, 1:]
-    keep = np.stack([_spans_surface((a, c, b), max_jump_ratio),
-                     _spans_surface((b, c, d), max_jump_ratio)], axis=-1)  # (H-1, W-1, 2)
-
-    # the kept triangles in row-major block order, (a, c, b) before (b, c, d) in each block
-    kept = np.flatnonzero(keep.ravel())
-    block, second = np.divmod(kept, 2)
-    row, col = np.divmod(block, width - 1)
-    corner_a = row * width + col
-    # pixel offsets of (a, c, b) and (b, c, d) from corner a
-    offsets = np.array([[0, width, 1], [1, width, width + 1]], dtype=np.int64)
-    faces = corner_a[:, None] + offsets[second]            # (m, 3)
+    # (H-1, W-1, 2): (a, c, b) and (b, c, d) per block
+    keep = np.empty((height - 1, width - 1, 2), dtype=bool)
+    bc_low, bc_high = np.minimum(b, c), np.maximum(b, c)
+    _spans_surface_into(bc_low, bc_high, a, max_jump_ratio, keep[..., 0])
+    _spans_surface_into(bc_low, bc_high, d, max_jump_ratio, keep[..., 1])
 
     # a pixel is used when one of the (up to six) kept triangles around it has it as a corner
     first, other = keep[..., 0], keep[..., 1]              # (a, c, b) and (b, c, d) per block
+    either = first | other
     used = np.zeros((height, width), dtype=bool)
-    used[:-1, :-1] |= first                                # a
-    used[1:, :-1] |= first | other                         # c
-    used[:-1, 1:] |= first | other                         # b
+    used[:-1, :-1] = first                                 # a
+    used[1:, :-1] |= either                                # c
+    used[:-1, 1:] |= either                                # b
     used[1:, 1:] |= other                                  # d
     used = used.ravel()
-    new_index = np.cumsum(used) - 1
-    vertices = depth.ravel()[used][:, None] * spec.pixel_rays().reshape(-1, 3)[used]
-    return vertices, new_index[faces]
+    # vertex index of every used pixel (int32 while it fits: half the memory to move)
+    small = height * width < np.iinfo(np.int32).max
+    index = np.cumsum(used, dtype=np.int32 if small else np.int64)
+    index -= 1
+    grid = index.reshape(height, width)
+
+    # the kept triangles in row-major block order, (a, c, b) before (b, c, d) in each block,
+    # with the vertex indices of their corners
+    corners = np.empty((height - 1, width - 1, 2, 3), dtype=index.dtype)
+    corners[:, :, 0, 0] = grid[:-1, :-1]                   # a
+    corners[:, :, 0, 1] = grid[1:, :-1]                    # c
+    corners[:, :, 0, 2] = grid[:-1, 1:]                    # b
+    corners[:, :, 1, 0] = grid[:-1, 1:]                    # b
+    corners[:, :, 1, 1] = grid[1:, :-1]                    # c
+    corners[:, :, 1, 2] = grid[1:, 1:]                     # d
+    faces = np.compress(keep.ravel(), corners.reshape(-1, 3), axis=0).astype(np.int64,
+                                                                             copy=False)
+
+    pixels = np.flatnonzero(used)
+    vertices = depth.ravel().take(pixels)[:, None] * spec.pixel_rays().reshape(-1, 3).take(
+        pixels, axis=0)
+    return vertices, faces
 
 
-def _spans_surface(depths: tuple[np.ndarray, ...], max_jump_ratio: float) -> np.ndarray:
-    """Triangles whose three depths are all readings and spread no more than allowed."""
-    low = np.minimum(np.minimum(depths[0], depths[1]), depths[2])
-    high = np.maximum(np.maximum(depths[0], depths[1]), depths[2])
-    return (low > 0) & (high - low <= max_jump_ratio * low)
+def _spans_surface_into(low2: np.ndarray, high2: np.ndarray, third: np.ndarray,
+                        max_jump_ratio: float, out: np.ndarray) -> None:
+    """Into ``out``: triangles whose three depths (a pair, given by its min and max, and
+    ``third``) are all readings and spread by at most ``max_jump_ratio`` times the nearest."""
+    low = np.minimum(low2, third)
+    high = np.maximum(high2, third)
+    high -= low
+    np.greater(low, 0, out=out)
+    low *= max_jump_ratio
+    out &= high <= low
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

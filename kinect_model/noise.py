@@ -26,6 +26,7 @@ measurement physically depends on; a floor seen by a level sensor is not at 90°
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, fields
 from typing import ClassVar
@@ -66,14 +67,33 @@ def incidence_angle(normals: np.ndarray, spec: KinectSpec) -> np.ndarray:
     if normals.shape != (spec.height, spec.width, 3):
         raise ValueError(f"normals must have shape ({spec.height}, {spec.width}, 3), got "
                          f"{normals.shape}")
-    rays = spec.pixel_rays()
+    rx, ry, rz, ray_length = _ray_components(spec)
     # component by component: numpy's norm over a last axis of 3 is a slow reduction
-    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]
     nx, ny, nz = normals[..., 0], normals[..., 1], normals[..., 2]
-    length = np.sqrt(nx * nx + ny * ny + nz * nz) * np.sqrt(rx * rx + ry * ry + rz * rz)
-    dot = np.abs(nx * rx + ny * ry + nz * rz)
+    length = nx * nx
+    length += ny * ny
+    length += nz * nz
+    np.sqrt(length, out=length)
+    length *= ray_length
+    dot = nx * rx
+    dot += ny * ry
+    dot += nz * rz
+    np.abs(dot, out=dot)
     cos = np.divide(dot, length, out=np.zeros_like(dot), where=length > 0)
-    return np.arccos(np.clip(cos, 0.0, 1.0))
+    np.clip(cos, 0.0, 1.0, out=cos)
+    return np.arccos(cos, out=cos)
+
+
+@functools.lru_cache(maxsize=8)
+def _ray_components(spec: KinectSpec) -> tuple[np.ndarray, ...]:
+    """``rx, ry, rz`` (contiguous) and ``|r|`` of the spec's pixel rays, (H, W) float64 each,
+    read-only."""
+    rays = spec.pixel_rays()
+    rx, ry, rz = (np.ascontiguousarray(rays[..., i]) for i in range(3))
+    length = np.sqrt(rx * rx + ry * ry + rz * rz)
+    for array in (rx, ry, rz, length):
+        array.flags.writeable = False
+    return rx, ry, rz, length
 
 
 def axial_sigma(z: np.ndarray, theta: np.ndarray | float = 0.0) -> np.ndarray:
@@ -221,9 +241,9 @@ class NoiseModel:
         dtype = depth.dtype if depth.dtype.kind == "f" else np.dtype(np.float64)
         source = depth.astype(np.float64)
         valid = source > 0
+        source[~valid] = 0.0                   # NaN and negative values: no reading
         frame = _Frame(spec, normals, projector_visible)
-        noisy = self._perturb(np.where(valid, source, 0.0), valid, np.random.default_rng(rng),
-                              frame)
+        noisy = self._perturb(source, valid, np.random.default_rng(rng), frame)
         in_range = (noisy > 0) & (noisy >= spec.min_range_m) & (noisy <= spec.max_range_m)
         return np.where(in_range, noisy, 0.0).astype(dtype)
 
@@ -311,16 +331,37 @@ class AxialNoise(NoiseModel):
     def sigma(self, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``sigma_z`` (metres) at depth ``z`` (metres) and incidence ``theta`` (radians)."""
         z, theta = np.broadcast_arrays(np.asarray(z, np.float64), np.asarray(theta, np.float64))
-        sigma = self.a_m + self.b_m * (z - self.z0_m) ** 2
         steep = theta > math.radians(self.angle_deg)
+        if z.ndim == 0:
+            sigma = self.a_m + self.b_m * (z - self.z0_m) ** 2
+            return sigma + self._angular(z, theta) if steep else sigma
+        sigma = z - self.z0_m
+        np.square(sigma, out=sigma)
+        sigma *= self.b_m
+        sigma += self.a_m
+        # + c / sqrt(z) * theta^2 / graze^2 where steep, in place, in the formula's order
+        graze = np.subtract(_HALF_PI, theta)
+        np.maximum(graze, _MIN_GRAZE, out=graze)
+        np.square(graze, out=graze)
+        angular = np.maximum(z, 1e-6)
+        np.sqrt(angular, out=angular)
+        np.divide(self.c_m, angular, out=angular)
+        angular *= np.square(theta)
+        angular /= graze
+        np.add(sigma, angular, out=sigma, where=steep)
+        return sigma
+
+    def _angular(self, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
         graze = np.maximum(_HALF_PI - theta, _MIN_GRAZE)
-        angular = self.c_m / np.sqrt(np.maximum(z, 1e-6)) * theta ** 2 / graze ** 2
-        return sigma + np.where(steep, angular, 0.0)
+        return self.c_m / np.sqrt(np.maximum(z, 1e-6)) * theta ** 2 / graze ** 2
 
     def _perturb(self, depth, valid, rng, frame):
         draw = rng.standard_normal(depth.shape)
-        sigma = self.sigma(depth, frame.theta)
-        return np.where(valid, depth + sigma * draw, 0.0)
+        noisy = self.sigma(depth, frame.theta)
+        noisy *= draw
+        noisy += depth
+        noisy[~valid] = 0.0
+        return noisy
 
 
 @dataclass(frozen=True)
@@ -350,17 +391,32 @@ class LateralNoise(NoiseModel):
     def sigma_px(self, theta: np.ndarray) -> np.ndarray:
         """``sigma_L`` (pixels) at incidence ``theta`` (radians)."""
         theta = np.asarray(theta, dtype=np.float64)
-        return self.sigma0_px + self.k_px * theta / np.maximum(_HALF_PI - theta, _MIN_GRAZE)
+        if theta.ndim == 0:
+            return self.sigma0_px + self.k_px * theta / np.maximum(_HALF_PI - theta, _MIN_GRAZE)
+        graze = np.subtract(_HALF_PI, theta)
+        np.maximum(graze, _MIN_GRAZE, out=graze)
+        sigma = np.multiply(self.k_px, theta)
+        sigma /= graze
+        sigma += self.sigma0_px
+        return sigma
 
     def _perturb(self, depth, valid, rng, frame):
         height, width = depth.shape
         draw = rng.standard_normal((2, height, width))
         sigma = self.sigma_px(np.where(valid, frame.theta, 0.0))
-        dv = np.rint(sigma * draw[0]).astype(np.int64)
-        du = np.rint(sigma * draw[1]).astype(np.int64)
-        rows = np.clip(np.arange(height)[:, None] + dv, 0, height - 1)
-        cols = np.clip(np.arange(width)[None, :] + du, 0, width - 1)
-        return depth[rows, cols]
+        # the pixel each one reads, clipped to the image, as a flat index
+        offset = np.multiply(sigma, draw[0], out=draw[0])
+        np.rint(offset, out=offset)
+        offset += np.arange(height, dtype=np.float64)[:, None]
+        np.clip(offset, 0, height - 1, out=offset)
+        index = offset.astype(np.intp)
+        index *= width
+        offset = np.multiply(sigma, draw[1], out=draw[1])
+        np.rint(offset, out=offset)
+        offset += np.arange(width, dtype=np.float64)[None, :]
+        np.clip(offset, 0, width - 1, out=offset)
+        index += offset.astype(np.intp)
+        return depth.ravel().take(index)
 
 
 @dataclass(frozen=True)
@@ -475,12 +531,19 @@ def depth_edges(depth: np.ndarray, jump_ratio: float) -> np.ndarray:
     edge : (H, W) bool, False where ``depth == 0``
     """
     depth = np.asarray(depth, dtype=np.float64)
-    padded = np.pad(depth, 1, mode="edge")
-    centre = padded[1:-1, 1:-1]
+    # each pair of 4-neighbours once: |a - b| is the same seen from either side, the threshold
+    # is the centre's (outside the image the neighbour is the pixel itself: never an edge)
+    missing = depth <= 0
+    limit = jump_ratio * depth
     edge = np.zeros(depth.shape, dtype=bool)
-    for neighbour in (padded[:-2, 1:-1], padded[2:, 1:-1], padded[1:-1, :-2], padded[1:-1, 2:]):
-        edge |= (neighbour <= 0) | (np.abs(neighbour - centre) > jump_ratio * centre)
-    return edge & (depth > 0)
+    for axis in (0, 1):
+        head = (slice(None, -1), slice(None)) if axis == 0 else (slice(None), slice(None, -1))
+        tail = (slice(1, None), slice(None)) if axis == 0 else (slice(None), slice(1, None))
+        jump = np.abs(depth[tail] - depth[head])
+        edge[head] |= missing[tail] | (jump > limit[head])
+        edge[tail] |= missing[head] | (jump > limit[tail])
+    edge &= depth > 0
+    return edge
 
 
 # --------------------------------------------------------------------------------------------

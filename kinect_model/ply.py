@@ -140,11 +140,16 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, 
                 + ("3 %d %d %d\n" * faces.shape[0]) % tuple(faces.ravel().tolist()))
         payload = header + body.encode("ascii")
     else:
+        # one buffer: header, vertex records (3 x float32), face records (uchar 3, 3 x int32)
         order = _BYTE_ORDER[encoding]
-        records = np.empty(faces.shape[0], dtype=[("n", "u1"), ("v", order + "i4", (3,))])
+        start = len(header)
+        end = start + 12 * n
+        payload = np.empty(end + 13 * faces.shape[0], dtype=np.uint8)
+        payload[:start] = np.frombuffer(header, dtype=np.uint8)
+        payload[start:end].view(order + "f4").reshape(n, 3)[...] = vertices32
+        records = payload[end:].view([("n", "u1"), ("v", order + "i4", (3,))])
         records["n"] = 3
         records["v"] = faces
-        payload = header + vertices32.astype(order + "f4").tobytes() + records.tobytes()
     # 0o644: a capture is meant to be shared
     write_bytes_atomic(path, payload, mode=0o644)
 

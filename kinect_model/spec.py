@@ -14,6 +14,7 @@ Presets (:data:`SENSOR_PRESETS`, :func:`spec_from_preset`), all with the 57° x 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 
@@ -152,20 +153,16 @@ class KinectSpec:
     def pixel_rays(self) -> np.ndarray:
         """Ray directions through every pixel centre, camera frame, scaled to depth 1.
 
+        Computed once per camera geometry and cached: the array is read-only (copy it to
+        change it).
+
         Returns
         -------
-        rays : (height, width, 3) float64
+        rays : (height, width, 3) float64, read-only
             ``rays[v, u] = ((u - cx) / fx, -(v - cy) / fy, -1)``: a point at depth ``d`` along
             the pixel is ``d * rays[v, u]``. Row 0 is the top of the image.
         """
-        u = np.arange(self.width, dtype=np.float64)
-        v = np.arange(self.height, dtype=np.float64)
-        uu, vv = np.meshgrid(u, v)
-        rays = np.empty((self.height, self.width, 3), dtype=np.float64)
-        rays[..., 0] = (uu - self.cx) / self.fx
-        rays[..., 1] = -(vv - self.cy) / self.fy
-        rays[..., 2] = -1.0
-        return rays
+        return _pixel_rays(self.width, self.height, self.fx, self.fy, self.cx, self.cy)
 
     def to_dict(self) -> dict:
         """JSON-ready fields; ``intrinsics`` is ``null`` or ``{"fx", "fy", "cx", "cy"}``."""
@@ -193,6 +190,20 @@ class KinectSpec:
             except KeyError as exc:
                 raise ValueError(f"intrinsics needs fx, fy, cx and cy, missing {exc}") from None
         return cls(**kwargs)
+
+
+@functools.lru_cache(maxsize=8)
+def _pixel_rays(width: int, height: int, fx: float, fy: float, cx: float,
+                cy: float) -> np.ndarray:
+    u = np.arange(width, dtype=np.float64)
+    v = np.arange(height, dtype=np.float64)
+    uu, vv = np.meshgrid(u, v)
+    rays = np.empty((height, width, 3), dtype=np.float64)
+    rays[..., 0] = (uu - cx) / fx
+    rays[..., 1] = -(vv - cy) / fy
+    rays[..., 2] = -1.0
+    rays.flags.writeable = False
+    return rays
 
 
 #: The design card of the Kinect for Windows v1 (thesis 1.3.1).

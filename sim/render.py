@@ -1,6 +1,7 @@
 """A simulated Kinect: depth images of a scene by ray casting with ``mujoco.mj_multiRay``.
 
-No OpenGL is needed. One ray goes through every pixel centre (``KinectSpec.pixel_rays``); the
+No OpenGL is needed (the optional OpenGL backend, the same interface, is
+:mod:`sim.render_gl`; :func:`make_renderer` picks one by name). One ray goes through every pixel centre (``KinectSpec.pixel_rays``); the
 distance to the first surface is turned into depth along the optical axis, and readings outside
 the sensor's range become 0, as the Kinect reports them.
 
@@ -13,7 +14,10 @@ needs.
 
 from __future__ import annotations
 
+import copy
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
@@ -24,8 +28,9 @@ from sim.mjcf import scene_to_mjcf
 
 __all__ = ["DepthRenderer", "PROJECTOR_TOLERANCE_M", "RENDERERS", "RayCaster", "make_renderer"]
 
-#: The depth backends by name.
-RENDERERS = ("raycast",)
+#: The depth backends by name: ``raycast`` (the default, no OpenGL) and ``gl``
+#: (:class:`sim.render_gl.GLRenderer`, needs an EGL or OSMesa context).
+RENDERERS = ("raycast", "gl")
 
 #: A projector ray that stops this much (plus 0.1 % of its length) short of the surface point it
 #: was cast at has hit something else first: the point is in the projector's shadow.
@@ -42,6 +47,9 @@ class DepthRenderer:
     scene : Scene
     spec : KinectSpec
         Resolution, field of view and depth range of the simulated sensor.
+    workers : int, optional
+        Threads the ray casts are split over (the same result bit for bit); by default 2 on a
+        machine with two cores or more, else 1.
 
     Attributes
     ----------
@@ -50,7 +58,8 @@ class DepthRenderer:
     data : mujoco.MjData
     """
 
-    def __init__(self, scene: Scene, spec: KinectSpec = KINECT_V1) -> None:
+    def __init__(self, scene: Scene, spec: KinectSpec = KINECT_V1, *,
+                 workers: int | None = None) -> None:
         if not isinstance(spec, KinectSpec):
             raise TypeError(f"spec must be a KinectSpec, got {type(spec).__name__}")
         self.scene = scene
@@ -59,7 +68,11 @@ class DepthRenderer:
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)  # places the static geoms
 
-        self._caster = RayCaster(self.model, self.data, spec)
+        # the scene's geoms never move: cast from two threads where there are two cores
+        workers = min(2, os.cpu_count() or 1) if workers is None else int(workers)
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers!r}")
+        self._caster = RayCaster(self.model, self.data, spec, static_copies=workers - 1)
 
     def render(self, pose: Pose) -> np.ndarray:
         """Depth image seen from ``pose``.
@@ -159,11 +172,23 @@ class RayCaster:
     spec : KinectSpec
     exclude_body : int
         Body id the rays pass through (``-1``: none).
+    static_copies : int, >= 0
+        Extra copies of ``data`` to cast from in threads (``mj_multiRay`` releases the GIL and
+        each ray is independent, so the result is the same bit for bit): the rays are split
+        into ``1 + static_copies`` chunks. Only for a model whose geoms never move after this
+        call (the copies are taken here); 0 (the default) casts in the calling thread alone.
     """
 
-    def __init__(self, model, data, spec: KinectSpec, *, exclude_body: int = -1) -> None:
+    def __init__(self, model, data, spec: KinectSpec, *, exclude_body: int = -1,
+                 static_copies: int = 0) -> None:
+        if int(static_copies) != static_copies or static_copies < 0:
+            raise ValueError(f"static_copies must be an integer >= 0, got {static_copies!r}")
         self.model, self.data, self.spec = model, data, spec
         self.exclude_body = int(exclude_body)
+        self._datas = [data] + [copy.copy(data) for _ in range(int(static_copies))]
+        self._pool = (ThreadPoolExecutor(max_workers=len(self._datas) - 1,
+                                         thread_name_prefix="raycast")
+                      if len(self._datas) > 1 else None)
         rays = spec.pixel_rays().reshape(-1, 3)             # depth-1 rays, camera frame
         self._ray_length = np.linalg.norm(rays, axis=1)      # metres along a ray per metre of depth
         self._unit_rays = rays / self._ray_length[:, None]
@@ -187,10 +212,8 @@ class RayCaster:
         """
         rotation = pose.camera_to_world()
         vec = np.ascontiguousarray(self._unit_rays @ rotation.T).reshape(-1)
-        n = self._dist.shape[0]
-        mujoco.mj_multiRay(self.model, self.data, pose.position, vec, None, 1,
-                           self.exclude_body, self._geomid, self._dist,
-                           self._normal if with_normals else None, n, self._cutoff)
+        self._multi_ray(pose.position, vec, self._geomid, self._dist,
+                        self._normal if with_normals else None, self._cutoff)
         depth = self._dist / self._ray_length
         valid = ((self._geomid >= 0) & (depth >= self.spec.min_range_m)
                  & (depth <= self.spec.max_range_m))
@@ -216,17 +239,40 @@ class RayCaster:
             return visible.reshape(shape)
         rotation = pose.camera_to_world()
         projector = pose.position + rotation[:, 0] * self.spec.baseline_m
-        points = depth.reshape(-1)[valid, None].astype(np.float64) * self._rays[valid]
+        index = np.flatnonzero(valid)                 # a gather is faster than a mask here
+        points = (depth.reshape(-1).take(index)[:, None].astype(np.float64)
+                  * self._rays.take(index, axis=0))
         offsets = points @ rotation.T + (pose.position - projector)   # projector -> point, world
         length = np.linalg.norm(offsets, axis=1)
         vec = np.ascontiguousarray(offsets / length[:, None]).reshape(-1)
         geomid = np.empty(n, dtype=np.int32)
         dist = np.empty(n, dtype=np.float64)
-        mujoco.mj_multiRay(self.model, self.data, projector, vec, None, 1, self.exclude_body,
-                           geomid, dist, None, n, float(length.max() * 1.01 + tolerance_m))
+        self._multi_ray(projector, vec, geomid, dist, None,
+                        float(length.max() * 1.01 + tolerance_m))
         blocked = (geomid >= 0) & (dist < length * (1.0 - 1e-3) - tolerance_m)
         visible[valid] = ~blocked
         return visible.reshape(shape)
+
+
+    def _multi_ray(self, origin: np.ndarray, vec: np.ndarray, geomid: np.ndarray,
+                   dist: np.ndarray, normal: np.ndarray | None, cutoff: float) -> None:
+        """``mj_multiRay`` of the unit directions ``vec`` (3n,) into ``geomid``, ``dist`` (n,)
+        and ``normal`` (3n,) or None, split over the data copies' threads."""
+        n = dist.shape[0]
+        chunks = len(self._datas) if n >= 1000 * len(self._datas) else 1
+        bounds = [n * k // chunks for k in range(chunks + 1)]
+
+        def cast(k: int) -> None:
+            lo, hi = bounds[k], bounds[k + 1]
+            mujoco.mj_multiRay(self.model, self._datas[k], origin, vec[3 * lo:3 * hi], None, 1,
+                               self.exclude_body, geomid[lo:hi], dist[lo:hi],
+                               None if normal is None else normal[3 * lo:3 * hi], hi - lo,
+                               cutoff)
+
+        others = [self._pool.submit(cast, k) for k in range(1, chunks)]
+        cast(0)
+        for other in others:
+            other.result()
 
 
 def make_renderer(scene: Scene, spec: KinectSpec = KINECT_V1, *,
@@ -237,11 +283,22 @@ def make_renderer(scene: Scene, spec: KinectSpec = KINECT_V1, *,
     ----------
     scene : Scene
     spec : KinectSpec
-    backend : {"raycast"}
-        ``raycast``: :class:`DepthRenderer` (``mujoco.mj_multiRay``, no OpenGL).
+    backend : {"raycast", "gl"}
+        ``raycast``: :class:`DepthRenderer` (``mujoco.mj_multiRay``, no OpenGL); ``gl``:
+        :class:`sim.render_gl.GLRenderer` (MuJoCo's offscreen depth rendering; the same depth
+        within 1 mm, normals from the depth image, a shadow map for the projector).
+
+    Raises
+    ------
+    sim.render_gl.GLUnavailableError
+        ``backend="gl"`` and no OpenGL context can be made (a FloorbenchError).
     """
     if backend == "raycast":
         return DepthRenderer(scene, spec)
+    if backend == "gl":
+        from sim.render_gl import GLRenderer
+
+        return GLRenderer(scene, spec)
     raise ValueError(f"backend must be one of {RENDERERS}, got {backend!r}")
 
 

@@ -58,8 +58,16 @@ def test_cli_capture_with_preset_and_kinect_noise(tmp_path):
     near = tmp_path / "near"
     assert main(["capture", "classroom", "--sensor", "kinect-v1-near", "--resolution", "80x60",
                  "--out", str(near)]) == 0
-    sensor = json.loads((near / "capture.json").read_text())["sensor"]
+    manifest = json.loads((near / "capture.json").read_text())
+    sensor = manifest["sensor"]
     assert (sensor["width"], sensor["min_range_m"], sensor["max_range_m"]) == (80, 0.4, 3.0)
+    assert manifest["renderer"] == "raycast"                 # the default --renderer
+
+
+def test_cli_capture_refuses_an_unknown_renderer(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["capture", "classroom", "--renderer", "vulkan", "--out", str(tmp_path / "c")])
+    assert "invalid choice: 'vulkan'" in capsys.readouterr().err
 
 
 def test_cli_import_depth_then_map(tmp_path):

@@ -24,6 +24,17 @@ def test_presets():
         spec_from_preset("kinect-v2")
 
 
+def test_pixel_rays_are_cached_and_read_only():
+    rays = KINECT_V1.pixel_rays()
+    assert rays is KinectSpec().pixel_rays()                 # equal specs share one array
+    assert rays.shape == (480, 640, 3) and rays.dtype == np.float64
+    with pytest.raises(ValueError, match="read-only"):
+        rays[0, 0, 0] = 1.0
+    np.testing.assert_array_equal(rays[0, 0], [-319.5 / KINECT_V1.fx, 239.5 / KINECT_V1.fy, -1.0])
+    other = KINECT_V1.with_resolution(80, 60).pixel_rays()
+    assert other.shape == (60, 80, 3) and rays[0, 0, 0] == -319.5 / KINECT_V1.fx
+
+
 def test_explicit_intrinsics():
     spec = KinectSpec.from_intrinsics(640, 480, 535.4, 539.2, 320.1, 247.6)
     assert (spec.fx, spec.fy, spec.cx, spec.cy) == (535.4, 539.2, 320.1, 247.6)

@@ -28,7 +28,7 @@ def _wall(z: float) -> np.ndarray:
 def _normals_at(theta_deg: float) -> np.ndarray:
     """Unit normals at incidence ``theta_deg`` to every pixel's viewing ray."""
     rays = SPEC.pixel_rays()
-    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    rays = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
     side = np.cross(rays, [0.0, 1.0, 0.0])
     side /= np.linalg.norm(side, axis=-1, keepdims=True)
     theta = math.radians(theta_deg)
@@ -227,3 +227,34 @@ def test_quantisation_uses_the_spec_focal_length_and_baseline():
     wide = KinectSpec(baseline_m=0.15)
     assert quantisation_step(2.0, wide) == pytest.approx(quantisation_step(2.0) / 2)
     assert DisparityQuantisation(focal_px=500.0, baseline_m=0.1).fb(SPEC) == pytest.approx(50.0)
+
+
+def test_apply_leaves_its_inputs_alone_and_handles_nan():
+    rng = np.random.default_rng(4)
+    depth = rng.uniform(0.9, 3.0, SHAPE).astype(np.float32)
+    depth[:, :40] = 0.0
+    depth[100:110, 200:210] = np.nan                       # NaN: no reading
+    normals = np.ascontiguousarray(np.broadcast_to(FACING, SHAPE + (3,)))
+    lit = rng.random(SHAPE) > 0.1
+    before = (depth.copy(), normals.copy(), lit.copy())
+    noisy = KinectNoise().apply(depth, 3, spec=SPEC, normals=normals, projector_visible=lit)
+    for array, copy in zip((depth, normals, lit), before):
+        np.testing.assert_array_equal(array, copy)
+    assert noisy.dtype == np.float32 and np.all(np.isfinite(noisy))
+    # without the lateral noise (which lets a pixel read its neighbour) holes stay holes
+    still = KinectNoise(lateral=None).apply(depth, 3, spec=SPEC, normals=normals,
+                                            projector_visible=lit)
+    assert np.all(still[100:110, 200:210] == 0) and np.all(still[:, :40] == 0)
+    assert np.all(still[~lit] == 0) and np.mean(still > 0) > 0.3   # random depth: all edges
+
+
+def test_depth_edges_by_hand():
+    depth = np.array([[1.0, 1.0, 1.0, 0.0],
+                      [1.0, 1.0, 2.0, 2.0],
+                      [np.nan, 1.0, 1.02, 2.0]])
+    expected = np.array([[False, False, True, False],
+                         [False, True, True, True],
+                         [False, False, True, True]])
+    np.testing.assert_array_equal(depth_edges(depth, 0.05), expected)
+    # a looser threshold keeps the 2 % step and the doubling's far side
+    assert not depth_edges(depth, 1.5)[2, 2] and depth_edges(depth, 1.5)[0, 2]

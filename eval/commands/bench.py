@@ -5,10 +5,11 @@ Suites:
 - ``mapping``: the fast and faithful modes per stage, against frame size and capture length, peak
   memory, and an Open3D peer (see :mod:`eval.bench_mapping`); one core.
 - ``sensor``: one 640x480 frame of the classroom with the full ``kinect`` noise model, from the
-  pose to the PLY file on disk (ray cast with normals, projector ray cast, noise, ``grid`` mesh,
-  binary PLY); the median over ``--repeats`` runs, the stages, and the PLY's size. Goal: median
-  < 100 ms on a 2-core machine, PLY < 30 MB. The ``fusion`` mesh of the same frame is timed
-  once beside it.
+  pose to the PLY file on disk (depth with normals, projector visibility, noise, ``grid`` mesh,
+  binary PLY), for each depth backend (``raycast``; ``gl`` where an OpenGL context can be made,
+  else noted as skipped); the median over ``--repeats`` runs, the stages, and the PLY's size.
+  Goal: median < 100 ms on a 2-core machine, PLY < 30 MB. The ``fusion`` mesh of the same frame
+  is timed once beside it.
 
 Each suite owns one section of BENCHMARKS.md (between ``<!-- bench:NAME -->`` markers), so
 suites can be re-run one at a time without losing the others' results.
@@ -29,6 +30,7 @@ from pathlib import Path
 
 from eval.bench_mapping import mapping_markdown
 from eval.commands.common import console
+from kinect_model.errors import FloorbenchError
 
 SUITES = ("sensor", "mapping")
 
@@ -51,8 +53,18 @@ def machine_info() -> dict:
             "platform": platform.platform(), "load_average_1_5_15": load}
 
 
-def bench_sensor(repeats: int, seed: int) -> dict:
-    """Time the sensor path of one frame; returns the JSON-ready result."""
+SENSOR_STAGES = ("render_with_normals", "projector_visibility", "noise", "grid_mesh",
+                 "write_ply", "total")
+
+
+def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast", "gl")) -> dict:
+    """Time the sensor path of one frame per depth backend; returns the JSON-ready result.
+
+    The backends' runs are interleaved (raycast, gl, raycast, ...) so a change in the machine's
+    load hits both alike. Every run writes a new PLY file, as a capture does. A backend that
+    cannot run here (``gl`` without an OpenGL context) is recorded as skipped with the reason.
+    The top-level ``median_s``, ``ply_bytes``, ... are the first backend's (raycast).
+    """
     import numpy as np
 
     from kinect_model.fusion import fusion_mesh
@@ -61,56 +73,91 @@ def bench_sensor(repeats: int, seed: int) -> dict:
     from kinect_model.ply import write_ply
     from kinect_model.spec import KINECT_V1
     from scenes.builtin import get_scene
-    from sim.render import DepthRenderer
+    from sim.render import make_renderer
 
     scene = get_scene("classroom")
     pose = scene.trajectory(None).poses[0]
-    renderer = DepthRenderer(scene, KINECT_V1)
     noise = KinectNoise()
-    stages = {k: [] for k in ("render_with_normals", "projector_visibility", "noise",
-                              "grid_mesh", "write_ply", "total")}
+    renderers, skipped = {}, {}
+    for backend in backends:
+        try:
+            renderers[backend] = make_renderer(scene, KINECT_V1, backend=backend)
+        except FloorbenchError as exc:
+            skipped[backend] = str(exc)
+    if not renderers:
+        raise FloorbenchError(f"bench: no depth backend can run here: {skipped}")
+    stages = {b: {k: [] for k in SENSOR_STAGES} for b in renderers}
+    outputs = {}
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "frame.ply"
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            depth, normals = renderer.render_with_normals(pose)
-            t1 = time.perf_counter()
-            visible = renderer.projector_visibility(pose, depth)
-            t2 = time.perf_counter()
-            noisy = noise.apply(depth, np.random.default_rng(seed), spec=KINECT_V1,
-                                normals=normals, projector_visible=visible)
-            t3 = time.perf_counter()
-            vertices, faces = organized_mesh(noisy, KINECT_V1)
-            t4 = time.perf_counter()
-            write_ply(path, vertices, faces)
-            t5 = time.perf_counter()
-            for key, value in zip(stages, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4,
-                                           t5 - t0)):
-                stages[key].append(value)
-        ply_bytes = path.stat().st_size
+        for backend, renderer in renderers.items():     # warm-up (first GL frame, caches)
+            renderer.render_with_normals(pose)
+        for i in range(repeats):
+            for backend, renderer in renderers.items():
+                path = Path(tmp) / f"{backend}_{i}.ply"
+                t0 = time.perf_counter()
+                depth, normals = renderer.render_with_normals(pose)
+                t1 = time.perf_counter()
+                visible = renderer.projector_visibility(pose, depth)
+                t2 = time.perf_counter()
+                noisy = noise.apply(depth, np.random.default_rng(seed), spec=KINECT_V1,
+                                    normals=normals, projector_visible=visible)
+                t3 = time.perf_counter()
+                vertices, faces = organized_mesh(noisy, KINECT_V1)
+                t4 = time.perf_counter()
+                write_ply(path, vertices, faces)
+                t5 = time.perf_counter()
+                for key, value in zip(SENSOR_STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3,
+                                                      t5 - t4, t5 - t0)):
+                    stages[backend][key].append(value)
+                outputs[backend] = (noisy, path.stat().st_size, len(vertices), len(faces))
+                if i:
+                    path.unlink()
+        first = next(iter(renderers))
+        noisy = outputs[first][0]
         t0 = time.perf_counter()
         fusion_vertices, fusion_faces = fusion_mesh(noisy, KINECT_V1)
         fusion_s = time.perf_counter() - t0
-    median = {k: statistics.median(v) for k, v in stages.items()}
+    goal_s, goal_bytes = 0.100, 30 * 10 ** 6
+    per_backend = {}
+    for backend in renderers:
+        median = {k: statistics.median(v) for k, v in stages[backend].items()}
+        _, ply_bytes, n_vertices, n_faces = outputs[backend]
+        per_backend[backend] = {
+            "median_s": median, "all_total_s": stages[backend]["total"],
+            "ply_bytes": ply_bytes, "n_vertices": n_vertices, "n_faces": n_faces,
+            "met": {"median_total_s": median["total"] < goal_s, "ply_bytes": ply_bytes < goal_bytes},
+        }
+    if len(outputs) > 1:
+        a, b = (outputs[k][0] for k in list(outputs)[:2])
+        both = (a > 0) & (b > 0)
+        agreement = {"same_reading_fraction": float(np.mean((a > 0) == (b > 0))),
+                     "median_abs_diff_m": float(np.median(np.abs(a[both] - b[both])))}
+    else:
+        agreement = None
+    top = per_backend[first]
     return {
         "suite": "sensor",
         "what": "one 640x480 classroom frame, kinect noise, pose -> grid PLY on disk",
         "repeats": repeats,
-        "median_s": median,
-        "all_total_s": stages["total"],
-        "ply_bytes": ply_bytes,
-        "n_vertices": int(len(vertices)), "n_faces": int(len(faces)),
+        "backends": per_backend,
+        "skipped": skipped,
+        "noisy_agreement": agreement,
+        "median_s": top["median_s"],
+        "all_total_s": top["all_total_s"],
+        "ply_bytes": top["ply_bytes"],
+        "n_vertices": top["n_vertices"], "n_faces": top["n_faces"],
         "fusion_mesh_s": fusion_s,
         "fusion_faces": int(len(fusion_faces)), "fusion_vertices": int(len(fusion_vertices)),
-        "goals": {"median_total_s": 0.100, "ply_bytes": 30 * 10 ** 6},
-        "met": {"median_total_s": median["total"] < 0.100, "ply_bytes": ply_bytes < 30 * 10 ** 6},
+        "goals": {"median_total_s": goal_s, "ply_bytes": goal_bytes},
+        "met": top["met"],
     }
 
 
 def sensor_markdown(result: dict, info: dict) -> str:
-    m = result["median_s"]
-    ms = {k: f"{1000 * v:.1f}" for k, v in m.items()}
-    met = result["met"]
+    backends = result.get("backends") or {"raycast": result}
+    names = list(backends)
+    ms = {b: {k: f"{1000 * v:.1f}" for k, v in backends[b]["median_s"].items()} for b in names}
+    verdict = {b: "met" if backends[b]["met"]["median_total_s"] else "NOT met" for b in names}
     lines = [
         "## Sensor: one Kinect frame, pose to PLY",
         "",
@@ -121,19 +168,34 @@ def sensor_markdown(result: dict, info: dict) -> str:
         f"{info['machine']['load_average_1_5_15']} when it started (a shared machine inflates "
         "every stage)",
         "",
-        f"{result['what']}; median of {result['repeats']} runs.",
+        (f"{result['what']}; median of {result['repeats']} runs per depth backend "
+         "(`--renderer`), the backends' runs interleaved; every run writes a new PLY file, as a "
+         "capture does."),
         "",
-        "| stage | median ms |",
-        "|---|---|",
-        *(f"| {k} | {ms[k]} |" for k in m if k != "total"),
-        f"| **total** | **{ms['total']}** (goal < 100: {'met' if met['median_total_s'] else 'NOT met'}) |",
+        "| stage | " + " | ".join(f"{b} median ms" for b in names) + " |",
+        "|---|" + "---|" * len(names),
+        *(f"| {k} | " + " | ".join(ms[b][k] for b in names) + " |"
+          for k in SENSOR_STAGES if k != "total"),
+        "| **total** (goal < 100) | " + " | ".join(
+            f"**{ms[b]['total']}** ({verdict[b]})" for b in names) + " |",
+        "| grid PLY MB (goal < 30) | " + " | ".join(
+            f"{backends[b]['ply_bytes'] / 1e6:.1f} "
+            f"({'met' if backends[b]['met']['ply_bytes'] else 'NOT met'}; "
+            f"{backends[b]['n_vertices']} vertices, {backends[b]['n_faces']} faces)"
+            for b in names) + " |",
         "",
-        f"Grid PLY: {result['ply_bytes'] / 1e6:.1f} MB ({result['n_vertices']} vertices, "
-        f"{result['n_faces']} faces; goal < 30 MB: {'met' if met['ply_bytes'] else 'NOT met'}).",
-        "",
-        f"The `fusion` mesh of the same frame (TSDF, Kinect Fusion Explorer's 256 voxels/m, "
-        f"512x384x512): {result['fusion_mesh_s']:.2f} s, {result['fusion_faces']} faces.",
     ]
+    for backend, reason in (result.get("skipped") or {}).items():
+        lines += [f"Backend `{backend}` skipped on this machine: {reason}", ""]
+    agreement = result.get("noisy_agreement")
+    if agreement:
+        lines += [(f"The backends' noisy depth images (same seed) agree on "
+                   f"{100 * agreement['same_reading_fraction']:.3f} % of the pixels about "
+                   f"whether there is a reading; where both have one the median difference is "
+                   f"{1000 * agreement['median_abs_diff_m']:.3f} mm."), ""]
+    lines.append(
+        f"The `fusion` mesh of the same frame (TSDF, Kinect Fusion Explorer's 256 voxels/m, "
+        f"512x384x512): {result['fusion_mesh_s']:.2f} s, {result['fusion_faces']} faces.")
     return "\n".join(lines)
 
 
@@ -186,8 +248,11 @@ def run(args) -> int:
         result = bench_sensor(args.repeats, args.seed)
         results[suite] = {**info, **result}
         text = _replace_section(text, suite, sensor_markdown(result, info))
-        console.print(f"{suite}: median {1000 * result['median_s']['total']:.1f} ms per frame, "
-                      f"PLY {result['ply_bytes'] / 1e6:.1f} MB")
+        for backend, row in result["backends"].items():
+            console.print(f"{suite} ({backend}): median {1000 * row['median_s']['total']:.1f} ms "
+                          f"per frame, PLY {row['ply_bytes'] / 1e6:.1f} MB")
+        for backend, reason in result["skipped"].items():
+            console.print(f"{suite} ({backend}): skipped: {reason}")
     write_text_atomic(md_path, text)
     write_json_atomic(json_path, results)
     console.print(f"wrote {md_path} and {json_path}")

@@ -6,11 +6,13 @@ from pathlib import Path
 
 from eval.commands.common import console, load_scene, progress_bar
 from eval.commands.sensor_options import (
+    add_renderer_option,
     add_sensor_options,
     encoding_from_args,
     mesh_from_args,
     noise_from_args,
     odometry_noise_from_args,
+    renderer_from_args,
     spec_from_args,
 )
 
@@ -28,7 +30,8 @@ def do_capture(scene, out: Path, args, *, sensor: dict | None = None, quiet: boo
         return write_capture(scene, out, spec=spec_from_args(args, sensor), trajectory=args.trajectory,
                              noise=noise_from_args(args), seed=args.seed,
                              encoding=encoding_from_args(args), progress=update, mesh=mesh,
-                             fusion=fusion, odometry_noise=odometry_noise)
+                             fusion=fusion, odometry_noise=odometry_noise,
+                             renderer=renderer_from_args(args))
 
 
 def run(args) -> int:
@@ -49,4 +52,5 @@ def add_parser(sub) -> None:
     p.add_argument("--scene-file", help="a scene JSON file instead of a built-in scene")
     p.add_argument("--out", required=True, help="capture folder to write (replaced whole)")
     add_sensor_options(p)
+    add_renderer_option(p)
     p.set_defaults(func=run)

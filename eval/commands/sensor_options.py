@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 
 __all__ = ["parse_resolution", "noise_from_args", "spec_from_args", "mesh_from_args",
-           "encoding_from_args", "odometry_noise_from_args", "add_sensor_options"]
+           "encoding_from_args", "odometry_noise_from_args", "renderer_from_args",
+           "add_sensor_options", "add_renderer_option"]
 
 _PRESETS = ("kinect-v1", "kinect-v1-near", "kinect-v1-fusion", "320x240", "80x60")
 _ENCODINGS = ("binary_little_endian", "binary_big_endian", "ascii")
+_RENDERERS = ("raycast", "gl")       # sim.render.RENDERERS (not imported: mujoco loads slowly)
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -71,6 +73,11 @@ def odometry_noise_from_args(args):
                          drift_scale=drift_scale, drift_rotation_deg=drift_deg)
 
 
+def renderer_from_args(args) -> str:
+    """The depth backend of ``--renderer`` (``raycast`` when the command has no such option)."""
+    return getattr(args, "renderer", None) or "raycast"
+
+
 def encoding_from_args(args) -> str:
     if getattr(args, "ascii", False):
         return "ascii"
@@ -110,3 +117,12 @@ def add_sensor_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--ply-encoding", choices=_ENCODINGS, default="binary_little_endian",
                        help="PLY encoding of the frames (default binary_little_endian)")
     group.add_argument("--ascii", action="store_true", help="write ASCII PLY (= --ply-encoding ascii)")
+
+
+def add_renderer_option(parser: argparse.ArgumentParser) -> None:
+    """``--renderer {raycast,gl}``, for the commands that pass it on to ``write_capture``."""
+    group = next((g for g in parser._action_groups if g.title == "sensor"), parser)
+    group.add_argument("--renderer", choices=_RENDERERS, default="raycast",
+                       help="depth backend: raycast (mujoco.mj_multiRay, no OpenGL; default) or "
+                            "gl (MuJoCo's offscreen depth rendering, needs MUJOCO_GL=egl or "
+                            "osmesa; the same depth within 1 mm, several times faster)")
