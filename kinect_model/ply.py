@@ -715,8 +715,11 @@ def read_ply_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
             if needed != available:
                 mesh = None  # truncated or padded: let the general reader say what is wrong
             else:
-                buf = handle.read()
-                mesh = True
+                # one read into a buffer of the known size (faster than read() of the rest)
+                data = bytearray(needed)
+                handle.seek(header.data_offset)
+                mesh = True if handle.readinto(data) == needed else None
+                buf = memoryview(data).toreadonly()
     if mesh is None:
         return read_ply_arrays_general(path)
     vertices = np.frombuffer(buf, dtype="<f4", count=3 * vertex.count).reshape(-1, 3)
@@ -726,8 +729,8 @@ def read_ply_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     if face.count:
         if not np.all(records["n"] == 3):
             return read_ply_arrays_general(path)
-        lo, hi = int(faces.min()), int(faces.max())
-        if lo < 0 or hi >= vertex.count:
+        # one pass: a negative index reads as a huge unsigned one
+        if int(faces.view(np.uint32).max()) >= vertex.count:
             bad = int(np.flatnonzero(((faces < 0) | (faces >= vertex.count)).any(axis=1))[0])
             raise _fail(name, f"face index out of range: face {bad} refers to vertex "
                               f"{faces[bad].tolist()} but there are {vertex.count} vertices")

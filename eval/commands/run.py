@@ -24,27 +24,30 @@ from rich.table import Table
 
 from eval.commands.common import console, err_console, progress_bar
 from eval.commands.map_options import add_map_options, map_params_from_args
-from eval.commands.sensor_options import add_sensor_options, noise_from_args, spec_from_args
+from eval.commands.sensor_options import (
+    add_renderer_option,
+    add_sensor_options,
+    encoding_from_args,
+    mesh_from_args,
+    noise_from_args,
+    odometry_noise_from_args,
+    renderer_from_args,
+    spec_from_args,
+)
 
 EXPERIMENT_CHOICES = ["exp1", "exp2", "table8", "table9", "real-tum"]
 
 
 def _capture_options(args) -> dict:
-    """``write_capture`` keywords from the sensor options (PLY encoding, mesh mode)."""
-    from eval.commands import sensor_options
-
-    if hasattr(sensor_options, "encoding_from_args"):
-        options = {"encoding": sensor_options.encoding_from_args(args)}
-    else:
-        options = {"encoding": "ascii" if args.ascii else "binary_little_endian"}
-    if hasattr(sensor_options, "mesh_from_args"):
-        mesh, fusion = sensor_options.mesh_from_args(args)
-        if mesh != "grid":
-            options.update(mesh=mesh, fusion=fusion)
-    if hasattr(sensor_options, "odometry_noise_from_args"):
-        odometry_noise = sensor_options.odometry_noise_from_args(args)
-        if odometry_noise is not None:
-            options["odometry_noise"] = odometry_noise
+    """``write_capture`` keywords from the sensor options (PLY encoding, mesh, odometry noise,
+    depth backend)."""
+    options = {"encoding": encoding_from_args(args), "renderer": renderer_from_args(args)}
+    mesh, fusion = mesh_from_args(args)
+    if mesh != "grid":
+        options.update(mesh=mesh, fusion=fusion)
+    odometry_noise = odometry_noise_from_args(args)
+    if odometry_noise is not None:
+        options["odometry_noise"] = odometry_noise
     return options
 
 
@@ -319,5 +322,6 @@ def add_parser(sub) -> None:
                         "shifted to N x N sub-pixel placements and report the mean, which "
                         "removes the luck of where the grid falls (default 3; 0: off)")
     add_sensor_options(p)
+    add_renderer_option(p)
     add_map_options(p)
     p.set_defaults(func=run)
