@@ -201,16 +201,20 @@ def sensor_markdown(result: dict, info: dict) -> str:
 
 def bench_mapping_one_core(repeats: int, seed: int) -> dict:
     """The mapping suite in a child process with one BLAS/OpenMP thread (set before numpy
-    loads, which in this process it already has)."""
+    loads, which in this process it already has), pinned to one core where the OS allows."""
     import subprocess
 
     from eval.bench_mapping import ONE_CORE_ENV
+
+    def pin_to_one_core() -> None:  # runs in the child before it starts Python
+        if hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "mapping.json"
         subprocess.run([sys.executable, "-m", "eval.bench_mapping", "--json", str(out),
                         "--repeats", str(repeats), "--seed", str(seed)], check=True,
-                       env={**os.environ, **ONE_CORE_ENV})
+                       env={**os.environ, **ONE_CORE_ENV}, preexec_fn=pin_to_one_core)
         return json.loads(out.read_text())
 
 
