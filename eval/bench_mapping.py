@@ -267,7 +267,8 @@ def mapping_markdown(result: dict, info: dict) -> str:
         "## Mapping: fast and faithful modes, one core",
         "",
         f"Command: `{info['command']}` (the suite runs in a child process with "
-        + ", ".join(f"`{k}=1`" for k in ONE_CORE_ENV) + ", pinned to one core with sched_setaffinity)  ",
+        + ", ".join(f"`{k}=1`" for k in ONE_CORE_ENV)
+        + ", pinned to one core with sched_setaffinity)  ",
         f"Date: {info['date']}  ",
         f"Machine: {info['machine']['nproc']} cores (nproc), {info['machine']['cpu_model']}, "
         f"Python {info['machine']['python']}; load average "
