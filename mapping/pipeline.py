@@ -39,9 +39,15 @@ from mapping.floor import (
 )
 from mapping.map_io import read_map, write_map
 from mapping.map_planes import PlaneObservation, merge_planes
-from mapping.merge import match_walls, rotation_z, transform_to_map
+from mapping.merge import WallMatch, match_walls, rotation_z, transform_to_map
 from mapping.params import PipelineParams
-from mapping.pose import estimate_relative_pose, refine_icp, yaw_deg_of
+from mapping.pose import (
+    along_wall_offset,
+    estimate_relative_pose,
+    refine_icp,
+    wall_segment_ends,
+    yaw_deg_of,
+)
 from mapping.ransac import Plane, find_planes
 from mapping.region_growing import grow_region
 from mapping.results import MAP_FRAME, STAGES, FrameArtifacts, FrameResult, MapResult
@@ -173,6 +179,9 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
                               for p in all_planes]).reshape(-1, 4)
     pose_sizes = np.array([len(p.inliers) for p in all_planes], dtype=np.int64)
     icp_points = _icp_points(all_points, all_planes, pose_levelled, floor, params)
+    pose_ends = (wall_segment_ends(raw_vertices, np.array([p.abcd for p in all_planes]),
+                                   rotation_cam_to_lev, np.asarray(floor.abcd, dtype=float))
+                 if params.pose_source != "odometry" else [])
     chained = params.pose_source != "odometry" and previous_result is not None \
         and previous_input is not None
     odometry_step = None
@@ -201,18 +210,16 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     estimated = matches[0].angle_deg if matches else None
     pose_matches = []
     if chained:
-        pose_matches = match_walls(
-            previous_result.pose_planes_levelled, pose_levelled, prior_deg=prior,
-            gate_deg=params.pose.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
-            translation_a=translation_a, translation_b=translation_b,
-            rotation_a_deg=previous_rotation_deg or 0.0,
-            max_offset_residual_m=params.pose.match_offset_gate_m)
+        pose_matches = _match_pose_walls(
+            previous_result.pose_planes_levelled, pose_levelled, prior, translation_a,
+            translation_b, previous_rotation_deg or 0.0, params)
     rotation, rotation_from = frame.rotation_deg, "odometry"
     translation = tuple(float(v) for v in frame.translation_m)
     relative = None
     if chained:
         relative = _pose_from_planes(previous_result, floor.offset, pose_levelled,
-                                     pose_matches, odometry_step, params, icp_points)
+                                     pose_matches, odometry_step, params, icp_points,
+                                     pose_ends)
         rotation = previous_result.rotation_deg + yaw_deg_of(relative[0].rotation)
         rotation_from = relative[1]
         translation = tuple(float(v) for v in np.asarray(previous_result.translation_m)
@@ -255,7 +262,8 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
                        planes_levelled=planes_levelled, plane_sizes=plane_sizes,
                        pose=pose, plane_points_levelled=plane_points, floor_index=floor_index,
                        icp_points_levelled=icp_points, pose_planes=_planes_list(extra_planes),
-                       pose_planes_levelled=pose_levelled, pose_plane_sizes=pose_sizes)
+                       pose_planes_levelled=pose_levelled, pose_plane_sizes=pose_sizes,
+                       pose_plane_ends=pose_ends)
 
 
 def _extra_planes(raw_vertices: np.ndarray, planes: list[Plane], params: PipelineParams,
@@ -278,7 +286,18 @@ def _extra_planes(raw_vertices: np.ndarray, planes: list[Plane], params: Pipelin
     ransac = dataclasses.replace(params.ransac, min_consensus_fraction=fraction,
                                  max_planes=p.extra_planes)
     found = find_planes(points, ransac, np.random.default_rng(rng.integers(2 ** 63)))
-    return found, [points[q.inliers] for q in found]
+    # A noisy surface leaves slabs beside its plane's consensus band (a desk face 3 m away);
+    # found again, they are the same surface a centimetre or two off and would be matched in
+    # its stead: a plane parallel to one kept before and as near as the map planes' merging
+    # offset is dropped.
+    kept: list[Plane] = []
+    cos = np.cos(np.radians(params.map_planes.angle_deg))
+    for plane in found:
+        if not any(abs(plane.normal @ other.normal) >= cos and
+                   abs(plane.offset - float(np.sign(plane.normal @ other.normal)) * other.offset)
+                   < params.map_planes.offset_m for other in planes + kept):
+            kept.append(plane)
+    return kept, [points[q.inliers] for q in kept]
 
 
 def _subsample(points: np.ndarray, most: int) -> np.ndarray:
@@ -314,10 +333,54 @@ def _icp_points(points_per_plane: list[np.ndarray], planes: list[Plane],
     return _subsample(np.concatenate(chunks), params.pose.icp_max_points)
 
 
+def _match_pose_walls(planes_a: np.ndarray, planes_b: np.ndarray, prior_deg: float,
+                      translation_a, translation_b, rotation_a_deg: float,
+                      params: PipelineParams) -> list[WallMatch]:
+    """The walls of two frames for the pose: :func:`mapping.merge.match_walls`'s gates (normal
+    within ``params.pose.match_gate_deg`` of the odometry's turn, offset within
+    ``match_offset_gate_m`` once both are put in the map frame by the previous pose and the
+    odometry's step), but one assignment minimising the sum of offset and angle misfits
+    (scipy's ``linear_sum_assignment``) rather than the greedy one, so that a small surface
+    just before a wall (a radiator) cannot take the wall's partner."""
+    from scipy.optimize import linear_sum_assignment
+
+    wall_sin = np.sin(np.radians(params.merge.wall_max_tilt_deg))
+    norm_a = np.linalg.norm(planes_a[:, :3], axis=1)
+    norm_b = np.linalg.norm(planes_b[:, :3], axis=1)
+    walls_a = np.flatnonzero(np.abs(planes_a[:, 2]) <= wall_sin * norm_a)
+    walls_b = np.flatnonzero(np.abs(planes_b[:, 2]) <= wall_sin * norm_b)
+    if len(walls_a) == 0 or len(walls_b) == 0:
+        return []
+    na = planes_a[walls_a, :2] / np.linalg.norm(planes_a[walls_a, :2], axis=1, keepdims=True)
+    nb = planes_b[walls_b, :2] / np.linalg.norm(planes_b[walls_b, :2], axis=1, keepdims=True)
+    dot = np.clip(nb @ na.T, -1.0, 1.0)                                   # (b, a)
+    cross_z = nb[:, None, 0] * na[None, :, 1] - nb[:, None, 1] * na[None, :, 0]
+    angle = np.where(cross_z >= 0, 1.0, -1.0) * np.degrees(np.arccos(dot))
+    residual = np.abs((angle - prior_deg + 180.0) % 360.0 - 180.0)
+    na_map = na @ rotation_z(rotation_a_deg)[:2, :2].T
+    nb_map = nb @ rotation_z(rotation_a_deg + prior_deg)[:2, :2].T
+    d_a = planes_a[walls_a, 3] / norm_a[walls_a] - na_map @ np.asarray(translation_a, float)
+    d_b = planes_b[walls_b, 3] / norm_b[walls_b] - nb_map @ np.asarray(translation_b, float)
+    offsets = np.abs(d_b[:, None] - d_a[None, :])
+    gate_deg, gate_m = params.pose.match_gate_deg, params.pose.match_offset_gate_m
+    feasible = (residual <= gate_deg) & (offsets <= gate_m)
+    cost = np.where(feasible, offsets / gate_m + residual / gate_deg, 1e6)
+    rows, cols = linear_sum_assignment(cost)
+    return [WallMatch(plane_a=int(walls_a[ia]), plane_b=int(walls_b[jb]),
+                      angle_deg=float(angle[jb, ia]), residual_deg=float(residual[jb, ia]),
+                      offset_residual_m=float(offsets[jb, ia]), weight=1)
+            for jb, ia in zip(rows, cols) if feasible[jb, ia]]
+
+
 def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: np.ndarray,
-                      matches, odometry_step, params: PipelineParams, icp_points: np.ndarray):
+                      matches, odometry_step, params: PipelineParams, icp_points: np.ndarray,
+                      ends: list | None = None):
     """This frame's pose in the previous used frame's levelled frame from the floor and the
-    matched walls, the odometry's step for what they leave open; ``(RelativePose, source)``."""
+    matched walls, the matched walls' physical segment ends for the translation along parallel
+    walls, the odometry's step for what they leave open; ``(RelativePose, source,
+    components)`` with ``components`` the translation's directions (levelled frame of the
+    previous frame) and what fixed each (``"floor"``, ``"walls"``, ``"wall_ends"`` or
+    ``"odometry"``)."""
     rows_a = [[0.0, 0.0, 1.0, previous.sensor_height_m]]
     rows_b = [[0.0, 0.0, 1.0, height_m]]
     for match in matches:
@@ -328,6 +391,30 @@ def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: n
                                       prior_translation=odometry_step[1],
                                       min_angle_deg=params.pose.min_angle_deg)
     source = "planes" if relative.rotation_axes_from_planes == 3 else "odometry"
+    components = [([0.0, 0.0, 1.0], "floor")]
+    horizontal = relative.translation_axes_from_planes - 1
+    if horizontal >= 2:
+        components += [([1.0, 0.0, 0.0], "walls"), ([0.0, 1.0, 0.0], "walls")]
+    elif horizontal == 1:
+        # parallel walls: their normal is fixed, the direction along them is open
+        normals = np.array([previous.pose_planes_levelled[m.plane_a][:2] for m in matches])
+        signs = np.where(normals @ normals[0] < 0, -1.0, 1.0)
+        normal = (normals * signs[:, None]).sum(axis=0)
+        normal /= np.linalg.norm(normal)
+        free = np.array([-normal[1], normal[0], 0.0])
+        offset, _ = along_wall_offset(
+            previous.pose_plane_ends, ends or [],
+            [(m.plane_a, m.plane_b) for m in matches], relative.rotation,
+            relative.translation, free, gate_m=params.pose.match_offset_gate_m)
+        components.append(([float(normal[0]), float(normal[1]), 0.0], "walls"))
+        if offset is None:
+            components.append(([float(v) for v in free], "odometry"))
+        else:
+            relative = dataclasses.replace(relative,
+                                           translation=relative.translation + offset * free)
+            components.append(([float(v) for v in free], "wall_ends"))
+    else:
+        components += [([1.0, 0.0, 0.0], "odometry"), ([0.0, 1.0, 0.0], "odometry")]
     if params.pose_source == "icp" and len(previous.icp_points_levelled) and len(icp_points):
         p = params.pose
         rotation, translation = refine_icp(
@@ -337,7 +424,7 @@ def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: n
             trim_fraction=p.icp_trim_fraction, free=(False, False, True, True, True, True))
         relative = dataclasses.replace(relative, rotation=rotation, translation=translation)
         source = "icp"
-    return relative, source
+    return relative, source, components
 
 
 def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: FrameInput,
@@ -356,8 +443,10 @@ def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: Frame
         translation_from = "odometry"
     else:
         horizontal = relative[0].translation_axes_from_planes - 1
+        ends = any(source == "wall_ends" for _, source in relative[2])
         translation_from = ("icp" if relative[1] == "icp" else
                             "planes" if horizontal >= 2 else
+                            "planes+ends" if horizontal == 1 and ends else
                             "planes+odometry" if horizontal == 1 else "odometry")
     record = {"source": params.pose_source, "rotation_from": rotation_from,
               "translation_from": translation_from, "previous_file": previous.file,
@@ -368,6 +457,8 @@ def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: Frame
                                   "translation_m": [float(v) for v in translation_cam]}}
     if relative is not None:
         record["relative_levelled"] = relative[0].to_dict()
+        record["translation_components"] = [{"direction": direction, "from": source}
+                                            for direction, source in relative[2]]
     return record
 
 

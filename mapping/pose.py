@@ -8,6 +8,13 @@ non-parallel walls the horizontal. Components the planes do not fix (one plane: 
 about its normal; parallel walls: the translation along them) are taken from a prior, the
 odometry. :func:`refine_icp` optionally refines the result by point-to-plane ICP on the plane
 points.
+
+Parallel walls leave the translation along them open, but a wall segment's *end* (a desk's
+edge, a corner, a door jamb) fixes it when both frames see that end. :func:`wall_segment_ends`
+finds each wall plane's segment ends in a frame and tells the physical ones from the ends the
+image border or a nearer object makes; :func:`along_wall_offset` matches the physical ends of
+matched walls between two frames and gives the translation along the walls. With no such end in
+both frames that component stays the prior's.
 """
 
 from __future__ import annotations
@@ -19,10 +26,13 @@ import numpy as np
 
 __all__ = [
     "RelativePose",
+    "SegmentEnd",
+    "along_wall_offset",
     "estimate_relative_pose",
     "kabsch",
     "refine_icp",
     "rotation_angle_deg",
+    "wall_segment_ends",
     "yaw_deg_of",
 ]
 
@@ -315,3 +325,271 @@ def refine_icp(points_b: np.ndarray, points_a: np.ndarray, normals_a: np.ndarray
         if angle < 1e-6 and np.linalg.norm(delta) < 1e-6:
             break
     return rotation, translation
+
+
+# ------------------------------------------------------------------ wall segment ends
+
+@dataclass(frozen=True)
+class SegmentEnd:
+    """One end of a wall plane's segment in a frame's levelled frame.
+
+    Attributes
+    ----------
+    plane : int
+        Index of the plane (in the list given to :func:`wall_segment_ends`).
+    point : (2,) float64, metres
+        The end on the wall's line, levelled frame (x, y).
+    outward : (2,) float64
+        Unit vector along the wall pointing away from the segment.
+    kind : str
+        ``"end"`` (the surface ends there: an edge, a corner), ``"border"`` (the image border
+        cuts it), ``"range"`` (the sensor's range does), ``"occluded"`` (a nearer object
+        hides what follows) or ``"missing"`` (no data beside it, within range: had the
+        surface gone on, the sensor would have seen it). ``"end"`` and ``"missing"`` are used
+        for the pose (:attr:`real`).
+    n_points : int
+        Points of the segment.
+    """
+
+    plane: int
+    point: np.ndarray
+    outward: np.ndarray
+    kind: str
+    n_points: int
+
+    @property
+    def real(self) -> bool:
+        """Whether the end is the surface's own (``kind`` ``"end"`` or ``"missing"``)."""
+        return self.kind in ("end", "missing")
+
+    def to_dict(self) -> dict:
+        """JSON-ready."""
+        return {"plane": self.plane, "point_m": [float(v) for v in self.point],
+                "outward": [float(v) for v in self.outward], "kind": self.kind,
+                "n_points": self.n_points}
+
+
+def wall_segment_ends(vertices_cam: np.ndarray, planes_cam: np.ndarray,
+                      rotation_cam_to_lev: np.ndarray, floor_cam: np.ndarray, *,
+                      walls: list[int] | None = None, distance_m: float = 0.03,
+                      min_height_m: float = 0.05, gap_m: float = 0.08,
+                      min_points: int = 200, end_rank: int = 10, band_m: float = 0.03,
+                      border_margin: float = 0.015, border_fraction: float = 0.25,
+                      range_margin_m: float = 0.1,
+                      occlusion_radius: float = 0.03,
+                      occluder_margin_m: float = 0.05, occluded_fraction: float = 0.3
+                      ) -> list[SegmentEnd]:
+    """The segment ends of a frame's wall planes, each classified as physical or not.
+
+    A wall plane's points (the frame's vertices within ``distance_m`` of it, at least
+    ``min_height_m`` above the floor) are projected on the wall's horizontal line and split
+    where they leave a gap of more than ``gap_m``; each run of at least ``min_points`` points is
+    a segment, its ends the ``end_rank``-th extreme points (robust to a stray point). The points
+    within ``band_m`` of an end are the end's edge. The end is
+
+    * ``"border"`` when, of the edge points moved ``band_m`` further along the wall, more than
+      ``border_fraction`` fall within ``border_margin`` (in ``x / -z``, ``y / -z`` image units)
+      of the frame's image border (the extent of all its vertices) or beyond;
+    * ``"occluded"`` when, for more than ``occluded_fraction`` of (up to 64 of) the edge
+      points, the vertex nearest in the image (within ``occlusion_radius``) on neither the wall nor the floor is
+      nearer to the sensor than the wall along its ray by more than ``occluder_margin_m`` and
+      more than twice that from the edge point (a depth jump towards the sensor: something
+      in front hides the rest of the wall, rather than a crossing wall going on from it);
+    * else ``"range"`` when an edge point's depth is within ``range_margin_m`` of the frame's
+      largest depth (the sensor's range cut the wall);
+    * else ``"missing"`` when beside most edge points the image shows nothing within
+      ``occlusion_radius`` but this wall and the floor (what lies behind the end is out of
+      range; had the wall gone on, it would have been seen: a physical end too);
+    * ``"end"`` otherwise: what lies beyond is farther away (the surface's edge) or continues
+      from it (a corner).
+
+    Parameters
+    ----------
+    vertices_cam : (n, 3) float, metres
+        The frame's vertices, Kinect camera frame (``-z`` forward); the full-resolution frame
+        for sharp ends.
+    planes_cam : (p, 4) float
+        Planes ``[A, B, C, D]``, camera frame, unit normals.
+    rotation_cam_to_lev : (3, 3) float
+        The frame's levelling rotation (``p_lev = R p_cam``; floor normal to +z).
+    floor_cam : (4,) float
+        The floor plane, camera frame, unit normal pointing up (towards the sensor).
+    walls : list of int, optional
+        Which planes to look at (all by default); planes more than 20 deg from vertical are
+        skipped anyway.
+    distance_m, min_height_m, gap_m : float, metres
+    min_points, end_rank : int
+    band_m : float, metres
+    border_margin, occlusion_radius : float, image units (tangent of the angle)
+    border_fraction : float in (0, 1)
+    range_margin_m : float, metres
+    occluder_margin_m : float, metres
+    occluded_fraction : float in (0, 1)
+
+    Returns
+    -------
+    list of SegmentEnd
+        Two per segment, in plane order.
+    """
+    from scipy.spatial import cKDTree
+
+    vertices = np.asarray(vertices_cam, dtype=np.float64).reshape(-1, 3)
+    planes = np.asarray(planes_cam, dtype=np.float64).reshape(-1, 4)
+    rotation = _check_rotation("rotation_cam_to_lev", rotation_cam_to_lev)
+    floor = np.asarray(floor_cam, dtype=np.float64)
+    if floor.shape != (4,) or not np.all(np.isfinite(floor)):
+        raise ValueError(f"floor_cam must be 4 finite numbers, got {floor_cam!r}")
+    for name, value in (("distance_m", distance_m), ("gap_m", gap_m), ("band_m", band_m),
+                        ("border_margin", border_margin),
+                        ("occlusion_radius", occlusion_radius)):
+        if not value > 0:
+            raise ValueError(f"{name} must be > 0, got {value!r}")
+    if end_rank < 1 or min_points < end_rank:
+        raise ValueError(f"need 1 <= end_rank <= min_points, got {end_rank} and {min_points}")
+    vertices = vertices[vertices[:, 2] < -1e-6]            # in front of the sensor
+    if len(vertices) == 0 or len(planes) == 0:
+        return []
+    image = vertices[:, :2] / -vertices[:, 2:3]
+    lo_image, hi_image = image.min(axis=0), image.max(axis=0)
+    max_depth = float(-vertices[:, 2].min())
+    height = vertices @ floor[:3] + floor[3]                # above the floor, metres
+    off_floor = np.abs(height) > distance_m
+    tree = None
+    ends: list[SegmentEnd] = []
+    indices = range(len(planes)) if walls is None else walls
+    for j in indices:
+        normal, offset = planes[j, :3], planes[j, 3]
+        normal_lev = rotation @ normal
+        horizontal = np.hypot(normal_lev[0], normal_lev[1])
+        if horizontal < math.cos(math.radians(20.0)):
+            continue
+        n2 = normal_lev[:2] / horizontal
+        along = np.array([-n2[1], n2[0]])
+        distance = np.abs(vertices @ normal + offset)
+        near_plane = distance < distance_m
+        on_plane = near_plane & (height > min_height_m)
+        for other in planes:
+            # a crossing surface's strip along this plane (at a corner) is not this wall:
+            # each point goes to the nearer of the two
+            if abs(other[:3] @ normal) < math.cos(math.radians(20.0)):
+                on_plane &= np.abs(vertices @ other[:3] + other[3]) >= distance
+        if on_plane.sum() < min_points:
+            continue
+        index = np.flatnonzero(on_plane)
+        t = (vertices[index] @ rotation.T)[:, :2] @ along
+        order = np.argsort(t)
+        index, t = index[order], t[order]
+        cuts = np.flatnonzero(np.diff(t) > gap_m) + 1
+        for run_index, run_t in zip(np.split(index, cuts), np.split(t, cuts)):
+            if len(run_t) < min_points:
+                continue
+            for side, value in ((-1.0, run_t[end_rank - 1]), (1.0, run_t[-end_rank])):
+                edge = run_index[np.abs(run_t - value) <= band_m]
+                edge_image = image[edge]
+                # a step of band_m beyond the end, seen in the image: outside it means the
+                # image border cut the wall (a vertical edge may still reach the top row)
+                outward_cam = rotation.T @ np.append(side * along, 0.0)
+                beyond = vertices[edge] + band_m * outward_cam
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    beyond_image = beyond[:, :2] / -beyond[:, 2:3]
+                outside = (beyond[:, 2] >= 0) | np.any(
+                    (beyond_image < lo_image + border_margin)
+                    | (beyond_image > hi_image - border_margin), axis=1)
+                if outside.mean() > border_fraction:
+                    kind = "border"
+                else:
+                    if tree is None:
+                        tree = cKDTree(image)
+                    pick = np.linspace(0, len(edge) - 1, min(len(edge), 64)).astype(np.int64)
+                    # what the image shows right beside the edge: the nearest vertices on
+                    # neither this wall nor the floor
+                    _, near = tree.query(edge_image[pick], k=min(len(vertices), 1024),
+                                         distance_upper_bound=occlusion_radius)
+                    valid = near < len(vertices)
+                    near = np.where(valid, near, 0)
+                    valid &= ~near_plane[near] & off_floor[near]
+                    first = np.argmax(valid, axis=1)
+                    seen = valid[np.arange(len(pick)), first]
+                    q = vertices[near[np.arange(len(pick)), first][seen]]
+                    denominator = q @ normal
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        scale = -offset / denominator     # the wall at scale * q
+                    # nearer along the ray, and apart from the edge (not a crossing wall's
+                    # continuation at a corner)
+                    nearer = (denominator * offset < 0) & \
+                        ((scale - 1.0) * np.linalg.norm(q, axis=1) > occluder_margin_m) & \
+                        (np.linalg.norm(q - vertices[edge[pick][seen]], axis=1)
+                         > 2.0 * occluder_margin_m)
+                    kind = ("occluded" if nearer.sum() > occluded_fraction * len(pick) else
+                            "range" if -vertices[edge, 2].min() > max_depth - range_margin_m
+                            else "missing" if len(q) < 0.5 * len(pick) else "end")
+                # the wall's line at the sensor's height: n2 . p + offset / horizontal = 0
+                point = value * along - (offset / horizontal) * n2
+                ends.append(SegmentEnd(int(j), point, side * along, kind, len(run_t)))
+    return ends
+
+
+def along_wall_offset(ends_a: list[SegmentEnd], ends_b: list[SegmentEnd],
+                      pairs: list[tuple[int, int]], rotation: np.ndarray,
+                      translation: np.ndarray, direction: np.ndarray, *,
+                      gate_m: float = 0.3, line_gate_m: float = 0.1,
+                      min_cos: float = 0.7) -> tuple[float | None, int]:
+    """The translation along ``direction`` that brings b's physical segment ends onto a's.
+
+    An end of b (moved into frame a by ``rotation``, ``translation``) pairs with the nearest
+    physical end of a on the matched plane (``pairs``) that points the same way, lies within
+    ``line_gate_m`` across the wall and ``gate_m`` along it; each pair gives the shift along
+    ``direction`` that closes its gap along the wall, and the answer is their median.
+
+    Parameters
+    ----------
+    ends_a, ends_b : list of SegmentEnd
+        From :func:`wall_segment_ends` on frames a and b (levelled frames).
+    pairs : list of (int, int)
+        Matched planes: (plane index in a, plane index in b).
+    rotation : (2, 2) or (3, 3) float
+        b to a, about z (the upper-left 2 x 2 is used).
+    translation : (2,) or (3,) float, metres
+        b to a (x and y used).
+    direction : (2,) or (3,) float
+        The direction left open (unit after normalising its x, y).
+    gate_m, line_gate_m : float, metres
+    min_cos : float
+        Ends on walls whose direction is further than this cosine from ``direction`` do not
+        count.
+
+    Returns
+    -------
+    offset : float or None, metres
+        None when no pair of physical ends was found.
+    n_pairs : int
+    """
+    r = np.asarray(rotation, dtype=np.float64)[:2, :2]
+    t = np.asarray(translation, dtype=np.float64)[:2]
+    f = np.asarray(direction, dtype=np.float64)[:2]
+    if not np.all(np.isfinite(f)) or np.linalg.norm(f) < 1e-9:
+        raise ValueError(f"direction must be a finite non-zero vector, got {direction!r}")
+    f = f / np.linalg.norm(f)
+    shifts = []
+    for plane_a, plane_b in pairs:
+        real_a = [e for e in ends_a if e.plane == plane_a and e.real]
+        for end_b in (e for e in ends_b if e.plane == plane_b and e.real):
+            point = r @ end_b.point + t
+            outward = r @ end_b.outward
+            best = None
+            for end_a in real_a:
+                if end_a.outward @ outward < 0.9:
+                    continue
+                gap = end_a.point - point
+                along = float(gap @ end_a.outward)
+                across = float(abs(gap @ np.array([-end_a.outward[1], end_a.outward[0]])))
+                cos = float(end_a.outward @ f)
+                if abs(along) > gate_m or across > line_gate_m or abs(cos) < min_cos:
+                    continue
+                if best is None or abs(along) < abs(best[0]):
+                    best = (along, cos)
+            if best is not None:
+                shifts.append(best[0] / best[1])
+    if not shifts:
+        return None, 0
+    return float(np.median(shifts)), len(shifts)

@@ -149,8 +149,14 @@ class FrameResult:
     pose : dict or None
         How the frame was placed in the map (None for the first used frame and skipped ones):
         ``{"source"`` (``PipelineParams.pose_source``), ``"rotation_from"``,
-        ``"translation_from"`` (``"planes"``, ``"icp"``, ``"planes+odometry"`` or
-        ``"odometry"``), ``"previous_file"``, ``"n_walls"`` (walls matched),
+        ``"translation_from"`` (``"planes"``: floor and non-parallel walls; ``"planes+ends"``:
+        floor and parallel walls, the translation along them from the walls' segment ends seen
+        in both frames; ``"planes+odometry"``: the same with no such end, along the walls the
+        odometry's; ``"icp"`` or ``"odometry"``), ``"translation_components"`` (with a
+        ``relative_levelled``: ``[{"direction": [x, y, z], "from": "floor" | "walls" |
+        "wall_ends" | "odometry"}]``, the translation's directions in the previous frame's
+        levelled frame and what fixed each, before any ICP), ``"previous_file"``, ``"n_walls"``
+        (walls matched),
         ``"odometry": {"translation_m", "rotation_deg"}`` (the capture's, as read),
         ``"relative_levelled"`` (:meth:`mapping.pose.RelativePose.to_dict` in the previous
         frame's levelled frame; absent with ``source="odometry"``) and
@@ -202,6 +208,9 @@ class FrameResult:
                                              repr=False)
     pose_plane_sizes: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64),
                                          repr=False)
+    # Not serialised: the wall segment ends of those planes (mapping.pose.SegmentEnd, levelled
+    # frame), for the translation along parallel walls; empty with ``pose_source="odometry"``.
+    pose_plane_ends: list = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict:
         """JSON-ready dict (without the arrays)."""
