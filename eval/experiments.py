@@ -17,9 +17,11 @@ rotation the map used, per consecutive frame pair, against the true headings.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import itertools
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -36,7 +38,9 @@ __all__ = [
     "THESIS_TABLE10",
     "Experiment",
     "ExperimentRun",
+    "POSE_COMPARISON_KEYS",
     "Table8Cell",
+    "compare_pose_sources",
     "get_experiment",
     "map_with_artifacts",
     "run_experiment",
@@ -323,11 +327,86 @@ def run_experiment(experiment: Experiment, out: str | Path, *, spec, noise, seed
         "estimated_rotation_deg": [frame.estimated_rotation_deg for frame in result.frames[1:]],
         "wall_s": dict(wall),
     })
+    comparison = compare_pose_sources(out / "capture", params, out / "pose_comparison")
+    if comparison is not None:
+        score.extra["pose_comparison"] = comparison
     write_json_atomic(out / "metrics.json", score.to_dict())
 
     truth = load_ground_truth(out / "capture" / "ground_truth.geojson")
     return ExperimentRun(seed=seed, out=out, result=result, score=score, manifest=manifest,
                          truth=truth, wall_s=wall)
+
+
+#: The scores :func:`compare_pose_sources` keeps per row.
+POSE_COMPARISON_KEYS = ("contour_error_cm", "contour_error_exact_cm", "iou", "false_floor_m2")
+
+
+def compare_pose_sources(capture_dir: str | Path, params: PipelineParams,
+                         out: str | Path) -> dict | None:
+    """A capture with noisy odometry mapped three ways: the noisy odometry, the true odometry,
+    and ``params.pose_source`` when that is ``"planes"`` or ``"icp"``.
+
+    The true odometry (``frames[k].true_odometry`` of ``capture.json``, recorded beside the
+    noisy one) is the reference the plane-based pose should come back to; the noisy
+    odometry is what it has to beat. Each row is mapped into ``out/<row>/map`` and scored
+    against the capture's ground truth; the true-odometry row reads a copy of
+    ``capture.json`` (``out/true_odometry_capture``) whose frames are hard links to the
+    capture's.
+
+    Parameters
+    ----------
+    capture_dir : path
+        A simulated capture.
+    params : PipelineParams
+        The run's parameters; only ``pose_source`` changes between rows.
+    out : path
+
+    Returns
+    -------
+    dict or None
+        ``{row: {key: value}}`` over :data:`POSE_COMPARISON_KEYS`, rows ``"odometry"``,
+        ``"true_odometry"`` and the pose source's; None when the capture's odometry is the
+        true one (no odometry noise), where there is nothing to compare.
+    """
+    from eval.score import score_capture_map
+    from mapping.pipeline import map_capture, write_map
+
+    capture_dir, out = Path(capture_dir), Path(out)
+    manifest = json.loads((capture_dir / "capture.json").read_text())
+    frames = manifest["frames"]
+    if not all("true_odometry" in f for f in frames) or \
+            all(f["true_odometry"] == f["odometry"] for f in frames):
+        return None
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    true_capture = out / "true_odometry_capture"
+    true_capture.mkdir()
+    # hard links where the file system allows (no copy of the frames), else copies
+    shutil.copytree(capture_dir / "frames", true_capture / "frames", copy_function=_link_or_copy)
+    _link_or_copy(capture_dir / "ground_truth.geojson", true_capture / "ground_truth.geojson")
+    true_manifest = {**manifest, "frames": [{**f, "odometry": f["true_odometry"]}
+                                            for f in frames]}
+    (true_capture / "capture.json").write_text(json.dumps(true_manifest, indent=2) + "\n")
+
+    rows = {"odometry": (capture_dir, "odometry"), "true_odometry": (true_capture, "odometry")}
+    if params.pose_source != "odometry":
+        rows[params.pose_source] = (capture_dir, params.pose_source)
+    comparison = {}
+    for row, (source_dir, pose_source) in rows.items():
+        row_params = dataclasses.replace(params, pose_source=pose_source)
+        write_map(map_capture(source_dir, row_params), out / row / "map",
+                  capture_dir=str(source_dir))
+        score = score_capture_map(source_dir, out / row / "map").to_dict()
+        comparison[row] = {key: score.get(key) for key in POSE_COMPARISON_KEYS}
+    return comparison
+
+
+def _link_or_copy(source, target) -> None:
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copy2(source, target)
 
 
 def true_relative_yaw_deg(manifest: dict) -> list[float]:

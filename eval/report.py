@@ -329,7 +329,43 @@ def experiment_sections(experiment, runs: list, figures: list) -> list[Section]:
     sections = [setup, init, decimation, planes, rotation, floor, contour, timings]
     if len(runs) > 1:
         sections.append(seeds_section(runs))
+    pose = pose_comparison_section(runs)
+    if pose is not None:
+        sections.append(pose)
     return sections
+
+
+#: Rows of the pose comparison, in order, with their labels.
+POSE_ROWS = (("true_odometry", "true odometry (the reference)"),
+             ("odometry", "noisy odometry, as recorded"),
+             ("planes", "pose from planes (--pose planes)"),
+             ("icp", "pose from planes + ICP (--pose icp)"))
+
+
+def pose_comparison_section(runs: list) -> Section | None:
+    """The same capture mapped with the noisy odometry, the true odometry and the plane-based
+    pose (``metrics.json``'s ``extra.pose_comparison``), mean ± spread over the seeds; None
+    when the runs had no odometry noise."""
+    from eval.experiments import POSE_COMPARISON_KEYS
+
+    comparisons = [r.score.extra.get("pose_comparison") for r in runs]
+    if any(c is None for c in comparisons):
+        return None
+    rows = [[label] + [mean_std([c[row][key] for c in comparisons]) for key in
+                       POSE_COMPARISON_KEYS]
+            for row, label in POSE_ROWS if row in comparisons[0]]
+    noise = runs[0].manifest.get("odometry_noise") or {}
+    described = (f"{100 * noise.get('sigma_translation_m', 0.0):g} cm and "
+                 f"{noise.get('sigma_rotation_deg', 0.0):g}° per step")
+    if noise.get("drift_scale") or noise.get("drift_rotation_deg"):
+        described += (f", drift {noise.get('drift_scale', 0.0):g} of the distance and "
+                      f"{noise.get('drift_rotation_deg', 0.0):g}° per step")
+    return Section("Pose source with noisy odometry (thesis ch. 4, future work)", [
+        Paragraph(f"The same capture (odometry noise {described}) mapped with each pose source; "
+                  "the pose from planes should come back to the true odometry's row where "
+                  "the frames' planes fix the motion. A component no plane or wall end in "
+                  "view fixes stays the odometry's (map.json, frames[].pose)."),
+        Table(["pose"] + list(POSE_COMPARISON_KEYS), rows)])
 
 
 #: Key numbers of an experiment: (label, metrics key or callable, thesis key).

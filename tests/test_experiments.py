@@ -140,3 +140,23 @@ def test_experiments_use_the_thesis_rotation_method():
         assert len(experiment.initialisation) == experiment.thesis_value("n_frames")
         assert [len(p) for p in experiment.thesis_planes] == \
             experiment.thesis_value("planes_per_frame")
+
+
+def test_noisy_odometry_is_mapped_three_ways_beside_the_true_odometry(tmp_path):
+    # depth without noise: the odometry noise changes only capture.json, so the true-odometry
+    # row is the noise-free run, to the last digit
+    assert main(["run", "exp2", "--resolution", "160x120", "--no-report",
+                 "--out", str(tmp_path / "clean")]) == 0
+    assert main(["run", "exp2", "--resolution", "160x120", "--odometry-noise", "0.05", "2",
+                 "--pose", "planes", "--out", str(tmp_path / "noisy")]) == 0
+    clean = json.loads((tmp_path / "clean" / "metrics.json").read_text())
+    noisy = json.loads((tmp_path / "noisy" / "metrics.json").read_text())
+    assert "pose_comparison" not in clean["extra"]
+    rows = noisy["extra"]["pose_comparison"]
+    assert sorted(rows) == ["odometry", "planes", "true_odometry"]
+    assert rows["true_odometry"]["contour_error_cm"] == clean["contour_error_cm"]
+    assert rows["planes"]["contour_error_cm"] == noisy["contour_error_cm"]
+    assert rows["odometry"]["contour_error_cm"] > rows["true_odometry"]["contour_error_cm"]
+    md = (tmp_path / "noisy" / "report.md").read_text()
+    assert "odometry noise 5 cm and 2° per step" in md
+    assert "| true odometry (the reference) |" in md

@@ -149,6 +149,17 @@ def _run_experiment_command(name: str, out: Path, args) -> None:
     suffix = f" (mean ± spread over {len(runs)} seeds)" if len(runs) > 1 else ""
     _print_table(f"{name}: thesis vs floorbench{suffix}",
                  ["figure", "thesis", "source", "floorbench"], key_numbers(experiment, runs))
+    _print_pose_comparison(runs)
+
+
+def _print_pose_comparison(runs: list) -> None:
+    """With odometry noise: the noisy odometry, the true odometry and the plane pose."""
+    from eval.report import pose_comparison_section
+
+    section = pose_comparison_section(runs)
+    if section is not None:
+        table = section.blocks[-1]
+        _print_table(section.title, table.headers, table.rows)
 
 
 def _parse_list(text: str, kind, option: str) -> list:
