@@ -131,6 +131,10 @@ def test_bad_seeds_and_grid_are_one_line_errors(tmp_path, capsys):
     assert "--seeds must be >= 1, got 0" in capsys.readouterr().err
     assert main(["run", "table8", "--faces-grid", "1000,lots", "--out", str(tmp_path)]) == 2
     assert "--faces-grid must be a comma-separated list" in capsys.readouterr().err
+    # checked before anything is captured
+    assert main(["run", "table8", "--phase-samples", "-1", "--out", str(tmp_path / "t8")]) == 2
+    assert "--phase-samples must be >= 0, got -1" in capsys.readouterr().err
+    assert not (tmp_path / "t8").exists()
 
 
 def test_experiments_use_the_thesis_rotation_method():

@@ -181,6 +181,8 @@ def _run_table8(out: Path, args) -> None:
 
     faces = _parse_list(args.faces_grid, int, "--faces-grid")
     pixels = _parse_list(args.pixel_grid, float, "--pixel-grid")
+    if args.phase_samples < 0:
+        raise ValueError(f"--phase-samples must be >= 0, got {args.phase_samples}")
     experiment = get_experiment("exp2")
     console.print(f"[bold]Table 8 (thesis 3.2.6): {experiment.title}; faces {faces} x pixel "
                   f"{[f'{100 * p:g} cm' for p in pixels]}[/bold]")
