@@ -18,7 +18,12 @@ from shapely.geometry import shape
 from eval.metrics import THESIS_GT_PIXEL_SIZE_M, MapScore, contour_error_cm, map_to_world, score_map
 from kinect_model.errors import CaptureError
 from mapping.contour import rasterise
-from mapping.pipeline import read_map, trace_map_contours
+from mapping.pipeline import (
+    merged_floor_triangles,
+    raster_geometry,
+    read_map,
+    trace_map_contours,
+)
 from scenes.ground_truth import load_ground_truth
 
 __all__ = ["phase_averaged_contour_error", "score_capture_map"]
@@ -42,6 +47,15 @@ def _read_manifest(capture_dir: Path) -> dict:
     return manifest
 
 
+def _read_truth(capture_dir: Path) -> tuple[dict, dict]:
+    """A simulated capture's manifest (checked for true poses) and ground truth."""
+    manifest = _read_manifest(capture_dir)
+    gt_path = capture_dir / "ground_truth.geojson"
+    if not gt_path.exists():
+        raise CaptureError(f"{gt_path}: no such file; only simulated captures can be scored")
+    return manifest, load_ground_truth(gt_path)
+
+
 def score_capture_map(capture_dir: str | os.PathLike, map_dir: str | os.PathLike, *,
                       gt_pixel_size_m: float = THESIS_GT_PIXEL_SIZE_M) -> MapScore:
     """Score the map in ``map_dir`` against the ground truth of ``capture_dir``.
@@ -58,11 +72,7 @@ def score_capture_map(capture_dir: str | os.PathLike, map_dir: str | os.PathLike
         For a missing or malformed ``map.json``.
     """
     capture_dir, map_dir = Path(capture_dir), Path(map_dir)
-    manifest = _read_manifest(capture_dir)
-    gt_path = capture_dir / "ground_truth.geojson"
-    if not gt_path.exists():
-        raise CaptureError(f"{gt_path}: no such file; only simulated captures can be scored")
-    truth = load_ground_truth(gt_path)
+    manifest, truth = _read_truth(capture_dir)
     the_map = read_map(map_dir)
 
     first_pose = manifest["frames"][0]["true_pose"]
@@ -120,19 +130,11 @@ def phase_averaged_contour_error(capture_dir: str | os.PathLike, result, *, samp
     """
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-    capture_dir = Path(capture_dir)
-    manifest = _read_manifest(capture_dir)
-    gt_path = capture_dir / "ground_truth.geojson"
-    if not gt_path.exists():
-        raise CaptureError(f"{gt_path}: no such file; only simulated captures can be scored")
-    truth = load_ground_truth(gt_path)["observed_floor"]
+    manifest, truth = _read_truth(Path(capture_dir))
+    truth = truth["observed_floor"]
     first_pose = manifest["frames"][0]["true_pose"]
     params = result.params
-    kept = [frame.floor_triangles_map for frame in result.frames
-            if frame.skipped is None and len(frame.floor_triangles_map)]
-    xy = np.concatenate(kept)[:, :, :2]
-    if params.raster.fill == "points":
-        xy = xy.reshape(-1, 2)
+    xy = raster_geometry(merged_floor_triangles(result), params)
     errors = []
     for v in range(samples):
         for u in range(samples):

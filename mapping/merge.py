@@ -158,7 +158,8 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
                 translation_a: Sequence[float] | None = None,
                 translation_b: Sequence[float] | None = None,
                 rotation_a_deg: float = 0.0,
-                max_offset_residual_m: float | None = None) -> list[WallMatch]:
+                max_offset_residual_m: float | None = None,
+                assignment: str = "greedy") -> list[WallMatch]:
     """Match the walls of two consecutive frames by nearest normal given the odometry prior.
 
     Each wall of frame b is paired with the wall of frame a whose normal is nearest to it once
@@ -166,6 +167,11 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
     from the prior are not the same wall. Among walls of frame a equally near (parallel walls,
     within 1 deg), the one nearest in offset (both planes put into the map frame by the
     odometry) wins. Each wall of frame a is used at most once.
+
+    With ``assignment="global"`` the pairs are instead one assignment minimising the sum of
+    offset and angle misfits (each scaled by its gate; scipy's ``linear_sum_assignment``) over
+    the pairs within both gates, so that a small surface just before a wall (a radiator)
+    cannot take the wall's partner; it needs the translations and ``max_offset_residual_m``.
 
     Parameters
     ----------
@@ -187,12 +193,21 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
         With the translations: pairs whose offsets differ by more than this are not the same
         wall (a parallel plane further away is another surface), so they take no wall of
         frame a away from a better pair.
+    assignment : {"greedy", "global"}
+        The thesis's wall-by-wall pairing (default), or one global assignment (the pose from
+        planes uses it).
 
     Returns
     -------
     list of WallMatch
         Largest weight first.
     """
+    if assignment not in ("greedy", "global"):
+        raise ValueError(f"assignment must be 'greedy' or 'global', got {assignment!r}")
+    if assignment == "global" and (translation_a is None or translation_b is None
+                                   or max_offset_residual_m is None):
+        raise ValueError("assignment='global' needs translation_a, translation_b and "
+                         "max_offset_residual_m")
     abcd_a, abcd_b = _as_abcd(planes_a), _as_abcd(planes_b)
     walls_a = _wall_indices(abcd_a, max_tilt_deg) if len(abcd_a) else np.zeros(0, int)
     walls_b = _wall_indices(abcd_b, max_tilt_deg) if len(abcd_b) else np.zeros(0, int)
@@ -227,6 +242,9 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
         d_b = abcd_b[walls_b, 3] / np.linalg.norm(abcd_b[walls_b, :3], axis=1) - nb_map @ tb
         offsets = np.abs(d_b[:, None] - d_a[None, :])
 
+    if assignment == "global":
+        return _assign_globally(walls_a, walls_b, angle, residual, offsets, gate_deg,
+                                max_offset_residual_m)
     matches, taken = [], set()
     order = np.argsort(-size_b[walls_b], kind="stable")
     for jb in order:
@@ -248,6 +266,21 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
             weight=int(min(size_a[walls_a[ia]], size_b[walls_b[jb]]))))
     matches.sort(key=lambda m: -m.weight)
     return matches
+
+
+def _assign_globally(walls_a: np.ndarray, walls_b: np.ndarray, angle: np.ndarray,
+                     residual: np.ndarray, offsets: np.ndarray, gate_deg: float,
+                     gate_m: float) -> list[WallMatch]:
+    """:func:`match_walls`'s pairs as one assignment over the (b, a) misfit matrices."""
+    from scipy.optimize import linear_sum_assignment
+
+    feasible = (residual <= gate_deg) & (offsets <= gate_m)
+    cost = np.where(feasible, offsets / gate_m + residual / gate_deg, 1e6)
+    rows, cols = linear_sum_assignment(cost)
+    return [WallMatch(plane_a=int(walls_a[ia]), plane_b=int(walls_b[jb]),
+                      angle_deg=float(angle[jb, ia]), residual_deg=float(residual[jb, ia]),
+                      offset_residual_m=float(offsets[jb, ia]), weight=1)
+            for jb, ia in zip(rows, cols) if feasible[jb, ia]]
 
 
 def estimate_rotation_deg(planes_a: Sequence[Plane] | np.ndarray,

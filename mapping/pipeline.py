@@ -39,7 +39,7 @@ from mapping.floor import (
 )
 from mapping.map_io import read_map, write_map
 from mapping.map_planes import PlaneObservation, merge_planes
-from mapping.merge import WallMatch, match_walls, rotation_z, transform_to_map
+from mapping.merge import match_walls, rotation_z, transform_to_map
 from mapping.params import PipelineParams
 from mapping.pose import (
     along_wall_offset,
@@ -210,9 +210,12 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     estimated = matches[0].angle_deg if matches else None
     pose_matches = []
     if chained:
-        pose_matches = _match_pose_walls(
-            previous_result.pose_planes_levelled, pose_levelled, prior, translation_a,
-            translation_b, previous_rotation_deg or 0.0, params)
+        pose_matches = match_walls(
+            previous_result.pose_planes_levelled, pose_levelled, prior_deg=prior,
+            gate_deg=params.pose.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
+            translation_a=translation_a, translation_b=translation_b,
+            rotation_a_deg=previous_rotation_deg or 0.0,
+            max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global")
     rotation, rotation_from = frame.rotation_deg, "odometry"
     translation = tuple(float(v) for v in frame.translation_m)
     relative = None
@@ -333,45 +336,6 @@ def _icp_points(points_per_plane: list[np.ndarray], planes: list[Plane],
     return _subsample(np.concatenate(chunks), params.pose.icp_max_points)
 
 
-def _match_pose_walls(planes_a: np.ndarray, planes_b: np.ndarray, prior_deg: float,
-                      translation_a, translation_b, rotation_a_deg: float,
-                      params: PipelineParams) -> list[WallMatch]:
-    """The walls of two frames for the pose: :func:`mapping.merge.match_walls`'s gates (normal
-    within ``params.pose.match_gate_deg`` of the odometry's turn, offset within
-    ``match_offset_gate_m`` once both are put in the map frame by the previous pose and the
-    odometry's step), but one assignment minimising the sum of offset and angle misfits
-    (scipy's ``linear_sum_assignment``) rather than the greedy one, so that a small surface
-    just before a wall (a radiator) cannot take the wall's partner."""
-    from scipy.optimize import linear_sum_assignment
-
-    wall_sin = np.sin(np.radians(params.merge.wall_max_tilt_deg))
-    norm_a = np.linalg.norm(planes_a[:, :3], axis=1)
-    norm_b = np.linalg.norm(planes_b[:, :3], axis=1)
-    walls_a = np.flatnonzero(np.abs(planes_a[:, 2]) <= wall_sin * norm_a)
-    walls_b = np.flatnonzero(np.abs(planes_b[:, 2]) <= wall_sin * norm_b)
-    if len(walls_a) == 0 or len(walls_b) == 0:
-        return []
-    na = planes_a[walls_a, :2] / np.linalg.norm(planes_a[walls_a, :2], axis=1, keepdims=True)
-    nb = planes_b[walls_b, :2] / np.linalg.norm(planes_b[walls_b, :2], axis=1, keepdims=True)
-    dot = np.clip(nb @ na.T, -1.0, 1.0)                                   # (b, a)
-    cross_z = nb[:, None, 0] * na[None, :, 1] - nb[:, None, 1] * na[None, :, 0]
-    angle = np.where(cross_z >= 0, 1.0, -1.0) * np.degrees(np.arccos(dot))
-    residual = np.abs((angle - prior_deg + 180.0) % 360.0 - 180.0)
-    na_map = na @ rotation_z(rotation_a_deg)[:2, :2].T
-    nb_map = nb @ rotation_z(rotation_a_deg + prior_deg)[:2, :2].T
-    d_a = planes_a[walls_a, 3] / norm_a[walls_a] - na_map @ np.asarray(translation_a, float)
-    d_b = planes_b[walls_b, 3] / norm_b[walls_b] - nb_map @ np.asarray(translation_b, float)
-    offsets = np.abs(d_b[:, None] - d_a[None, :])
-    gate_deg, gate_m = params.pose.match_gate_deg, params.pose.match_offset_gate_m
-    feasible = (residual <= gate_deg) & (offsets <= gate_m)
-    cost = np.where(feasible, offsets / gate_m + residual / gate_deg, 1e6)
-    rows, cols = linear_sum_assignment(cost)
-    return [WallMatch(plane_a=int(walls_a[ia]), plane_b=int(walls_b[jb]),
-                      angle_deg=float(angle[jb, ia]), residual_deg=float(residual[jb, ia]),
-                      offset_residual_m=float(offsets[jb, ia]), weight=1)
-            for jb, ia in zip(rows, cols) if feasible[jb, ia]]
-
-
 def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: np.ndarray,
                       matches, odometry_step, params: PipelineParams, icp_points: np.ndarray,
                       ends: list | None = None):
@@ -462,10 +426,24 @@ def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: Frame
     return record
 
 
-def _raster_of(triangles_map: np.ndarray, params: PipelineParams):
+def raster_geometry(triangles_map: np.ndarray, params: PipelineParams) -> np.ndarray:
+    """What the binary image is drawn from (thesis 2.6): the floor triangles' map-frame x, y,
+    ``(m, 3, 2)``, or their vertices ``(3m, 2)`` with ``raster.fill="points"``."""
     xy = triangles_map[:, :, :2]
     if params.raster.fill == "points":
         xy = xy.reshape(-1, 2)
+    return xy
+
+
+def merged_floor_triangles(result: MapResult) -> np.ndarray:
+    """The merged floor of a map: every used frame's floor triangles in the map frame after
+    the removal of common points (2.8), ``(k, 3, 3)`` float, metres; what its raster shows."""
+    return np.concatenate([frame.floor_triangles_map for frame in result.frames
+                           if frame.skipped is None and len(frame.floor_triangles_map)])
+
+
+def _raster_of(triangles_map: np.ndarray, params: PipelineParams):
+    xy = raster_geometry(triangles_map, params)
     return xy, rasterise(xy, params.raster.pixel_size_m)
 
 

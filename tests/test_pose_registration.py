@@ -165,9 +165,21 @@ def test_segment_ends_refuse_bad_input(kwargs, match):
         wall_segment_ends(**args)
 
 
-def test_pose_walls_are_assigned_by_least_misfit():
-    from mapping.pipeline import _match_pose_walls
+def _match_pose_walls(planes_a, planes_b, prior_deg, translation_a, translation_b,
+                      rotation_a_deg, params):
+    """The pose path's wall pairing (mapping.pipeline.map_frame's call)."""
+    from mapping.merge import match_walls
 
+    return match_walls(planes_a, planes_b, prior_deg=prior_deg,
+                       gate_deg=params.pose.match_gate_deg,
+                       max_tilt_deg=params.merge.wall_max_tilt_deg,
+                       translation_a=translation_a, translation_b=translation_b,
+                       rotation_a_deg=rotation_a_deg,
+                       max_offset_residual_m=params.pose.match_offset_gate_m,
+                       assignment="global")
+
+
+def test_pose_walls_are_assigned_by_least_misfit():
     floor = [0.0, 0.0, 1.0, 0.64]
     planes_a = np.array([floor, [0.0, 1.0, 0.0, 1.2], [1.0, 0.0, 0.0, 2.0]])
     # a radiator 17 cm before the wall, listed first: the wall still pairs with the wall

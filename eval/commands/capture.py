@@ -8,11 +8,8 @@ from eval.commands.common import console, load_scene, progress_bar
 from eval.commands.sensor_options import (
     add_renderer_option,
     add_sensor_options,
-    encoding_from_args,
-    mesh_from_args,
+    capture_options_from_args,
     noise_from_args,
-    odometry_noise_from_args,
-    renderer_from_args,
     spec_from_args,
 )
 
@@ -20,18 +17,12 @@ from eval.commands.sensor_options import (
 def do_capture(scene, out: Path, args, *, sensor: dict | None = None, quiet: bool = False):
     from sim.capture import write_capture
 
-    mesh, fusion = mesh_from_args(args)
-    try:
-        odometry_noise = odometry_noise_from_args(args)
-    except ValueError as exc:      # the CLI turns it into one line and exit 2
-        raise ValueError(f"--odometry-noise/--odometry-drift: {exc}") from exc
+    options = capture_options_from_args(args)
     n = len(scene.trajectory(args.trajectory).poses)
     with progress_bar(f"capture {scene.name}", n, enabled=not quiet) as update:
-        return write_capture(scene, out, spec=spec_from_args(args, sensor), trajectory=args.trajectory,
-                             noise=noise_from_args(args), seed=args.seed,
-                             encoding=encoding_from_args(args), progress=update, mesh=mesh,
-                             fusion=fusion, odometry_noise=odometry_noise,
-                             renderer=renderer_from_args(args))
+        return write_capture(scene, out, spec=spec_from_args(args, sensor),
+                             trajectory=args.trajectory, noise=noise_from_args(args),
+                             seed=args.seed, progress=update, **options)
 
 
 def run(args) -> int:

@@ -27,28 +27,12 @@ from eval.commands.map_options import add_map_options, map_params_from_args
 from eval.commands.sensor_options import (
     add_renderer_option,
     add_sensor_options,
-    encoding_from_args,
-    mesh_from_args,
+    capture_options_from_args,
     noise_from_args,
-    odometry_noise_from_args,
-    renderer_from_args,
     spec_from_args,
 )
 
 EXPERIMENT_CHOICES = ["exp1", "exp2", "table8", "table9", "real-tum"]
-
-
-def _capture_options(args) -> dict:
-    """``write_capture`` keywords from the sensor options (PLY encoding, mesh, odometry noise,
-    depth backend)."""
-    options = {"encoding": encoding_from_args(args), "renderer": renderer_from_args(args)}
-    mesh, fusion = mesh_from_args(args)
-    if mesh != "grid":
-        options.update(mesh=mesh, fusion=fusion)
-    odometry_noise = odometry_noise_from_args(args)
-    if odometry_noise is not None:
-        options["odometry_noise"] = odometry_noise
-    return options
 
 
 def _run_real_tum(out: Path, args) -> None:
@@ -98,7 +82,7 @@ def _run_seeds(experiment, out: Path, args, *, quiet: bool = False) -> list:
             run = run_experiment(experiment, _seed_dir(out, seed, len(seeds)), spec=spec,
                                  noise=noise, seed=seed, params=params,
                                  trajectory=args.trajectory,
-                                 capture_options=_capture_options(args), progress=update)
+                                 capture_options=capture_options_from_args(args), progress=update)
         for warning in run.result.warnings:
             err_console.print(f"warning ({label}): {warning}")
         runs.append(run)
@@ -196,7 +180,8 @@ def _run_table8(out: Path, args) -> None:
         seed_out = _seed_dir(out, seed, len(seeds))
         with progress_bar(f"table8 seed {seed}: capture", 1) as update:
             write_capture(scene, seed_out / "capture", spec=spec, trajectory=args.trajectory,
-                          noise=noise, seed=seed, progress=update, **_capture_options(args))
+                          noise=noise, seed=seed, progress=update,
+                          **capture_options_from_args(args))
         params = dataclasses.replace(base, seed=seed, rotation_source=rotation)
         with progress_bar(f"table8 seed {seed}: decimate and map each cell", 1) as update:
             grids.append(run_table8(seed_out / "capture", seed_out / "table8", params,

@@ -78,6 +78,18 @@ def renderer_from_args(args) -> str:
     return getattr(args, "renderer", None) or "raycast"
 
 
+def capture_options_from_args(args) -> dict:
+    """The :func:`sim.capture.write_capture` keywords of the sensor options other than the
+    spec and the depth noise: PLY encoding, depth backend, mesh mode and odometry noise."""
+    mesh, fusion = mesh_from_args(args)
+    try:
+        odometry_noise = odometry_noise_from_args(args)
+    except ValueError as exc:      # the CLI turns it into one line and exit 2
+        raise ValueError(f"--odometry-noise/--odometry-drift: {exc}") from exc
+    return {"encoding": encoding_from_args(args), "renderer": renderer_from_args(args),
+            "mesh": mesh, "fusion": fusion, "odometry_noise": odometry_noise}
+
+
 def encoding_from_args(args) -> str:
     if getattr(args, "ascii", False):
         return "ascii"
