@@ -70,10 +70,14 @@ def outline_wall_blocks(scene: Scene) -> list[Block]:
     for a ray to slip through; at a reflex corner lengthening would poke into the room, and the
     blocks overlap already.
 
+    An edge with openings (``scene.outline_openings``) is split like an interior wall: pieces
+    ``wall_<i>_<k>`` around the gaps (the first and last keep the corner lengthening) and a
+    lintel above every gap lower than the wall.
+
     Returns
     -------
     list of Block
-        ``len(scene.outline)`` blocks from the floor to ``scene.wall_height_m``.
+        One block per edge without openings, from the floor to ``scene.wall_height_m``.
     """
     outline = np.asarray(scene.outline, dtype=np.float64)
     x, y = outline[:, 0], outline[:, 1]
@@ -81,6 +85,9 @@ def outline_wall_blocks(scene: Scene) -> list[Block]:
         outline = outline[::-1]
     t, h = float(scene.wall_thickness_m), float(scene.wall_height_m)
     n = len(outline)
+    openings: dict[int, list] = {}
+    for opening in scene.outline_openings:
+        openings.setdefault(int(opening.edge), []).append(opening)
     blocks = []
     for i in range(n):
         prev_pt, start, end, next_pt = (outline[(i - 1) % n], outline[i], outline[(i + 1) % n],
@@ -93,12 +100,38 @@ def outline_wall_blocks(scene: Scene) -> list[Block]:
         outward = np.array([direction[1], -direction[0]])   # right of a CCW edge
         extend_start = t if _cross(start - prev_pt, edge) > 0 else 0.0
         extend_end = t if _cross(edge, next_pt - end) > 0 else 0.0
-        centre = ((start + end) / 2 + outward * t / 2
-                  + direction * (extend_end - extend_start) / 2)
         yaw_deg = math.degrees(math.atan2(direction[1], direction[0]))
-        blocks.append(Block(f"wall_{i}", (float(centre[0]), float(centre[1])),
-                            (length + extend_start + extend_end, t), yaw_deg, 0.0, h))
+        if i not in openings:
+            centre = ((start + end) / 2 + outward * t / 2
+                      + direction * (extend_end - extend_start) / 2)
+            blocks.append(Block(f"wall_{i}", (float(centre[0]), float(centre[1])),
+                                (length + extend_start + extend_end, t), yaw_deg, 0.0, h))
+            continue
+        # An edge with openings: pieces along it (from -extend_start to length + extend_end)
+        # around the gaps, and a lintel above every gap lower than the wall.
+        spans = _spans(openings[i], -extend_start, length + extend_end, h)
+        for k, (a, b, z0, z1) in enumerate(spans):
+            centre = start + direction * (a + b) / 2 + outward * t / 2
+            blocks.append(Block(f"wall_{i}_{k}", (float(centre[0]), float(centre[1])),
+                                (b - a, t), yaw_deg, float(z0), float(z1)))
     return blocks
+
+
+def _spans(openings, begin: float, stop: float, height: float) -> list[tuple]:
+    """Along-from, along-to, z0, z1 of the pieces of a wall between ``begin`` and ``stop``
+    around its ``openings`` (each with ``offset_m``, ``width_m``, ``height_m``)."""
+    spans: list[tuple[float, float, float, float]] = []
+    cursor = begin
+    for opening in sorted(openings, key=lambda o: o.offset_m):
+        a, b = opening.offset_m, opening.offset_m + opening.width_m
+        if a > cursor:
+            spans.append((cursor, a, 0.0, height))
+        if opening.height_m < height:
+            spans.append((a, b, opening.height_m, height))
+        cursor = b
+    if cursor < stop:
+        spans.append((cursor, stop, 0.0, height))
+    return spans
 
 
 def interior_wall_blocks(scene: Scene) -> list[Block]:
@@ -124,17 +157,7 @@ def interior_wall_pieces(wall: InteriorWall, height: float, prefix: str) -> list
     d = wall.direction
     s = np.asarray(wall.start, dtype=float)
     yaw = math.degrees(math.atan2(d[1], d[0]))
-    spans: list[tuple[float, float, float, float]] = []     # along-from, along-to, z0, z1
-    cursor = 0.0
-    for opening in sorted(wall.openings, key=lambda o: o.offset_m):
-        a, b = opening.offset_m, opening.offset_m + opening.width_m
-        if a > cursor:
-            spans.append((cursor, a, 0.0, height))
-        if opening.height_m < height:
-            spans.append((a, b, opening.height_m, height))
-        cursor = b
-    if cursor < wall.length_m:
-        spans.append((cursor, wall.length_m, 0.0, height))
+    spans = _spans(wall.openings, 0.0, wall.length_m, height)
     blocks = []
     for k, (a, b, z0, z1) in enumerate(spans):
         centre = s + d * (a + b) / 2.0

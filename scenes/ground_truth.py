@@ -6,19 +6,25 @@ All polygons are in the world frame (x, y on the floor, metres). The observed fl
                      − shadows(scene, pose) − wall_shadows(scene, pose)
 
 - ``free_floor``: the room outline minus the footprints of the obstacles and of the interior
-  wall pieces that stand on the floor (the floor under a door opening is free).
+  wall pieces that stand on the floor (the floor under a door opening is free, and so is the
+  floor under an obstacle that does not reach down to it: a table top, a shelf board, an
+  overhang, ``z0_m > 0``; a table's legs, a threshold or a low step stand on it and are not
+  floor).
 - A shadow is the central projection, from the sensor's optical centre, of a solid onto the
   floor: for an upright convex prism between heights ``z0 < h`` and ``z1`` (``h`` the sensor
   height) it is the convex hull of its footprint corners projected from ``z0`` and from ``z1``
   (a point at height ``z`` lands at ``c + (p - c) h / (h - z)``, ``c`` the sensor's floor
   position); where ``z1 >= h`` the shadow is unbounded and is drawn out to
   :data:`FAR_SHADOW_M` (every point of the hull's far side is at least that far from the sensor).
-  A prism with ``z0 >= h`` (a lintel above the sensor) hides no floor. Non-convex footprints
-  (extruded polygons) are cut into convex pieces whose shadows are united.
+  A prism with ``z0 >= h`` (a lintel or a shelf above the sensor) hides no floor. Every
+  obstacle is such a prism between its ``z0_m`` and ``height_m``, so a table top hides the
+  floor behind and under it only where the sensor's rays pass through it. Non-convex
+  footprints (extruded polygons) are cut into convex pieces whose shadows are united.
 - Every wall occludes: the outline's walls (so floor behind a re-entrant corner of an L-shaped
   room is hidden), the interior walls' pieces and the lintels above openings lower than the
   sensor. The solids are the blocks of :mod:`scenes.geometry`, the same ones ``sim.mjcf``
-  renders.
+  renders. Beyond an opening in an outline wall there is no floor (the scene ends there), so
+  nothing outside the outline is counted.
 
 Limitations (deliberate):
 
@@ -45,7 +51,14 @@ from shapely.ops import unary_union
 from kinect_model.errors import CaptureError
 from kinect_model.spec import KinectSpec
 from scenes.geometry import convex_pieces, standing_wall_footprints, wall_blocks
-from scenes.model import BoxObstacle, CylinderObstacle, PolygonObstacle, Pose, Scene
+from scenes.model import (
+    BoxObstacle,
+    CylinderObstacle,
+    PolygonObstacle,
+    Pose,
+    Scene,
+    stands_on_floor,
+)
 
 __all__ = ["free_floor", "view_footprint", "prism_shadow", "box_shadow", "obstacle_shadow",
            "shadows", "wall_shadows", "observed_floor", "ground_truth_geojson",
@@ -117,7 +130,8 @@ def free_floor(scene: Scene) -> Polygon | MultiPolygon:
     """
     scene = _check_scene(scene)
     room = _room(scene)
-    solids = [o.footprint() for o in scene.obstacles] + standing_wall_footprints(scene)
+    solids = [o.footprint() for o in scene.obstacles if stands_on_floor(o)]
+    solids += standing_wall_footprints(scene)
     if not solids:
         return room
     return _polygonal(room.difference(unary_union(solids)))
@@ -298,7 +312,7 @@ def box_shadow(box: BoxObstacle, pose: Pose) -> Polygon:
     pose = _check_pose(pose)
     if not isinstance(box, BoxObstacle):
         raise TypeError(f"box must be a BoxObstacle, got {type(box).__name__}")
-    return prism_shadow(box.footprint_xy(), 0.0, box.height_m, pose)
+    return prism_shadow(box.footprint_xy(), float(box.z0_m), box.height_m, pose)
 
 
 def obstacle_shadow(obstacle, pose: Pose) -> Polygon | MultiPolygon:
@@ -312,15 +326,20 @@ def obstacle_shadow(obstacle, pose: Pose) -> Polygon | MultiPolygon:
     Returns
     -------
     Polygon or MultiPolygon
-        World frame, metres; includes the obstacle's footprint. A non-convex extruded polygon
-        is the union of the shadows of its convex pieces.
+        World frame, metres; includes the obstacle's footprint when it stands on the floor
+        (``z0_m == 0``); empty when its bottom is at or above the sensor. A non-convex
+        extruded polygon is the union of the shadows of its convex pieces.
     """
     pose = _check_pose(pose)
     if not isinstance(obstacle, (BoxObstacle, CylinderObstacle, PolygonObstacle)):
         raise TypeError(f"obstacle must be a BoxObstacle, CylinderObstacle or PolygonObstacle, "
                         f"got {type(obstacle).__name__}")
     pieces = convex_pieces(obstacle.footprint())
-    parts = [prism_shadow(piece, 0.0, obstacle.height_m, pose) for piece in pieces]
+    z0 = float(obstacle.z0_m)
+    parts = [prism_shadow(piece, z0, obstacle.height_m, pose) for piece in pieces]
+    parts = [p for p in parts if not p.is_empty]
+    if not parts:
+        return Polygon()
     return parts[0] if len(parts) == 1 else _polygonal(unary_union(parts))
 
 

@@ -14,6 +14,7 @@ The JSON format (metres and degrees)::
                     "height_m": 2.5},
                    {"type": "polygon", "name": "corner-desk", "vertices": [[x, y], ...],
                     "height_m": 0.74}],
+     "outline_openings": [{"edge": 1, "offset_m": 2.0, "width_m": 0.9, "height_m": 2.0}],
      "trajectories": [{"name": "table5", "poses": [
          {"x": .., "y": .., "yaw_deg": .., "height_m": .., "tilt_deg": ..}]}]}
 
@@ -31,6 +32,22 @@ An interior wall's ``openings`` are measured along the wall from ``start``: ``of
 the near edge, ``width_m`` wide; the wall above an opening lower than the wall is its lintel.
 Files without ``walls`` or with box obstacles only (the format before interior walls) load
 unchanged, and :func:`scene_to_dict` writes ``walls`` only when there are some.
+
+Heights off the floor: every obstacle takes an optional ``z0_m`` (0), the height of its bottom
+(``0 <= z0_m < height_m``): a table top, a shelf board, an overhang. The floor under an obstacle
+with ``z0_m > 0`` is floor; a pose may stand under one whose bottom is above the sensor.
+:func:`scene_to_dict` writes ``z0_m`` only when it is not 0.
+
+Furniture: an obstacle of ``type`` ``table``, ``chair``, ``desk``, ``shelf``, ``sofa``, ``bed``,
+``threshold`` or ``step`` with ``center`` and optional ``name``, ``size`` (width, depth),
+``height_m`` and ``yaw_deg`` is expanded into its boxes (:mod:`scenes.furniture`), named
+``<name>-<part>``; the scene holds (and writes back) the boxes.
+
+Outline openings: ``outline_openings`` (optional, []) are gaps in the outline's walls, on the
+edge from point ``edge`` to point ``edge + 1`` of the ``outline`` as written in the file,
+``offset_m`` from that point along the edge (a clockwise outline is reversed and its openings
+with it). Beyond an outline opening the scene ends (no floor). :func:`scene_to_dict` writes
+them, against the counter-clockwise outline, only when there are some.
 
 Every error is a :class:`~kinect_model.errors.SceneError` whose message names the source (file)
 and the field path, e.g. ``scene.json: obstacles[2].height_m must be > 0, got -1``.
@@ -51,11 +68,13 @@ from shapely.validation import explain_validity
 from kinect_model.atomic import write_bytes_atomic
 from kinect_model.errors import SceneError
 from kinect_model.spec import TILT_LIMIT_DEG
+from scenes.furniture import FURNITURE, furniture
 from scenes.geometry import interior_wall_pieces
 from scenes.model import (
     BoxObstacle,
     CylinderObstacle,
     InteriorWall,
+    OutlineOpening,
     PolygonObstacle,
     Pose,
     Scene,
@@ -66,11 +85,13 @@ from scenes.model import (
 __all__ = ["scene_to_dict", "scene_from_dict", "load_scene_file", "save_scene_file"]
 
 _SCENE_KEYS = {"name", "description", "outline", "wall_height_m", "wall_thickness_m", "obstacles",
-               "trajectories", "walls"}
-_BOX_KEYS = {"type", "name", "center", "size", "height_m", "yaw_deg"}
-_CYLINDER_KEYS = {"type", "name", "center", "radius_m", "height_m"}
-_POLYGON_KEYS = {"type", "name", "vertices", "height_m"}
-_OBSTACLE_TYPES = ("box", "cylinder", "polygon")
+               "trajectories", "walls", "outline_openings"}
+_BOX_KEYS = {"type", "name", "center", "size", "height_m", "yaw_deg", "z0_m"}
+_CYLINDER_KEYS = {"type", "name", "center", "radius_m", "height_m", "z0_m"}
+_POLYGON_KEYS = {"type", "name", "vertices", "height_m", "z0_m"}
+_FURNITURE_KEYS = {"type", "name", "center", "size", "height_m", "yaw_deg"}
+_OUTLINE_OPENING_KEYS = {"edge", "offset_m", "width_m", "height_m"}
+_OBSTACLE_TYPES = ("box", "cylinder", "polygon", *FURNITURE)
 _WALL_KEYS = {"name", "start", "end", "thickness_m", "height_m", "openings"}
 _OPENING_KEYS = {"offset_m", "width_m", "height_m"}
 #: Smallest overlap area (m^2) that counts as two solids intersecting (touching is allowed).
@@ -109,6 +130,10 @@ def scene_to_dict(scene: Scene) -> dict:
     }
     if scene.walls:
         data["walls"] = [_wall_to_dict(wall, scene) for wall in scene.walls]
+    if scene.outline_openings:
+        data["outline_openings"] = [
+            {"edge": int(o.edge), "offset_m": float(o.offset_m), "width_m": float(o.width_m),
+             "height_m": float(o.height_m)} for o in scene.outline_openings]
     data["obstacles"] = [_obstacle_to_dict(obstacle) for obstacle in scene.obstacles]
     data["trajectories"] = [
         {"name": trajectory.name, "poses": [_pose_to_dict(pose) for pose in trajectory.poses]}
@@ -118,6 +143,13 @@ def scene_to_dict(scene: Scene) -> dict:
 
 
 def _obstacle_to_dict(obstacle) -> dict:
+    data = _obstacle_fields(obstacle)
+    if float(obstacle.z0_m) != 0.0:
+        data["z0_m"] = float(obstacle.z0_m)
+    return data
+
+
+def _obstacle_fields(obstacle) -> dict:
     if isinstance(obstacle, BoxObstacle):
         return {"type": "box", "name": obstacle.name,
                 "center": [float(v) for v in obstacle.center],
@@ -267,6 +299,8 @@ def scene_from_dict(data: Any, *, source: str = "<dict>") -> Scene:
     outline, room = _read_outline(r, r.get(data, "outline", ""))
     wall_height = r.positive(r.get(data, "wall_height_m", ""), "wall_height_m")
     wall_thickness = r.positive(r.get(data, "wall_thickness_m", "", 0.1), "wall_thickness_m")
+    outline_openings = _read_outline_openings(r, r.get(data, "outline_openings", "", []),
+                                              r.get(data, "outline", ""), outline, wall_height)
 
     walls = []
     for j, item in enumerate(r.array(r.get(data, "walls", "", []), "walls")):
@@ -275,16 +309,25 @@ def scene_from_dict(data: Any, *, source: str = "<dict>") -> Scene:
     solids = [(f"walls[{j}]", wall.name, block) for j, wall in enumerate(walls)
               for block in interior_wall_pieces(wall, wall.height_m, f"inner_{j}")]
 
-    obstacles = []
+    obstacles, paths = [], []
     for i, item in enumerate(r.array(r.get(data, "obstacles", "", []), "obstacles")):
-        obstacle = _read_obstacle(r, item, f"obstacles[{i}]", i, room)
-        footprint = obstacle.footprint()
-        for _, wall_name, block in solids:
-            if block.z0 == 0.0 and footprint.intersection(block.footprint()).area > _OVERLAP_M2:
-                raise r.fail(f"obstacles[{i}]", f"({obstacle.name!r}) overlaps wall "
-                                                f"{wall_name!r}")
-        obstacles.append(obstacle)
-    _check_unique(r, [o.name for o in obstacles], "obstacles", "name")
+        for obstacle in _read_obstacles(r, item, f"obstacles[{i}]", i, room):
+            footprint = obstacle.footprint()
+            for _, wall_name, block in solids:
+                # a standing obstacle against the wall's standing pieces (as before heights
+                # off the floor), one off the floor against every piece at its heights
+                if (block.z0 == 0.0 or obstacle.z0_m > 0.0) \
+                        and obstacle.z0_m < block.z1 and block.z0 < obstacle.height_m \
+                        and footprint.intersection(block.footprint()).area > _OVERLAP_M2:
+                    raise r.fail(f"obstacles[{i}]", f"({obstacle.name!r}) overlaps wall "
+                                                    f"{wall_name!r}")
+            obstacles.append(obstacle)
+            paths.append(f"obstacles[{i}]")
+    seen_names: set[str] = set()
+    for path, obstacle in zip(paths, obstacles):
+        if obstacle.name in seen_names:
+            raise r.fail(f"{path}.name", f"duplicates the name {obstacle.name!r}")
+        seen_names.add(obstacle.name)
 
     trajectories = []
     for i, item in enumerate(r.array(r.get(data, "trajectories", "", []), "trajectories")):
@@ -294,7 +337,8 @@ def scene_from_dict(data: Any, *, source: str = "<dict>") -> Scene:
 
     return Scene(name=name, outline=outline, wall_height_m=wall_height,
                  wall_thickness_m=wall_thickness, obstacles=tuple(obstacles),
-                 trajectories=tuple(trajectories), description=description, walls=tuple(walls))
+                 trajectories=tuple(trajectories), description=description, walls=tuple(walls),
+                 outline_openings=outline_openings)
 
 
 def _read_ring(r: _Reader, value: Any, path: str) -> tuple[tuple[tuple[float, float], ...], Polygon]:
@@ -322,6 +366,91 @@ def _read_outline(r: _Reader, value: Any) -> tuple[tuple[tuple[float, float], ..
     return _read_ring(r, value, "outline")
 
 
+def _read_outline_openings(r: _Reader, value: Any, raw_outline: Any, outline: tuple,
+                           wall_height: float) -> tuple[OutlineOpening, ...]:
+    """The outline openings, re-indexed to the counter-clockwise ``outline``."""
+    items = r.array(value, "outline_openings")
+    if not items:
+        return ()
+    n = len(outline)
+    raw = [tuple(float(v) for v in p) for p in raw_outline]
+    if len(raw) >= 2 and raw[0] == raw[-1]:
+        raw = raw[:-1]
+    reversed_ = tuple(raw) != tuple(outline)
+    out, spans = [], []
+    for k, item in enumerate(items):
+        where = f"outline_openings[{k}]"
+        o = r.obj(item, where, _OUTLINE_OPENING_KEYS)
+        edge = r.get(o, "edge", where)
+        if isinstance(edge, bool) or not isinstance(edge, int) or not 0 <= edge < n:
+            raise r.fail(f"{where}.edge", f"must be an integer in [0, {n - 1}] (an outline "
+                                          f"edge), got {edge!r}")
+        a, b = np.asarray(raw[edge]), np.asarray(raw[(edge + 1) % n])
+        length = float(np.hypot(*(b - a)))
+        offset = r.number(r.get(o, "offset_m", where), f"{where}.offset_m")
+        if offset < 0.0:
+            raise r.fail(f"{where}.offset_m", f"must be >= 0, got {_num(offset)}")
+        width = r.positive(r.get(o, "width_m", where), f"{where}.width_m")
+        if offset + width > length + 1e-9:
+            raise r.fail(where, f"offset_m + width_m = {_num(offset + width)} must not exceed "
+                                f"the length {length:.6g} of outline edge {edge}")
+        height = r.positive(r.get(o, "height_m", where, min(2.0, wall_height)),
+                            f"{where}.height_m")
+        if height > wall_height:
+            raise r.fail(f"{where}.height_m", f"must be at most wall_height_m "
+                                              f"{_num(wall_height)}, got {_num(height)}")
+        for j, (e, lo, hi) in enumerate(spans):
+            if e == edge and offset < hi - 1e-9 and lo < offset + width - 1e-9:
+                raise r.fail(where, f"overlaps outline_openings[{j}]")
+        spans.append((edge, offset, offset + width))
+        if reversed_:
+            edge, offset = (n - 2 - edge) % n, length - offset - width
+        out.append(OutlineOpening(edge=edge, offset_m=offset, width_m=width, height_m=height))
+    return tuple(out)
+
+
+def _read_obstacles(r: _Reader, value: Any, path: str, index: int,
+                    room: Polygon) -> list:
+    """One obstacle, or the boxes of one piece of furniture."""
+    if isinstance(value, dict) and value.get("type") in FURNITURE:
+        kind = value["type"]
+        obj = r.obj(value, path, _FURNITURE_KEYS)
+        name = r.name(r.get(obj, "name", path, f"{kind}-{index}"), f"{path}.name")
+        center = r.pair(r.get(obj, "center", path), f"{path}.center")
+        size = None
+        if "size" in obj:
+            size = r.pair(obj["size"], f"{path}.size")
+            r.positive(size[0], f"{path}.size[0]")
+            r.positive(size[1], f"{path}.size[1]")
+        height = None
+        if "height_m" in obj:
+            height = r.positive(obj["height_m"], f"{path}.height_m")
+        yaw = r.number(r.get(obj, "yaw_deg", path, 0.0), f"{path}.yaw_deg")
+        try:
+            parts = furniture(kind, name, center, size, height, yaw)
+        except ValueError as exc:
+            raise r.fail(path, f"({name!r}) {exc}") from exc
+        for part in parts:
+            _check_inside(r, part, path, room)
+        return list(parts)
+    return [_read_obstacle(r, value, path, index, room)]
+
+
+def _check_inside(r: _Reader, obstacle, path: str, room: Polygon) -> None:
+    if not obstacle.footprint().within(room):
+        corners = obstacle.footprint_xy().round(3).tolist()
+        shown = corners if len(corners) <= 8 else f"{len(corners)} points"
+        raise r.fail(path, f"({obstacle.name!r}) must lie inside the room outline; its "
+                           f"footprint {shown} does not")
+
+
+def _read_z0(r: _Reader, obj: dict, path: str, height: float) -> float:
+    z0 = r.number(r.get(obj, "z0_m", path, 0.0), f"{path}.z0_m")
+    if not 0.0 <= z0 < height:
+        raise r.fail(f"{path}.z0_m", f"must be in [0, height_m={_num(height)}), got {_num(z0)}")
+    return z0
+
+
 def _read_obstacle(r: _Reader, value: Any, path: str, index: int, room: Polygon):
     if not isinstance(value, dict):
         raise r.fail(path, f"must be a JSON object, got {_kind(value)}")
@@ -334,21 +463,19 @@ def _read_obstacle(r: _Reader, value: Any, path: str, index: int, room: Polygon)
         center = r.pair(r.get(obj, "center", path), f"{path}.center")
         radius = r.positive(r.get(obj, "radius_m", path), f"{path}.radius_m")
         height = r.positive(r.get(obj, "height_m", path), f"{path}.height_m")
-        obstacle = CylinderObstacle(name=name, center=center, radius_m=radius, height_m=height)
+        obstacle = CylinderObstacle(name=name, center=center, radius_m=radius, height_m=height,
+                                    z0_m=_read_z0(r, obj, path, height))
     elif kind == "polygon":
         obj = r.obj(value, path, _POLYGON_KEYS)
         name = r.name(r.get(obj, "name", path, f"polygon-{index}"), f"{path}.name")
         vertices, _ = _read_ring(r, r.get(obj, "vertices", path), f"{path}.vertices")
         height = r.positive(r.get(obj, "height_m", path), f"{path}.height_m")
-        obstacle = PolygonObstacle(name=name, vertices=vertices, height_m=height)
+        obstacle = PolygonObstacle(name=name, vertices=vertices, height_m=height,
+                                   z0_m=_read_z0(r, obj, path, height))
     else:
         raise r.fail(f"{path}.type", f"must be one of {', '.join(map(repr, _OBSTACLE_TYPES))}, "
                                      f"got {kind!r}")
-    if not obstacle.footprint().within(room):
-        corners = obstacle.footprint_xy().round(3).tolist()
-        shown = corners if len(corners) <= 8 else f"{len(corners)} points"
-        raise r.fail(path, f"({obstacle.name!r}) must lie inside the room outline; its "
-                           f"footprint {shown} does not")
+    _check_inside(r, obstacle, path, room)
     return obstacle
 
 
@@ -362,7 +489,8 @@ def _read_box(r: _Reader, value: Any, path: str, index: int) -> BoxObstacle:
     r.positive(sy, f"{size_path}[1]")
     height = r.positive(r.get(obj, "height_m", path), f"{path}.height_m")
     yaw = r.number(r.get(obj, "yaw_deg", path, 0.0), f"{path}.yaw_deg")
-    return BoxObstacle(name=name, center=center, size=(sx, sy), height_m=height, yaw_deg=yaw)
+    return BoxObstacle(name=name, center=center, size=(sx, sy), height_m=height, yaw_deg=yaw,
+                       z0_m=_read_z0(r, obj, path, height))
 
 
 def _read_wall(r: _Reader, value: Any, path: str, index: int, room: Polygon, wall_height: float,
@@ -437,7 +565,8 @@ def _read_pose(r: _Reader, value: Any, path: str, room: Polygon, obstacles: list
     if not room.contains(point):
         raise r.fail(path, f"position ({_num(x)}, {_num(y)}) must be inside the room outline")
     for obstacle in obstacles:
-        if obstacle.footprint().intersects(point):
+        # the sensor's mast stands in everything from the floor up to the sensor
+        if obstacle.z0_m <= height and obstacle.footprint().intersects(point):
             raise r.fail(path, f"position ({_num(x)}, {_num(y)}) is inside obstacle "
                                f"{obstacle.name!r}")
     for wall_path, wall_name, block in solids:

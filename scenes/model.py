@@ -4,8 +4,10 @@
 World frame: right-handed, z up, floor at z = 0, metres. Angles are stored in degrees (as the
 thesis reports them) and named ``*_deg``.
 
-Every obstacle stands on the floor and offers the same interface: ``name``, ``height_m`` and
-``footprint()`` (a shapely polygon, world frame), so the ground truth treats them alike.
+Every obstacle is an upright prism from ``z0_m`` (0: standing on the floor; above it: a table
+top, a shelf board, an overhang) to ``height_m`` and offers the same interface: ``name``,
+``z0_m``, ``height_m`` and ``footprint()`` (a shapely polygon, world frame), so the ground truth
+treats them alike. The floor under an obstacle with ``z0_m > 0`` is floor.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ import numpy as np
 from shapely.geometry import Polygon
 
 __all__ = ["BoxObstacle", "CylinderObstacle", "PolygonObstacle", "Obstacle", "WallOpening",
-           "InteriorWall", "Pose", "Trajectory", "Scene", "odometry_of", "CYLINDER_SEGMENTS"]
+           "InteriorWall", "OutlineOpening", "stands_on_floor", "Pose", "Trajectory", "Scene",
+           "odometry_of", "CYLINDER_SEGMENTS"]
 
 #: Sides of the regular polygon inscribed in a cylinder's circle that stands for its footprint
 #: in the ground truth (the MuJoCo model keeps the exact cylinder). The polygon lies inside the
@@ -41,6 +44,8 @@ class BoxObstacle:
         Height of the top face above the floor.
     yaw_deg : float
         Rotation of the footprint about z, degrees, counter-clockwise.
+    z0_m : float
+        Height of the bottom face above the floor, ``0 <= z0_m < height_m`` (0: on the floor).
     """
 
     name: str
@@ -48,6 +53,7 @@ class BoxObstacle:
     size: tuple[float, float]
     height_m: float
     yaw_deg: float = 0.0
+    z0_m: float = 0.0
 
     def footprint_xy(self) -> np.ndarray:
         """Corners of the footprint, (4, 2) float, counter-clockwise, world metres."""
@@ -74,12 +80,15 @@ class CylinderObstacle:
     radius_m : float
     height_m : float
         Height of the top face above the floor.
+    z0_m : float
+        Height of the bottom face above the floor, ``0 <= z0_m < height_m``.
     """
 
     name: str
     center: tuple[float, float]
     radius_m: float
     height_m: float
+    z0_m: float = 0.0
 
     def footprint_xy(self) -> np.ndarray:
         """The inscribed regular :data:`CYLINDER_SEGMENTS`-gon, (n, 2) float, counter-clockwise."""
@@ -103,11 +112,14 @@ class PolygonObstacle:
         The footprint, world frame, a simple polygon (convex or not), counter-clockwise.
     height_m : float
         Height of the top face above the floor.
+    z0_m : float
+        Height of the bottom face above the floor, ``0 <= z0_m < height_m``.
     """
 
     name: str
     vertices: tuple[tuple[float, float], ...]
     height_m: float
+    z0_m: float = 0.0
 
     def footprint_xy(self) -> np.ndarray:
         """The vertices, (n, 2) float, world metres."""
@@ -118,8 +130,14 @@ class PolygonObstacle:
         return Polygon(self.vertices)
 
 
-#: Any obstacle type: each has ``name``, ``height_m``, ``footprint_xy()`` and ``footprint()``.
+#: Any obstacle type: each has ``name``, ``z0_m``, ``height_m``, ``footprint_xy()`` and
+#: ``footprint()``.
 Obstacle = BoxObstacle | CylinderObstacle | PolygonObstacle
+
+
+def stands_on_floor(obstacle: Obstacle) -> bool:
+    """Whether an obstacle's footprint is taken from the floor (``z0_m == 0``)."""
+    return float(obstacle.z0_m) == 0.0
 
 
 @dataclass(frozen=True)
@@ -137,6 +155,29 @@ class WallOpening:
         the wall's height: no lintel.
     """
 
+    offset_m: float
+    width_m: float
+    height_m: float = 2.0
+
+
+@dataclass(frozen=True)
+class OutlineOpening:
+    """A gap in the wall on one edge of the room outline (a door out of the scene).
+
+    Beyond an outline opening the scene ends: there is no floor outside the outline (the
+    MuJoCo floor of a scene with outline openings is the outline itself), so nothing beyond
+    the opening is seen or counted.
+
+    Parameters
+    ----------
+    edge : int
+        The outline edge from point ``edge`` to point ``edge + 1`` of the counter-clockwise
+        outline (:attr:`Scene.outline`).
+    offset_m, width_m, height_m : float
+        As :class:`WallOpening`, measured along the edge from its first point.
+    """
+
+    edge: int
     offset_m: float
     width_m: float
     height_m: float = 2.0
@@ -268,6 +309,8 @@ class Scene:
     description : str
     walls : tuple of InteriorWall
         Walls inside the outline (between rooms), with door openings.
+    outline_openings : tuple of OutlineOpening
+        Gaps in the outline's walls (doors out of the scene, see :class:`OutlineOpening`).
     """
 
     name: str
@@ -278,6 +321,7 @@ class Scene:
     trajectories: tuple[Trajectory, ...] = field(default_factory=tuple)
     description: str = ""
     walls: tuple[InteriorWall, ...] = ()
+    outline_openings: tuple[OutlineOpening, ...] = ()
 
     def wall_height_of(self, wall: InteriorWall) -> float:
         """The height of an interior wall (its own, or the scene's ``wall_height_m``)."""

@@ -3,9 +3,10 @@
 Everything is a static geom of the world body: the floor plane at z = 0, one box per outline
 edge for the walls (built *outside* the outline, so the outline is exactly the edge of the floor
 that a sensor inside the room can see), one geom per obstacle (a box, a cylinder, or a mesh for
-an extruded polygon) and one box per piece of an interior wall (the pieces beside and between
-its openings, and the lintel above each opening lower than the wall). The wall boxes come from
-:mod:`scenes.geometry`, the same solids the ground truth casts shadows of.
+an extruded polygon, each from its ``z0_m`` to its ``height_m``) and one box per piece of an
+interior wall (the pieces beside and between its openings, and the lintel above each opening
+lower than the wall). The wall boxes come from :mod:`scenes.geometry`, the same solids the
+ground truth casts shadows of.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ _FLOOR_RGBA = "0.55 0.55 0.55 1"
 _WALL_RGBA = "0.85 0.82 0.75 1"
 _INNER_WALL_RGBA = "0.8 0.78 0.7 1"
 _OBSTACLE_RGBA = "0.55 0.35 0.2 1"
+#: Thickness of the floor slab of a scene with outline openings (its top is the floor, z = 0).
+FLOOR_SLAB_M = 0.05
 
 
 def _fmt(*values: float) -> str:
@@ -50,7 +53,9 @@ def scene_to_mjcf(scene: Scene) -> str:
     Returns
     -------
     xml : str
-        MJCF with static geoms named ``floor``, ``wall_<i>`` (the wall on the outline edge
+        MJCF with static geoms named ``floor`` (a plane reaching past the walls; with outline
+        openings a slab mesh of the outline, so nothing beyond an opening is floor),
+        ``wall_<i>`` (``wall_<i>_<k>`` for the pieces of an edge with openings) (the wall on the outline edge
         from point ``i`` to point ``i + 1`` of the counter-clockwise outline),
         ``obstacle_<i>`` (``scene.obstacles[i]``: a box, a cylinder or a mesh) and
         ``inner_<j>_<k>`` (piece ``k`` of ``scene.walls[j]``, see
@@ -73,11 +78,21 @@ def scene_to_mjcf(scene: Scene) -> str:
     ET.SubElement(world, "light", pos=_fmt(*outline.mean(axis=0), 2 * scene.wall_height_m),
                   dir="0 0 -1", directional="true")
 
-    # A finite plane (MuJoCo's ray test honours its half-sizes) reaching past the walls.
-    low, high = outline.min(axis=0), outline.max(axis=0)
-    centre, half = (low + high) / 2, (high - low) / 2 + scene.wall_thickness_m + 1.0
-    ET.SubElement(world, "geom", name="floor", type="plane", pos=_fmt(*centre, 0.0),
-                  size=_fmt(*half, 0.1), rgba=_FLOOR_RGBA)
+    if scene.outline_openings:
+        # The scene ends at an outline opening: the floor is the outline itself, a slab
+        # FLOOR_SLAB_M thick whose top is z = 0 (a mesh: MuJoCo ray-casts its own faces).
+        vertices, faces = prism_mesh(Polygon(outline), 0.0, z0=-FLOOR_SLAB_M)
+        ET.SubElement(asset, "mesh", name="floor_mesh",
+                      vertex=" ".join(_fmt(*v) for v in vertices),
+                      face=" ".join(f"{a} {b} {c}" for a, b, c in faces))
+        ET.SubElement(world, "geom", name="floor", type="mesh", mesh="floor_mesh",
+                      rgba=_FLOOR_RGBA)
+    else:
+        # A finite plane (MuJoCo's ray test honours its half-sizes) reaching past the walls.
+        low, high = outline.min(axis=0), outline.max(axis=0)
+        centre, half = (low + high) / 2, (high - low) / 2 + scene.wall_thickness_m + 1.0
+        ET.SubElement(world, "geom", name="floor", type="plane", pos=_fmt(*centre, 0.0),
+                      size=_fmt(*half, 0.1), rgba=_FLOOR_RGBA)
 
     for block in outline_wall_blocks(scene):
         _block_geom(world, block, _WALL_RGBA)
@@ -107,27 +122,29 @@ def _obstacle_geom(world: ET.Element, asset: ET.Element, obstacle, i: int) -> No
     if not isinstance(obstacle, (BoxObstacle, CylinderObstacle, PolygonObstacle)):
         raise TypeError(f"scene.obstacles[{i}] must be a BoxObstacle, CylinderObstacle or "
                         f"PolygonObstacle, got {type(obstacle).__name__}")
-    if obstacle.height_m <= 0:
-        raise ValueError(f"scene.obstacles[{i}] ({obstacle.name!r}) must have a positive "
-                         f"height_m, got {obstacle.height_m!r}")
+    z0 = float(obstacle.z0_m)
+    if not 0.0 <= z0 < obstacle.height_m:
+        raise ValueError(f"scene.obstacles[{i}] ({obstacle.name!r}) must have 0 <= z0_m < "
+                         f"height_m, got z0_m={obstacle.z0_m!r}, height_m={obstacle.height_m!r}")
+    zc, hz = (z0 + obstacle.height_m) / 2, (obstacle.height_m - z0) / 2
     if isinstance(obstacle, BoxObstacle):
         if min(obstacle.size) <= 0:
             raise ValueError(f"scene.obstacles[{i}] ({obstacle.name!r}) must have a positive "
                              f"size, got {obstacle.size!r}")
         ET.SubElement(world, "geom", name=name, type="box",
-                      pos=_fmt(*obstacle.center, obstacle.height_m / 2),
+                      pos=_fmt(*obstacle.center, zc),
                       euler=_fmt(0, 0, obstacle.yaw_deg),
-                      size=_fmt(obstacle.size[0] / 2, obstacle.size[1] / 2, obstacle.height_m / 2),
+                      size=_fmt(obstacle.size[0] / 2, obstacle.size[1] / 2, hz),
                       rgba=_OBSTACLE_RGBA)
     elif isinstance(obstacle, CylinderObstacle):
         if obstacle.radius_m <= 0:
             raise ValueError(f"scene.obstacles[{i}] ({obstacle.name!r}) must have a positive "
                              f"radius_m, got {obstacle.radius_m!r}")
         ET.SubElement(world, "geom", name=name, type="cylinder",
-                      pos=_fmt(*obstacle.center, obstacle.height_m / 2),
-                      size=_fmt(obstacle.radius_m, obstacle.height_m / 2), rgba=_OBSTACLE_RGBA)
+                      pos=_fmt(*obstacle.center, zc),
+                      size=_fmt(obstacle.radius_m, hz), rgba=_OBSTACLE_RGBA)
     else:  # PolygonObstacle
-        vertices, faces = prism_mesh(obstacle.footprint(), obstacle.height_m)
+        vertices, faces = prism_mesh(obstacle.footprint(), obstacle.height_m, z0=z0)
         ET.SubElement(asset, "mesh", name=f"{name}_mesh",
                       vertex=" ".join(_fmt(*v) for v in vertices),
                       face=" ".join(f"{a} {b} {c}" for a, b, c in faces))
@@ -135,8 +152,9 @@ def _obstacle_geom(world: ET.Element, asset: ET.Element, obstacle, i: int) -> No
                       rgba=_OBSTACLE_RGBA)
 
 
-def prism_mesh(footprint: Polygon, height: float) -> tuple[np.ndarray, np.ndarray]:
-    """A closed triangle mesh of a polygon extruded from z = 0 to ``height``.
+def prism_mesh(footprint: Polygon, height: float, *,
+               z0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A closed triangle mesh of a polygon extruded from ``z0`` to ``height``.
 
     The caps are the footprint's constrained Delaunay triangles (so non-convex footprints are
     exact: MuJoCo ray-casts a mesh's own faces); every face is wound counter-clockwise seen
@@ -147,18 +165,21 @@ def prism_mesh(footprint: Polygon, height: float) -> tuple[np.ndarray, np.ndarra
     footprint : Polygon
         Simple, without holes, world metres.
     height : float, metres
+        The top, above ``z0``.
+    z0 : float, metres
+        The bottom (0: on the floor).
 
     Returns
     -------
     vertices : (2n, 3) float
-        The footprint's ``n`` vertices at z = 0, then the same at ``height``.
+        The footprint's ``n`` vertices at ``z0``, then the same at ``height``.
     faces : (m, 3) int
         Vertex indices.
     """
     footprint = orient(footprint, sign=1.0)
     ring = np.asarray(footprint.exterior.coords)[:-1]
     n = len(ring)
-    vertices = np.vstack([np.column_stack([ring, np.zeros(n)]),
+    vertices = np.vstack([np.column_stack([ring, np.full(n, float(z0))]),
                           np.column_stack([ring, np.full(n, float(height))])])
     index = {tuple(p): k for k, p in enumerate(ring.tolist())}
     faces = []

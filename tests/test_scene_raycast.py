@@ -14,6 +14,9 @@ height: the pixel's solid angle ``1 / (fx fy L^3)``, ``L`` the length of its dep
     IoU = a(hit & in polygon) / a(hit | in polygon)
 
 is the IoU of the rendered floor's footprint and the polygon, measured in square metres of floor.
+The proof is two-sided: truth that no pixel can see (outside the image, nearer or farther than
+the depth range) counts as a miss, so the polygon's area beyond what its in-range pixels cover,
+``max(0, polygon.area - a(in polygon))``, is added to the union.
 Both masks are decided at the same pixel centres, so the raster's quantisation (the far range
 limit runs along a pixel row) is the same in both and cannot bias the score: what is left is
 genuine disagreement, wherever it is wider than the pixel spacing (1-5 cm). Separately, every
@@ -31,6 +34,7 @@ from __future__ import annotations
 
 import functools
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,6 +43,7 @@ import shapely
 from kinect_model.spec import KinectSpec
 from scenes.builtin import get_scene, list_scenes
 from scenes.ground_truth import observed_floor
+from scenes.io import load_scene_file
 from scenes.model import Pose, Scene
 from sim.render import DepthRenderer
 
@@ -48,9 +53,12 @@ PROCEDURAL_SEEDS = range(20)
 ALL_FRAMES = os.environ.get("FLOORBENCH_RAYCAST_ALL_FRAMES", "") not in ("", "0")
 
 
+LIBRARY = sorted((Path(__file__).resolve().parent.parent / "scenes" / "library").glob("*.json"))
+
+
 @functools.lru_cache(maxsize=4)
 def _renderer(name: str) -> tuple[Scene, DepthRenderer]:
-    scene = get_scene(name)
+    scene = load_scene_file(name) if name.endswith(".json") else get_scene(name)
     return scene, DepthRenderer(scene, SPEC)
 
 
@@ -90,7 +98,8 @@ def compare_floor(hit: np.ndarray, pose: Pose, polygon) -> dict:
     -------
     dict
         ``iou``; ``precision`` and ``recall`` (area shares of the hits in the polygon and of
-        the polygon's pixels hit); ``floor_area_m2`` (the area of the hits); ``n_floor`` (floor
+        the polygon's pixels hit); ``unseen_truth_m2`` (the polygon's area beyond its
+        in-range pixels', a miss); ``floor_area_m2`` (the area of the hits); ``n_floor`` (floor
         hits); ``n_outside`` (hits outside the polygon); ``worst_excess_m`` (largest distance
         of an outside hit beyond its pixel's footprint; negative or -inf when all are within).
     """
@@ -108,7 +117,8 @@ def compare_floor(hit: np.ndarray, pose: Pose, polygon) -> dict:
     shapely.prepare(polygon)
     inside = shapely.contains_xy(polygon, xy[:, 0], xy[:, 1])
     floor = hit[down]
-    common, union = area[floor & inside].sum(), area[floor | inside].sum()
+    unseen = max(0.0, float(polygon.area) - float(area[inside].sum()))
+    common, union = area[floor & inside].sum(), area[floor | inside].sum() + unseen
     iou = 1.0 if union == 0 else common / union
     outside = floor & ~inside
     excess = -np.inf
@@ -119,6 +129,7 @@ def compare_floor(hit: np.ndarray, pose: Pose, polygon) -> dict:
     total, truth = area[floor].sum(), area[inside].sum()
     return {"iou": float(iou), "precision": float(common / total) if total else 1.0,
             "recall": float(common / truth) if truth else 1.0, "floor_area_m2": float(total),
+            "unseen_truth_m2": unseen,
             "n_floor": int(floor.sum()), "n_outside": int(outside.sum()),
             "worst_excess_m": excess}
 
@@ -171,6 +182,62 @@ def test_builtin_scene_floor_hits_agree_with_the_ground_truth(name):
 @pytest.mark.parametrize("seed", PROCEDURAL_SEEDS)
 def test_twenty_procedural_seeds_agree_with_the_ground_truth(seed):
     _check_scene(f"procedural:{seed}", "all" if ALL_FRAMES else "some")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", LIBRARY, ids=lambda p: p.stem)
+def test_library_scenes_agree_with_the_ground_truth(path):
+    # furniture (tables, chairs, desks, shelves off the floor), thresholds, pillars, a door in
+    # an interior wall and doors in the outline (the scene ends beyond them)
+    assert len(_check_scene(str(path))) >= 10
+
+
+def test_furniture_and_outline_doors_agree_and_a_wrong_truth_is_caught():
+    # A frame of the cluttered office looking under a desk, and one of the corridor
+    # looking past its outline doors: the truth agrees; the truth that takes the table top's
+    # footprint from the floor (z0_m ignored), or counts floor beyond an outline door, fails.
+    from shapely.geometry import Polygon
+
+    from scenes.ground_truth import view_footprint
+
+    office = str(LIBRARY[[p.stem for p in LIBRARY].index("cluttered_office")])
+    scene, renderer = _renderer(office)
+    pose = scene.trajectory().poses[5]
+    hits = floor_hits(renderer, pose)
+    truth = observed_floor(scene, pose, SPEC)
+    good = compare_floor(hits, pose, truth)
+    assert good["iou"] >= MIN_IOU and good["worst_excess_m"] <= 0, good
+    top = next(o for o in scene.obstacles if o.name == "desk-2-top")
+    assert top.z0_m > 0 and truth.intersection(top.footprint()).area > 0.1   # floor under it
+    solid_top = truth.difference(top.footprint())
+    assert compare_floor(hits, pose, solid_top)["iou"] < 0.95
+
+    corridor = str(LIBRARY[[p.stem for p in LIBRARY].index("long_corridor")])
+    scene, renderer = _renderer(corridor)
+    for pose in scene.trajectory().poses:
+        beyond = view_footprint(pose, SPEC).difference(Polygon(scene.outline).buffer(0.2))
+        if beyond.area > 0.5:
+            break
+    truth = observed_floor(scene, pose, SPEC)
+    hits = floor_hits(renderer, pose)
+    assert compare_floor(hits, pose, truth)["iou"] >= MIN_IOU
+    assert compare_floor(hits, pose, truth.union(beyond))["iou"] < 0.9
+
+
+def test_truth_no_pixel_sees_counts_as_a_miss():
+    # The whole free floor of the L-room as the "truth" of one frame: the floor outside the
+    # view has no pixel, and the proof must count it missed (two-sided), not ignore it.
+    from scenes.ground_truth import free_floor
+
+    scene, renderer = _renderer("l_room-v1")
+    pose = scene.trajectory().poses[1]
+    hits = floor_hits(renderer, pose)
+    truth = observed_floor(scene, pose, SPEC)
+    everything = free_floor(scene)
+    result = compare_floor(hits, pose, everything)
+    assert result["unseen_truth_m2"] > 1.0
+    assert result["iou"] < 0.8
+    assert compare_floor(hits, pose, truth)["unseen_truth_m2"] < 0.01
 
 
 def test_the_agreement_detects_a_wrong_ground_truth():

@@ -197,7 +197,7 @@ INVALID = [
     (("obstacles",), [7], r"obstacles\[0\] must be a JSON object, got a number"),
     (BOX + ("center",), [3, None], r"obstacles\[0\]\.center\[1\] must be a number, got null"),
     (BOX + ("type",), "sphere",
-     r"obstacles\[0\]\.type must be one of 'box', 'cylinder', 'polygon', got 'sphere'"),
+     r"obstacles\[0\]\.type must be one of 'box', 'cylinder', 'polygon', 'table', .*got 'sphere'"),
     (BOX + ("type",), "cylinder", r"obstacles\[0\]\.size is not a known field"),
     (POSE + ("tilt_deg",), [1], r"poses\[1\]\.tilt_deg must be a number, got a list"),
     # non-finite numbers
