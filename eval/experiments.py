@@ -78,6 +78,8 @@ class Experiment:
         The thesis's figure number(s) of each of our figures.
     sections : dict of str to str
         The thesis's section of each part of the report.
+    scene_file : str, optional
+        A scene JSON file to run instead of the built-in ``scene`` (``run --scene-file``).
     """
 
     name: str
@@ -91,6 +93,7 @@ class Experiment:
     thesis_planes: tuple = ()
     figures: dict = field(default_factory=dict)
     sections: dict = field(default_factory=dict)
+    scene_file: str | None = None
 
     def thesis_value(self, key: str):
         """The thesis's figure for ``key`` (None when it reports none)."""
@@ -297,7 +300,12 @@ def run_experiment(experiment: Experiment, out: str | Path, *, spec, noise, seed
     from sim.capture import write_capture
 
     out = Path(out)
-    scene = get_scene(experiment.scene)
+    if experiment.scene_file is not None:
+        from scenes.io import load_scene_file
+
+        scene = load_scene_file(experiment.scene_file)
+    else:
+        scene = get_scene(experiment.scene)
     n = len(scene.trajectory(trajectory).poses)
     wall: dict[str, float] = {}
 

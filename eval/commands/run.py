@@ -120,6 +120,8 @@ def _run_experiment_command(name: str, out: Path, args) -> None:
     from eval.report import experiment_sections, key_numbers, write_report
 
     experiment = get_experiment(name)
+    if getattr(args, "scene_file", None):
+        experiment = _scene_file_experiment(experiment, args.scene_file)
     console.print(f"[bold]{experiment.title}[/bold]")
     runs = _run_seeds(experiment, out, args)
     if len(runs) > 1:
@@ -134,6 +136,18 @@ def _run_experiment_command(name: str, out: Path, args) -> None:
     _print_table(f"{name}: thesis vs floorbench{suffix}",
                  ["figure", "thesis", "source", "floorbench"], key_numbers(experiment, runs))
     _print_pose_comparison(runs)
+
+
+def _scene_file_experiment(base, path: str):
+    """``--scene-file``: ``base``'s settings (sensor, mapping, rotation source) on a scene file's
+    scene, with no thesis figures to compare against."""
+    from scenes.io import load_scene_file
+
+    scene = load_scene_file(path)   # a bad file stops here, naming the file and the field
+    return dataclasses.replace(
+        base, name=scene.name, scene=scene.name, scene_file=str(path),
+        title=f"{scene.name} ({path}) with {base.name}'s settings", thesis={},
+        initialisation=(), thesis_planes=())
 
 
 def _print_pose_comparison(runs: list) -> None:
@@ -265,6 +279,9 @@ def _run_table9(out: Path, args) -> None:
 
 def run(args) -> int:
     name = args.experiment
+    if getattr(args, "scene_file", None) and name not in ("exp1", "exp2"):
+        raise ValueError(f"--scene-file runs exp1's or exp2's settings on a scene file, not "
+                         f"{name!r}")
     out = Path(args.out) if args.out else Path("floorbench-out") / name
     started = time.perf_counter()
     if name == "table8":
@@ -307,6 +324,10 @@ def add_parser(sub) -> None:
     p.add_argument("--data", metavar="DIR",
                    help="real-tum: the tum_fr3_cabinet folder (default ../shared/realdata/...)")
     p.add_argument("--out", help="output folder (default ./floorbench-out/EXPERIMENT)")
+    p.add_argument("--scene-file", metavar="FILE",
+                   help="exp1/exp2: run the experiment's sensor and mapping settings on this "
+                        "scene JSON file instead (see scenes/io.py; scenes/library/ has "
+                        "examples), with the full report")
     p.add_argument("--seeds", type=int, default=1, metavar="N",
                    help="run seeds SEED .. SEED+N-1 and report mean and spread (default 1)")
     p.add_argument("--no-report", action="store_true",
