@@ -3,15 +3,23 @@
 A *suite* is two files in ``eval/baselines/``:
 
 - ``<suite>.toml``: its definition, in the sweep format (:mod:`eval.sweep`), plus a
-  ``[tolerances]`` table: ``metric = {direction = "lower" | "higher", tolerance = X}``, where
-  ``direction`` says which way is better and ``tolerance`` how far the metric may move the other
-  way (in the metric's unit) before it counts as worse;
+  ``[tolerances]`` table: ``metric = {direction = "lower" | "higher", tolerance = X,
+  relative = R}``, where ``direction`` says which way is better and ``tolerance`` how far the
+  metric may move the other way (in the metric's unit) before it counts as worse; with
+  ``relative``, a baseline near zero gets ``R * |baseline|`` instead when that is smaller (a
+  false-floor area of 0.0002 m^2 may not grow 40-fold under an absolute 0.01 m^2);
 - ``<suite>.json``: the baseline, written by ``floorbench regress --suite NAME --update``: the
   tolerances, and per case the parameters as the definition gives them, their canonical form,
-  the cell hash and the metrics measured.
+  the cell hash, the metrics measured and the per-stage fingerprints of its map
+  (:mod:`mapping.fingerprints`).
 
 :func:`compare` sets fresh records against a baseline and returns one :class:`Verdict` per
-(case, metric). A case keeps the parameters of its definition, not their canonical form, so that
+(case, metric), one ``changed`` verdict per pipeline stage whose fingerprint moved beyond its
+tolerance (``metric`` is ``"stage <name>"``, so a broken stage is named even when no score
+moved), and a ``worse`` ``"stage score"`` verdict when a case's summary rotation errors are not
+those of its own per-pair errors (a maximum over signed errors). The gate on the map's quality
+is the stable primary score ``boundary_error_cm``, never the single-placement
+``contour_error_cm`` (which moves by a pixel with the grid's placement). A case keeps the parameters of its definition, not their canonical form, so that
 a parameter added to the code later takes its default instead of invalidating the baseline (the
 canonical form is kept for the record and reported when it changed).
 """
@@ -30,7 +38,7 @@ from eval.sweep import (SweepError, Sweep, canonical_cell, cell_hash, flatten_pa
 
 __all__ = ["BASELINE_DIR", "BASELINE_SCHEMA", "DEFAULT_TOLERANCES", "Tolerance", "Verdict",
            "list_suites", "suite_paths", "load_baseline", "baseline_cells", "make_baseline",
-           "compare", "case_name"]
+           "compare", "case_name", "stage_verdicts"]
 
 #: Where the committed suites live.
 BASELINE_DIR = Path(__file__).parent / "baselines"
@@ -38,7 +46,7 @@ BASELINE_SCHEMA = 1
 
 #: Used for the metrics a suite's definition gives no tolerance for.
 DEFAULT_TOLERANCES: dict[str, dict[str, Any]] = {
-    "contour_error_cm": {"direction": "lower", "tolerance": 0.1},
+    "boundary_error_cm": {"direction": "lower", "tolerance": 0.1, "relative": 0.25},
     "contour_error_exact_cm": {"direction": "lower", "tolerance": 0.1},
     "gt_to_map_error_cm": {"direction": "lower", "tolerance": 0.1},
     "hausdorff95_cm": {"direction": "lower", "tolerance": 0.5},
@@ -46,8 +54,8 @@ DEFAULT_TOLERANCES: dict[str, dict[str, Any]] = {
     "precision": {"direction": "higher", "tolerance": 0.005},
     "recall": {"direction": "higher", "tolerance": 0.005},
     "coverage": {"direction": "higher", "tolerance": 0.005},
-    "false_floor_m2": {"direction": "lower", "tolerance": 0.01},
-    "rotation_error_max_deg": {"direction": "lower", "tolerance": 0.1},
+    "false_floor_m2": {"direction": "lower", "tolerance": 0.01, "relative": 0.25},
+    "rotation_error_max_deg": {"direction": "lower", "tolerance": 0.1, "relative": 0.25},
     "n_frames_used": {"direction": "higher", "tolerance": 0},
 }
 
@@ -62,29 +70,48 @@ class Tolerance:
         Which way is better.
     tolerance : float, >= 0, the metric's unit
         A move in the worse direction by more than this is a regression.
+    relative : float >= 0, optional
+        Near zero, a share of the baseline instead: the allowed move is
+        ``min(tolerance, relative * |baseline|)`` (relative where ``relative * |baseline|`` is
+        below ``tolerance``, absolute elsewhere).
     """
 
     direction: str
     tolerance: float
+    relative: float | None = None
 
     def __post_init__(self) -> None:
         if self.direction not in ("lower", "higher"):
             raise ValueError(f"direction must be 'lower' or 'higher', got {self.direction!r}")
-        if isinstance(self.tolerance, bool) or not isinstance(self.tolerance, (int, float)) \
-                or not math.isfinite(self.tolerance) or self.tolerance < 0:
-            raise ValueError(f"tolerance must be a finite number >= 0, got {self.tolerance!r}")
+        for name in ("tolerance", "relative"):
+            value = getattr(self, name)
+            if name == "relative" and value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
     def worsening(self, baseline: float, now: float) -> float:
         """How much worse ``now`` is than ``baseline`` (negative: better)."""
         return now - baseline if self.direction == "lower" else baseline - now
 
+    def allowed(self, baseline: float) -> float:
+        """How far the metric may move from ``baseline`` (the metric's unit)."""
+        if self.relative is None:
+            return float(self.tolerance)
+        return min(float(self.tolerance), self.relative * abs(baseline))
+
     def to_dict(self) -> dict:
-        return {"direction": self.direction, "tolerance": self.tolerance}
+        out = {"direction": self.direction, "tolerance": self.tolerance}
+        if self.relative is not None:
+            out["relative"] = self.relative
+        return out
 
 
 @dataclass(frozen=True)
 class Verdict:
-    """One metric of one case: ``status`` is ``ok``, ``better``, ``worse`` or ``failed``."""
+    """One metric (or stage) of one case: ``status`` is ``ok``, ``better``, ``worse``,
+    ``changed`` (a stage's fingerprint moved; ``metric`` is ``"stage <name>"``) or ``failed``."""
 
     case: str
     metric: str
@@ -231,7 +258,10 @@ def compare(baseline: dict, records: list[dict | None]) -> list[Verdict]:
     list of Verdict
         ``worse``: the metric moved the bad way by more than its tolerance, or is missing now;
         ``better``: it moved the good way by more than its tolerance (time to ``--update``);
-        ``failed``: the case raised, or was lost.
+        ``changed``: a stage's fingerprint moved beyond its tolerance (one verdict per stage
+        and case, ``metric = "stage <name>"``, the first differences in ``note``);
+        ``failed``: the case raised, or was lost. The metrics first, then the stages in
+        pipeline order.
     """
     verdicts = []
     tolerances: dict[str, Tolerance] = baseline["tolerances"]
@@ -250,11 +280,55 @@ def compare(baseline: dict, records: list[dict | None]) -> list[Verdict]:
                 status, note = "worse", "missing now"
             else:
                 worse_by = tolerance.worsening(before, now)
-                status = "worse" if worse_by > tolerance.tolerance + 1e-12 else \
-                    "better" if -worse_by > tolerance.tolerance + 1e-12 else "ok"
-                note = ""
+                allowed = tolerance.allowed(before)
+                status = "worse" if worse_by > allowed + 1e-12 else \
+                    "better" if -worse_by > allowed + 1e-12 else "ok"
+                note = "" if allowed == tolerance.tolerance else f"allowed {allowed:.3g}"
             verdicts.append(Verdict(case["name"], metric, before, now, tolerance, status, note))
+        verdicts += _score_consistency(case["name"], record["metrics"])
+        verdicts += stage_verdicts(case["name"], case.get("fingerprints"),
+                                   record["metrics"].get("fingerprints"))
     return verdicts
+
+
+def _score_consistency(name: str, metrics: dict) -> list[Verdict]:
+    """A ``worse`` ``"stage score"`` verdict when the summary rotation errors are not the
+    maximum and mean of the case's absolute per-pair errors."""
+    errors = metrics.get("rotation_error_deg")
+    if not isinstance(errors, list) or not errors:
+        return []
+    magnitudes = [abs(float(e)) for e in errors]
+    wrong = []
+    for key, expected in (("rotation_error_max_deg", max(magnitudes)),
+                          ("rotation_error_mean_deg", sum(magnitudes) / len(magnitudes))):
+        got = _number(metrics.get(key))
+        if got is not None and abs(got - expected) > 1e-9 * max(1.0, expected):
+            wrong.append(f"{key} {got:.4g} is not that of the absolute per-pair errors "
+                         f"({expected:.4g})")
+    if not wrong:
+        return []
+    return [Verdict(name, "stage score", None, None, None, "worse", "; ".join(wrong))]
+
+
+def stage_verdicts(name: str, before: dict | None, now: dict | None) -> list[Verdict]:
+    """One ``changed`` verdict per stage whose fingerprint moved (see
+    :func:`mapping.fingerprints.compare_fingerprints`); none when the baseline has no
+    fingerprints (an old baseline) and ``worse`` when the fresh record has none."""
+    from mapping.fingerprints import compare_fingerprints
+
+    if before is None:
+        return []
+    if now is None:
+        return [Verdict(name, "stage -", None, None, None, "worse", "no fingerprints now")]
+    by_stage: dict[str, list] = {}
+    for change in compare_fingerprints(before, now):
+        by_stage.setdefault(change.stage, []).append(change)
+    out = []
+    for stage, changes in by_stage.items():
+        shown = "; ".join(c.describe() for c in changes[:3])
+        more = f"; and {len(changes) - 3} more" if len(changes) > 3 else ""
+        out.append(Verdict(name, f"stage {stage}", None, None, None, "changed", shown + more))
+    return out
 
 
 def make_baseline(sweep: Sweep, records: list[dict], *, suite: str, definition: str,
@@ -278,7 +352,8 @@ def make_baseline(sweep: Sweep, records: list[dict], *, suite: str, definition: 
                       "hash": cell_hash(cell),
                       "canonical": cell,
                       "metrics": {k: v for k, v in record["metrics"].items()
-                                  if not isinstance(v, (list, dict))}})
+                                  if not isinstance(v, (list, dict))},
+                      "fingerprints": record["metrics"].get("fingerprints")})
     names = [c["name"] for c in cases]
     for k, case in enumerate(cases):  # names must tell the cases apart
         if names.count(case["name"]) > 1:

@@ -179,7 +179,8 @@ class Sweep:
                 and len({json.dumps(f.get(k), sort_keys=True) for f in flat}) > 1]
 
 
-def load_sweep(path: str | os.PathLike, *, default_seed: int = 0) -> Sweep:
+def load_sweep(path: str | os.PathLike, *, default_seed: int = 0,
+               max_cells: int | None = None) -> Sweep:
     """Read and validate a sweep TOML file.
 
     Parameters
@@ -202,19 +203,25 @@ def load_sweep(path: str | os.PathLike, *, default_seed: int = 0) -> Sweep:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise SweepError(f"{path}: cannot read the sweep file: {exc}") from None
     try:
-        return sweep_from_dict(data, name=path.stem, source=str(path), default_seed=default_seed)
+        return sweep_from_dict(data, name=path.stem, source=str(path), default_seed=default_seed,
+                               max_cells=max_cells)
     except SweepError as exc:
         raise SweepError(f"{path}: {exc}") from None
 
 
 def sweep_from_dict(data: dict, *, name: str = "sweep", source: str = "",
-                    default_seed: int = 0) -> Sweep:
-    """Build a :class:`Sweep` from the parsed TOML layout (see the module docstring)."""
+                    default_seed: int = 0, max_cells: int | None = None) -> Sweep:
+    """Build a :class:`Sweep` from the parsed TOML layout (see the module docstring).
+
+    ``max_cells`` (default :data:`MAX_CELLS`) bounds the cells, counted before any is built.
+    """
     if not isinstance(data, dict):
         raise SweepError(f"a sweep must be a table, got {type(data).__name__}")
     unknown = sorted(set(data) - _SWEEP_KEYS)
     if unknown:
         raise SweepError(f"unknown key {unknown[0]!r} (known: {', '.join(sorted(_SWEEP_KEYS))})")
+    _check_sweep_name(data.get("name", name))
+    _check_cell_count(data, MAX_CELLS if max_cells is None else max_cells)
     base = _flatten_layer(_table(data, "base", {}), "base")
     entries = data.get("list", [{}])
     if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
@@ -272,6 +279,52 @@ def sweep_from_dict(data: dict, *, name: str = "sweep", source: str = "",
                  labels=tuple(labels),
                  description=str(description), metrics=tuple(metrics), plots=tuple(plots),
                  source=source, raw=data)
+
+
+#: Most cells a sweep file may expand to unless ``max_cells`` (``--max-cells``) lifts it.
+MAX_CELLS = 10_000
+
+
+def _check_sweep_name(name: Any) -> None:
+    """The name becomes a folder under floorbench-out/sweeps/: a plain name, as scene names."""
+    if (not isinstance(name, str) or not name or name != name.strip() or name in (".", "..")
+            or any(c in name for c in "/\\\0") or len(name) > 200):
+        raise SweepError(f"name must be a plain name without '/', '\\', '..' or surrounding "
+                         f"spaces (it names the results folder), got {name!r:.80}")
+
+
+def _range_length(value: Any) -> int:
+    """How many values ``"A..B"`` / ``"prefix:A..B"`` stands for (1 for anything else)."""
+    match = _RANGE.match(value) if isinstance(value, str) else None
+    if match is None:
+        return 1
+    return max(0, int(match["stop"]) - int(match["start"]) + 1)
+
+
+def _check_cell_count(data: dict, max_cells: int) -> None:
+    """Count the cells of a sweep from its axes' lengths, before expanding any range."""
+    if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 1:
+        raise ValueError(f"max_cells must be an integer >= 1, got {max_cells!r}")
+    total = 1
+
+    def walk(node: Any) -> None:
+        nonlocal total
+        if isinstance(node, dict):
+            for value in node.values():
+                walk(value)
+            return
+        values = node if isinstance(node, list) else [node]
+        total *= max(1, sum(_range_length(v) for v in values))
+
+    grid = data.get("grid", {})
+    walk(grid if isinstance(grid, dict) else {})
+    entries = data.get("list") if isinstance(data.get("list"), list) else [{}]
+    base = data.get("base") if isinstance(data.get("base"), dict) else {}
+    total *= max(1, sum(_range_length((e if isinstance(e, dict) else {}).get(
+        "scene", base.get("scene"))) for e in entries or [{}]))
+    if total > max_cells:
+        raise SweepError(f"{total} cells, more than the limit {max_cells} (lift it with "
+                         "--max-cells)")
 
 
 def _table(data: dict, key: str, default):
@@ -549,15 +602,25 @@ def _finite(value: Any) -> Any:
 def _metrics_of(score: dict, result) -> dict[str, Any]:
     metrics = {key: _finite(score.get(key)) for key in METRIC_KEYS if key in score}
     rotations = [float(r) for r in score.get("rotation_error_deg") or []]
-    metrics["rotation_error_max_deg"] = max(rotations) if rotations else 0.0
-    metrics["rotation_error_mean_deg"] = sum(rotations) / len(rotations) if rotations else 0.0
+    # absolute errors: a -5 deg error is as bad as +5 (the per-pair list keeps the sign)
+    magnitudes = [abs(r) for r in rotations]
+    metrics["rotation_error_max_deg"] = max(magnitudes) if magnitudes else 0.0
+    metrics["rotation_error_mean_deg"] = sum(magnitudes) / len(magnitudes) if magnitudes else 0.0
     metrics["n_frames"] = len(result.frames)
     metrics["n_frames_used"] = sum(1 for f in result.frames if f.skipped is None)
     metrics["rotation_error_deg"] = rotations
+    if "boundary_error_cm" in score:  # the stable primary score (regress gates on it)
+        metrics["boundary_error_cm"] = _finite(score["boundary_error_cm"])
     for key, value in (score.get("extra") or {}).items():
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             metrics.setdefault(key, _finite(float(value)))
-    return {key: _finite(value) for key, value in metrics.items()}
+    metrics = {key: _finite(value) for key, value in metrics.items()}
+    # what each stage produced, as map.json records it (eval/regress.py compares them)
+    from mapping.fingerprints import map_fingerprint
+    from mapping.map_io import map_to_dict
+
+    metrics["fingerprints"] = map_fingerprint(map_to_dict(result))
+    return metrics
 
 
 def run_cell(cell: dict, keep_dir: str | None = None) -> dict:
@@ -598,7 +661,8 @@ def run_cell(cell: dict, keep_dir: str | None = None) -> dict:
             work = Path(keep_dir) / "cells" / key
             work.mkdir(parents=True, exist_ok=True)
         else:
-            work = Path(tempfile.mkdtemp(prefix=f"floorbench-cell-{key}-"))
+            # the PID lets a later sweep remove it once this worker is gone (eval/outputs.py)
+            work = Path(tempfile.mkdtemp(prefix=f"floorbench-cell-{key}-{os.getpid()}-"))
         noise = dict(cell["noise"])
         clock = time.perf_counter()
         write_capture(_scene(cell["scene"]), work / "capture",
@@ -729,6 +793,27 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _start_worker(parent_pid: int) -> None:
+    """A pool worker's start: Ctrl-C is the parent's; SIGTERM cleans up (the cell's temporary
+    folder) on the way out; and the worker ends when its parent dies, even by SIGKILL."""
+    import signal
+    import threading
+
+    from kinect_model.atomic import _raise_terminated
+
+    _ignore_sigint()
+    signal.signal(signal.SIGTERM, _raise_terminated)
+
+    def watch_parent() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGTERM)  # let the running cell clean up ...
+        time.sleep(5.0)
+        os._exit(1)                           # ... but do not outlive the parent for long
+
+    threading.Thread(target=watch_parent, name="floorbench-parent-watch", daemon=True).start()
+
+
 class _ProcessBackend:
     def __init__(self, workers: int):
         import multiprocessing
@@ -736,7 +821,8 @@ class _ProcessBackend:
 
         # spawn, not fork: the parent holds threads (rich's refresh, MuJoCo's) and fork can
         # deadlock on their locks
-        self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
+        self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
+                                        initargs=(os.getpid(),),
                                         mp_context=multiprocessing.get_context("spawn"))
         self.description = f"{workers} local worker process{'es' if workers != 1 else ''}"
 
@@ -787,11 +873,20 @@ class _DaskBackend:
         return as_completed(futures)
 
     def cancel(self, futures) -> list:
-        self.client.cancel([f for f in futures if not f.done()])
-        return []
+        """Cancel the cells no worker has started; return the running ones (to be waited for)."""
+        try:
+            running_keys = {key for keys in self.client.processing().values() for key in keys}
+        except (OSError, TimeoutError):
+            running_keys = set()
+        running = [f for f in futures if not f.done() and f.key in running_keys]
+        self.client.cancel([f for f in futures if not f.done() and f.key not in running_keys])
+        return running
 
     def wait(self, futures):
-        return None
+        from distributed import wait
+
+        if futures:
+            wait(futures)
 
     def close(self, *, abandon: bool = False) -> None:
         self.client.close()

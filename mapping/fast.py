@@ -654,7 +654,9 @@ def map_capture_fast(capture_dir, params=None, progress=None):
     Each frame is read, its floor found and merged (:func:`map_frame_fast`) and OR-ed into an
     :class:`IncrementalFloorMap`; the contour is traced once, at the end, as in the faithful
     pipeline (thesis 2.6). No decimation, no removal of common points (the raster union makes
-    it unnecessary), rotation from the odometry.
+    it unnecessary), rotation from the odometry (``params.rotation_source="planes"`` or a
+    ``pose_source`` other than ``"odometry"`` raises ValueError: this mode finds no walls).
+    The result's ``params`` have ``mode="fast"``.
 
     Parameters
     ----------
@@ -670,6 +672,8 @@ def map_capture_fast(capture_dir, params=None, progress=None):
     Raises
     ------
     CaptureError, PlyFormatError, NoFloorFound
+    ValueError
+        For a rotation or pose source other than the odometry.
     """
     import time
 
@@ -680,7 +684,14 @@ def map_capture_fast(capture_dir, params=None, progress=None):
     from mapping.pipeline import trace_map_contours
     from mapping.results import FrameResult, MapResult
 
+    import dataclasses
+
+    from mapping.fingerprints import with_fingerprint
+
     params = PipelineParams() if params is None else params
+    # what map.json records is what ran: this mode, with the odometry's rotation (a
+    # rotation_source="planes" is refused here, by PipelineParams, with one clear line)
+    params = dataclasses.replace(params, mode="fast")
     fast = fast_params_from(params)
     frames_in = read_capture(capture_dir)
     floor_map = IncrementalFloorMap(fast.pixel_size_m)
@@ -714,6 +725,8 @@ def map_capture_fast(capture_dir, params=None, progress=None):
             timings_s={"read": read_s, "ransac_and_floor": map_s, "merge": add_s},
             levelling=None if mapped is None else "floor_plane",
             rotation_from=None if mapped is None else "odometry"))
+        results[-1] = with_fingerprint(results[-1], floor_index=None if mapped is None else 0,
+                                       raster_cells=None if mapped is None else len(mapped.cells))
         if progress is not None:
             progress(index, len(frames_in))
     if floor_map.area_m2 == 0:

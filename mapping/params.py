@@ -16,6 +16,7 @@ from typing import Any, Literal
 
 __all__ = [
     "EXPERIMENT_PARAMS",
+    "RULE_PARAMS",
     "CommonPointsParams",
     "ContourParams",
     "DecimationParams",
@@ -27,6 +28,7 @@ __all__ = [
     "RasterParams",
     "PoseParams",
     "RegionGrowingParams",
+    "WallParams",
 ]
 
 RasterFill = Literal["triangles", "points"]
@@ -38,6 +40,7 @@ CommonTest = Literal["all_vertices", "centroid"]
 Direction = Literal["clockwise", "counterclockwise"]
 FirstStep = Literal["N", "NE", "E", "SE", "S", "SW", "W", "NW"]
 PixelToWorld = Literal["edges", "centre", "thesis"]
+MappingMode = Literal["faithful", "fast"]
 
 
 def _fail(cls: object, name: str, requirement: str, value: object) -> None:
@@ -214,6 +217,42 @@ class MergeParams:
 
 
 @dataclass(frozen=True)
+class WallParams:
+    """Which vertical planes count as walls for the rotation and the pose (issue 19).
+
+    A plane's inliers a little above the floor are binned along its horizontal direction; the
+    longest run of occupied bins (gaps up to ``max_gap_m`` bridged) is its *extent*. A plane
+    fitted to a pillar, or cutting across a corridor through a pillar and two wall strips, has
+    a short run; a wall, a desk front or a cabinet front a long one.
+
+    Parameters
+    ----------
+    min_extent_m : float, metres
+        A vertical plane is a wall when its extent is at least this...
+    min_points : int
+        ... and at least this many of its (stored, subsampled) inliers lie in that run.
+    bin_m, max_gap_m : float, metres
+        Bin width along the plane and the widest gap a run bridges.
+    min_height_m : float, metres
+        Inliers lower than this above the floor are not counted (the floor's strip along
+        the plane's foot).
+    """
+
+    min_extent_m: float = 0.5
+    min_points: int = 30
+    bin_m: float = 0.05
+    max_gap_m: float = 0.1
+    min_height_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check_range(self, "min_extent_m", 0.0, math.inf)
+        _check_int(self, "min_points", 0)
+        _check_positive(self, "bin_m")
+        _check_range(self, "max_gap_m", 0.0, math.inf)
+        _check_range(self, "min_height_m", 0.0, math.inf)
+
+
+@dataclass(frozen=True)
 class PoseParams:
     """The pose between consecutive frames from their planes (thesis ch. 4's future work).
 
@@ -384,6 +423,9 @@ class ContourParams:
         Also compute ``contour_subpixel_m``: marching squares at 0.5 on a floor-coverage
         raster (the floor rasterised at ``pixel / subpixel_supersample``, block-averaged).
     subpixel_supersample : int
+    min_piece_area_m2 : float, square metres
+        Every floor region at least this large is a piece of the map's contour
+        (``contour_pieces_m`` of ``map.json``, all scored); the largest always is.
     """
 
     connectivity: int = 8
@@ -393,6 +435,7 @@ class ContourParams:
     min_hole_pixels: int = 1
     subpixel: bool = True
     subpixel_supersample: int = 5
+    min_piece_area_m2: float = 0.05
 
     def __post_init__(self) -> None:
         _check_choice(self, "connectivity", (4, 8))
@@ -403,6 +446,7 @@ class ContourParams:
         if not isinstance(self.subpixel, bool):
             _fail(self, "subpixel", "a bool", self.subpixel)
         _check_int(self, "subpixel_supersample", 1)
+        _check_range(self, "min_piece_area_m2", 0.0, math.inf)
 
 
 @dataclass(frozen=True)
@@ -426,6 +470,12 @@ class PipelineParams:
         refined by point-to-plane ICP on the floor and wall points.
     pose, map_planes
         Parameters of the plane-based pose and of merging planes across frames.
+    walls : WallParams
+        Which vertical planes are walls for the rotation and the pose.
+    mode : {"faithful", "fast"}
+        :func:`mapping.pipeline.map_capture` runs the thesis's pipeline, or the fast mode
+        (:func:`mapping.fast.map_capture_fast`, odometry rotation only: with ``"fast"``,
+        ``rotation_source`` and ``pose_source`` must be ``"odometry"``).
     """
 
     decimation: DecimationParams = field(default_factory=DecimationParams)
@@ -441,12 +491,14 @@ class PipelineParams:
     pose_source: PoseSource = "odometry"
     pose: PoseParams = field(default_factory=PoseParams)
     map_planes: MapPlanesParams = field(default_factory=MapPlanesParams)
+    mode: MappingMode = "faithful"
+    walls: WallParams = field(default_factory=WallParams)
 
     _SECTIONS = {"decimation": DecimationParams, "ransac": RansacParams,
                  "region_growing": RegionGrowingParams, "raster": RasterParams,
                  "floor": FloorParams, "merge": MergeParams,
                  "common_points": CommonPointsParams, "contour": ContourParams,
-                 "pose": PoseParams, "map_planes": MapPlanesParams}
+                 "pose": PoseParams, "map_planes": MapPlanesParams, "walls": WallParams}
 
     def __post_init__(self) -> None:
         for name, cls in self._SECTIONS.items():
@@ -456,6 +508,13 @@ class PipelineParams:
             _fail(self, "rotation_source", "'odometry' or 'planes'", self.rotation_source)
         _check_choice(self, "pose_source", ("odometry", "planes", "icp"))
         _check_int(self, "seed", 0)
+        _check_choice(self, "mode", ("faithful", "fast"))
+        if self.mode == "fast" and (self.rotation_source, self.pose_source) != ("odometry",
+                                                                               "odometry"):
+            raise ValueError("PipelineParams: mode='fast' finds no walls and takes the rotation "
+                             "and translation from the odometry; rotation_source="
+                             f"{self.rotation_source!r} / pose_source={self.pose_source!r} need "
+                             "mode='faithful'")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (JSON/TOML ready)."""
@@ -549,6 +608,19 @@ def merge_params_dicts(base: dict[str, Any], override: dict[str, Any]) -> dict[s
             merged[key] = value
     return merged
 
+
+#: Rule sets (``--rules``), as overrides in ``from_dict`` layout. ``"floorbench"`` is this
+#: benchmark's defaults: a pixel is floor when its centre lies in a floor triangle and the
+#: traced region goes back to metres along its pixels' outer edges. ``"thesis"`` is the
+#: thesis's own rules (2.6): a pixel is floor when it holds a floor point, the traced boundary
+#: pixels go back to metres as ``x = min(x) + p j``, ``y = max(y) - p i`` (1-based), and there is
+#: no sub-pixel contour; it is scored on its outer contour only (``eval.score``).
+RULE_PARAMS: dict[str, dict[str, Any]] = {
+    "floorbench": {"raster": {"fill": "triangles"},
+                   "contour": {"pixel_to_world": "edges", "subpixel": True}},
+    "thesis": {"raster": {"fill": "points"},
+               "contour": {"pixel_to_world": "thesis", "subpixel": False}},
+}
 
 #: The thesis's settings per experiment (chapter 3): 6000 faces in both (3.1.1, 3.2.1);
 #: RANSAC 0.8 cm / 20 % (exp1) and 1.5 cm / 12 % (exp2); normal threshold 0.3; pixels of

@@ -30,6 +30,7 @@ from mapping.contour import (
     trace_contours,
 )
 from mapping.decimate import decimate
+from mapping.fingerprints import with_fingerprint
 from mapping.floor import (
     floor_from_tilt,
     identify_floor,
@@ -39,7 +40,7 @@ from mapping.floor import (
 )
 from mapping.map_io import read_map, write_map
 from mapping.map_planes import PlaneObservation, merge_planes
-from mapping.merge import match_walls, rotation_z, transform_to_map
+from mapping.merge import match_walls, rotation_z, transform_to_map, wall_mask
 from mapping.params import PipelineParams
 from mapping.pose import (
     along_wall_offset,
@@ -195,6 +196,17 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
         translation_b = tuple(np.asarray(translation_a) + rotation_z(
             previous_result.rotation_deg)[:2, :2] @ odometry_step[1][:2])
 
+    # Which vertical planes may be walls (issue 19: a pillar's plane, or one cut across a
+    # corridor through a pillar, is not), from the same subsampled inliers stored per frame.
+    max_points = params.map_planes.max_points_per_plane
+    eligible = wall_mask([_subsample(q, max_points) for q in all_points], pose_levelled,
+                         floor.offset, params.walls)
+    previous_eligible = None
+    if previous_result is not None and previous_result.plane_points_levelled is not None \
+            and previous_result.pose_planes_levelled is not None:
+        previous_eligible = wall_mask(previous_result.plane_points_levelled,
+                                      previous_result.pose_planes_levelled,
+                                      previous_result.sensor_height_m, params.walls)
     matches = []
     if previous_planes_levelled is not None:
         prior = frame.rotation_deg - (previous_odometry_rotation_deg
@@ -206,7 +218,10 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
             sizes_a=previous_plane_sizes, sizes_b=plane_sizes,
             min_wall_fraction=params.merge.min_wall_fraction,
             translation_a=translation_a, translation_b=translation_b,
-            rotation_a_deg=previous_rotation_deg or 0.0)
+            rotation_a_deg=previous_rotation_deg or 0.0,
+            eligible_a=None if previous_eligible is None
+            else previous_eligible[:len(previous_planes_levelled)],
+            eligible_b=eligible[:len(planes_levelled)])
     estimated = matches[0].angle_deg if matches else None
     pose_matches = []
     if chained:
@@ -215,7 +230,8 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
             gate_deg=params.pose.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
             translation_a=translation_a, translation_b=translation_b,
             rotation_a_deg=previous_rotation_deg or 0.0,
-            max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global")
+            max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global",
+            eligible_a=previous_eligible, eligible_b=eligible)
     rotation, rotation_from = frame.rotation_deg, "odometry"
     translation = tuple(float(v) for v in frame.translation_m)
     relative = None
@@ -231,6 +247,12 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     elif params.rotation_source == "planes" and previous_rotation_deg is not None \
             and estimated is not None:
         rotation, rotation_from = previous_rotation_deg + estimated, "planes"
+    elif params.rotation_source == "planes" and previous_rotation_deg is not None \
+            and previous_odometry_rotation_deg is not None:
+        # No wall matched: the previous estimate plus the odometry's step (issue 19), not the
+        # odometry's absolute heading with all its drift.
+        rotation = previous_rotation_deg + (frame.rotation_deg - previous_odometry_rotation_deg)
+        rotation_from = "odometry_step"
     vertices_map = transform_to_map(levelled, translation, rotation)
     triangles_map = vertices_map[faces[region]]
     timings["merge"] = time.perf_counter() - clock
@@ -420,6 +442,11 @@ def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: Frame
               "relative_camera": {"rotation": rotation_cam.tolist(),
                                   "translation_m": [float(v) for v in translation_cam]}}
     if relative is not None:
+        # what the planes fixed of this step (issue 19): the rotation needs three independent
+        # normals (floor and two walls), each horizontal axis a wall across it
+        record["planes_constrain"] = {
+            "rotation": relative[0].rotation_axes_from_planes == 3,
+            "translation_axes": int(max(0, relative[0].translation_axes_from_planes - 1))}
         record["relative_levelled"] = relative[0].to_dict()
         record["translation_components"] = [{"direction": direction, "from": source}
                                             for direction, source in relative[2]]
@@ -453,7 +480,8 @@ def trace_map_contours(raster, params: PipelineParams):
     c = params.contour
     return trace_contours(raster, connectivity=c.connectivity, first_step=c.first_step,
                           direction=c.direction, pixel_to_world=c.pixel_to_world,
-                          min_hole_pixels=c.min_hole_pixels)
+                          min_hole_pixels=c.min_hole_pixels,
+                          min_piece_area_m2=c.min_piece_area_m2)
 
 
 def remove_common_points(triangles_map: np.ndarray, previous_triangles_map: np.ndarray,
@@ -523,6 +551,10 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     """
     if not isinstance(params, PipelineParams):
         raise TypeError(f"params must be a PipelineParams, got {type(params).__name__}")
+    if params.mode == "fast":
+        from mapping.fast import map_capture_fast
+
+        return map_capture_fast(capture_dir, params, progress)
     frames_in = read_capture(capture_dir)
     results: list[FrameResult] = []
     warnings: list[str] = []
@@ -550,13 +582,19 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                     result.estimated_rotation_deg is None:
                 # The thesis's fallback, not a fault: consecutive frames may share no wall.
                 notes.append(f"frame {index} ({frame.file}): no wall matched the previous "
-                             "frame's; odometry rotation used")
+                             "frame's; the previous rotation plus the odometry's step used")
+            if result.pose is not None and result.pose.get("planes_constrain") is not None \
+                    and not result.pose["planes_constrain"]["rotation"]:
+                notes.append(f"frame {index} ({frame.file}): the planes do not constrain the "
+                             f"pose step ({result.pose['n_walls']} walls matched); the "
+                             "odometry's step used")
             if result.levelling == "manifest_tilt":
                 warnings.append(f"frame {index} ({frame.file}): no floor plane; levelled from "
                                 "the manifest's tilt_deg")
             result = _remove_common(result, kept, params)
             kept.append(result.floor_triangles_map)
             previous, previous_input = result, frame
+        result = with_fingerprint(result)  # what each stage produced (for regress)
         results.append(result)
         if progress is not None:
             progress(index, len(frames_in))

@@ -20,6 +20,7 @@ when it is None); :func:`mapping.map_io.read_artifacts` reads it back as
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -211,6 +212,9 @@ class FrameResult:
     # Not serialised: the wall segment ends of those planes (mapping.pose.SegmentEnd, levelled
     # frame), for the translation along parallel walls; empty with ``pose_source="odometry"``.
     pose_plane_ends: list = field(default_factory=list, repr=False)
+    # What each stage produced for this frame (mapping.fingerprints.frame_fingerprint), for
+    # ``floorbench regress``; None until the pipeline sets it.
+    fingerprint: dict | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready dict (without the arrays)."""
@@ -226,6 +230,7 @@ class FrameResult:
             "rotation_matches": self.rotation_matches,
             "n_floor_faces_kept": self.n_floor_faces_kept,
             "pose": self.pose, "pose_planes": self.pose_planes,
+            "fingerprint": self.fingerprint,
         }
 
 
@@ -278,6 +283,16 @@ class MapResult:
     contour_subpixel_m: np.ndarray | None = None
     notes: list[str] = field(default_factory=list)
     map_planes: list = field(default_factory=list)
+
+    @functools.cached_property
+    def contour_pieces_m(self) -> list[tuple[np.ndarray, list[np.ndarray]]]:
+        """Every piece of the map's contour, ``[(outer (k, 2), [hole (h, 2), ...]), ...]``,
+        metres, map frame, the largest (``contour_m``, ``contour_holes_m``) first: the raster's
+        regions of at least ``params.contour.min_piece_area_m2``, traced with the contour
+        settings (:func:`mapping.pipeline.trace_map_contours`)."""
+        from mapping.pipeline import trace_map_contours
+
+        return trace_map_contours(self.raster, self.params).pieces_m
 
     @property
     def wall_segments_m(self) -> list[np.ndarray]:

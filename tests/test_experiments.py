@@ -9,7 +9,19 @@ import json
 import pytest
 
 from eval.cli import main
-from eval.experiments import THESIS_TABLE8, THESIS_TABLE9, get_experiment
+from eval.experiments import get_experiment
+
+#: Thesis Table 8 (error of the contour, cm, by faces after decimation and pixel size) and
+#: Table 9 (seconds per frame and step), copied from the thesis text, not from eval.experiments.
+THESIS_TABLE8 = {(1000, 0.05): 3.75, (1000, 0.1): 4.68, (1000, 0.2): 7.67,
+                 (3000, 0.05): 3.91, (3000, 0.1): 4.29, (3000, 0.2): 6.19,
+                 (6000, 0.05): 1.34, (6000, 0.1): 3.30, (6000, 0.2): 5.13}
+THESIS_TABLE9 = {"exp1": {"read": 3.0, "decimate": 1.5, "ransac": 0.015,
+                          "region_growing": 10.0, "total": 15.5},
+                 "exp2": {"read": 10.0, "decimate": 6.0, "ransac": 0.04,
+                          "region_growing": 22.0, "total": 40.0}}
+#: Frames and RANSAC planes per frame of the thesis's experiments (Tables 3 and 6).
+THESIS_PLANES_PER_FRAME = {"exp1": [3, 3, 3], "exp2": [2, 2, 2, 4, 4, 2, 2]}
 
 FIGURES = ["decimated_points", "planes_per_frame", "region_growing", "merged_frames",
            "merged_floor", "binary_image", "contour_pixels", "contour"]
@@ -141,9 +153,11 @@ def test_experiments_use_the_thesis_rotation_method():
     for name in ("exp1", "exp2"):
         experiment = get_experiment(name)
         assert experiment.rotation_source == "planes"
-        assert len(experiment.initialisation) == experiment.thesis_value("n_frames")
-        assert [len(p) for p in experiment.thesis_planes] == \
-            experiment.thesis_value("planes_per_frame")
+        planes = THESIS_PLANES_PER_FRAME[name]
+        assert len(experiment.initialisation) == len(planes)
+        assert experiment.thesis_value("n_frames") == len(planes)
+        assert [len(p) for p in experiment.thesis_planes] == planes
+        assert experiment.thesis_value("planes_per_frame") == planes
 
 
 def test_noisy_odometry_is_mapped_three_ways_beside_the_true_odometry(tmp_path):

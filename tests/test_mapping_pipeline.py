@@ -172,3 +172,60 @@ def test_manifest_tilt_levels_a_frame_without_a_floor_plane(tmp_path):
     with pytest.raises(NoFloorFound, match="no floor found"):
         map_capture(folder, PipelineParams(floor=FloorParams(max_tilt_deg=1.0,
                                                              fallback="skip")))
+
+
+# A turn (thesis 2.5): the sensor stays put and turns 20 deg left twice while its odometry reports
+# 27 deg per step, 7 deg too much (the match gate is 10 deg, so each step's walls still match;
+# the odometry's heading drifts 14 deg by the last frame, beyond the gate).
+TURN_TRUE_DEG = (0.0, 20.0, 40.0)
+TURN_ODOMETRY_DEG = (0.0, 27.0, 54.0)
+
+
+def _rz(degrees: float) -> np.ndarray:
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _write_turn_capture(folder):
+    """A floor, a far wall (x = -3.5) and a side wall (y = 1.5) in the map frame, seen by a
+    sensor at the origin turned by TURN_TRUE_DEG (p_map = Rz(yaw) p_levelled)."""
+    floor = grid_mesh([-3.5, -1.5, -HEIGHT], [2.5, 0, 0], [0, 3.0, 0], 25, 30)
+    far = grid_mesh([-3.5, -1.5, -HEIGHT], [0, 3.0, 0], [0, 0, 1.2], 30, 12)
+    side = grid_mesh([-3.5, 1.5, -HEIGHT], [0, 0, 1.2], [2.5, 0, 0], 12, 25)
+    vertices_map, faces = weld_meshes(weld_meshes(floor, far), side)
+    rng = np.random.default_rng(1)
+    (folder / "frames").mkdir(parents=True)
+    entries = []
+    for k, (yaw, odometry) in enumerate(zip(TURN_TRUE_DEG, TURN_ODOMETRY_DEG)):
+        levelled = vertices_map @ _rz(yaw)           # Rz(-yaw) p for every row p
+        levelled = levelled + rng.normal(0.0, 0.001, size=levelled.shape)
+        name = f"frames/frame_{k:03d}.ply"
+        write_ply(folder / name, levelled @ camera_axes_in_levelled(-10.0), faces)
+        entries.append({"file": name, "odometry": {"translation_m": [0.0, 0.0],
+                                                   "rotation_deg": odometry}})
+    (folder / "capture.json").write_text(json.dumps({"schema_version": 1, "kind": "real",
+                                                     "frames": entries}))
+    return folder
+
+
+def test_plane_rotation_is_previous_plus_estimated_not_the_drifting_odometry(tmp_path):
+    capture = _write_turn_capture(tmp_path / "turn")
+    result = map_capture(capture, PipelineParams(rotation_source="planes"))
+    write_map(result, tmp_path / "map")
+    frames = json.loads((tmp_path / "map" / "map.json").read_text())["frames"]
+    assert [f["rotation_from"] for f in frames[1:]] == ["planes", "planes"]
+    for k in (1, 2):
+        # the thesis's step: this frame's rotation is the previous one plus the wall estimate
+        assert frames[k]["rotation_deg"] == pytest.approx(
+            frames[k - 1]["rotation_deg"] + frames[k]["estimated_rotation_deg"], abs=1e-9)
+        assert frames[k]["estimated_rotation_deg"] == pytest.approx(20.0, abs=0.5)
+        assert frames[k]["rotation_deg"] == pytest.approx(TURN_TRUE_DEG[k], abs=0.5)
+        assert abs(frames[k]["rotation_deg"] - TURN_ODOMETRY_DEG[k]) > 6.0
+        # map.json's fingerprint records what was used, and from where
+        assert frames[k]["fingerprint"]["rotation"] == {
+            "used_deg": pytest.approx(frames[k]["rotation_deg"], abs=1e-5), "source": "planes",
+            "estimated_deg": pytest.approx(frames[k]["estimated_rotation_deg"], abs=1e-5)}
+    # with the odometry's rotation the same capture is merged 7 and 14 deg off
+    odometry = map_capture(capture, PipelineParams(rotation_source="odometry"))
+    assert [f.rotation_deg for f in odometry.frames] == list(TURN_ODOMETRY_DEG)
+    assert [f.rotation_from for f in odometry.frames] == ["odometry"] * 3

@@ -1,6 +1,7 @@
 """Region growing over triangles (thesis 2.4)."""
 
 import numpy as np
+import pytest
 
 from mapping.params import RegionGrowingParams
 from mapping.ransac import Plane, normalise_plane
@@ -93,3 +94,40 @@ def test_face_adjacency_matches_brute_force_including_a_non_manifold_edge():
     assert adjacency[0].tolist()[:3] == [1, 2, 3]
     assert adjacency[4].tolist() == [] or 4 not in adjacency[4].tolist()
     assert len(face_adjacency(np.zeros((0, 3), dtype=int))) == 0
+
+
+def _gentle_arc(n_strips=40, step_deg=2.0, radius=2.0, n_across=5, width=0.1):
+    """A surface curving gently up, 2 deg per strip of faces, 80 deg in all: strip ``i``'s two
+    faces per cell are flat, their normal tilted ``(i + 1/2) * step_deg`` from +z."""
+    phi = np.radians(step_deg) * np.arange(n_strips + 1)
+    y = width * np.arange(n_across + 1)
+    pp, yy = np.meshgrid(phi, y, indexing="ij")
+    vertices = np.stack([radius * np.sin(pp), yy, radius * (1 - np.cos(pp))], axis=-1)
+    index = np.arange(vertices.shape[0] * vertices.shape[1]).reshape(vertices.shape[:2])
+    a, b = index[:-1, :-1].ravel(), index[1:, :-1].ravel()
+    c, d = index[:-1, 1:].ravel(), index[1:, 1:].ravel()
+    faces = np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, d, c])])
+    return vertices.reshape(-1, 3), faces
+
+
+def test_region_growing_follows_the_running_mean_normal_along_a_gentle_curve():
+    """Thesis 2.4, step 4.c: the mean normal is recomputed as faces join, so on a gently
+    curving surface the region goes on past the 45.6 deg a normal threshold of 0.3 allows from
+    the seed's own normal (a mean frozen at the seed's would stop there, 23 strips of 40)."""
+    vertices, faces = _gentle_arc()
+    seed = 0                                                   # the first strip, tilt 1 deg
+    region = grow_region(vertices, faces, seed, RegionGrowingParams(normal_threshold=0.3))
+    # independent of the module: each face's tilt from the seed face's normal
+    e1 = vertices[faces[:, 1]] - vertices[faces[:, 0]]
+    e2 = vertices[faces[:, 2]] - vertices[faces[:, 0]]
+    normals = np.cross(e1, e2)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    tilt = np.degrees(np.arccos(np.clip(np.abs(normals @ normals[seed]), 0, 1)))
+    within_seed_threshold = np.flatnonzero(1 - np.cos(np.radians(tilt)) < 0.3)
+    assert len(within_seed_threshold) == 2 * 23 * 5            # strips 0..22 (tilt <= 44 deg)
+    assert len(region) == 2 * 40 * 5                           # the running mean takes all 80 deg
+    assert np.isin(within_seed_threshold, region).all()
+    assert tilt[region].max() == pytest.approx(78.0, abs=1e-6)
+    # a threshold of 0.15 (31.8 deg from the mean) stops earlier, and still past the seed's cone
+    tighter = grow_region(vertices, faces, seed, RegionGrowingParams(normal_threshold=0.15))
+    assert 2 * 16 * 5 < len(tighter) < len(region)

@@ -83,14 +83,12 @@ def test_scene_ranges_and_every_builtin_scene():
 
     every = sweep_from_dict({"grid": {"scene": "*"}})
     assert [c["scene"] for c in every.cells] == list_scenes()
-    try:
-        get_scene("procedural:0")
-    except FloorbenchError:  # procedural scenes not there (yet): the range names the scene
-        with pytest.raises(SweepError, match="procedural:0"):
-            sweep_from_dict({"grid": {"scene": ["procedural:0..2"]}})
-    else:
-        sweep = sweep_from_dict({"grid": {"scene": ["procedural:0..2"]}})
-        assert len(sweep.cells) == 3
+    get_scene("procedural:0")  # the procedural scenes are built in
+    sweep = sweep_from_dict({"grid": {"scene": ["procedural:0..2"]}})
+    assert [c["scene"] for c in sweep.cells] == ["procedural-v1:0", "procedural-v1:1",
+                                                 "procedural-v1:2"]
+    with pytest.raises(SweepError, match="scene"):
+        sweep_from_dict({"grid": {"scene": ["nowhere:0..2"]}})
 
 
 @pytest.mark.parametrize("data, message", [
@@ -179,3 +177,23 @@ def test_keep_writes_each_cells_capture_and_map(tmp_path):
     assert (folder / "capture" / "capture.json").is_file()
     assert (folder / "map" / "map.json").is_file()
     assert json.loads((folder / "metrics.json").read_text())["iou"] == record["metrics"]["iou"]
+
+
+def test_rotation_error_summaries_are_over_absolute_errors(tmp_path):
+    """A -5 deg error is as bad as +5: max 5.0 and mean 2.55 of [-5.0, 0.1], not the signed
+    0.1 and -2.45 (which would let a large negative rotation error pass the gate)."""
+    from eval.sweep import _metrics_of
+    from kinect_model.spec import KinectSpec
+    from mapping.pipeline import map_capture
+    from scenes.builtin import get_scene
+    from sim.capture import write_capture
+
+    write_capture(get_scene("corner"), tmp_path / "capture",
+                  spec=KinectSpec(min_range_m=0.35, max_range_m=8.0).with_resolution(80, 60))
+    result = map_capture(tmp_path / "capture")
+    metrics = _metrics_of({"rotation_error_deg": [-5.0, 0.1], "iou": 0.9}, result)
+    assert metrics["rotation_error_max_deg"] == 5.0
+    assert metrics["rotation_error_mean_deg"] == pytest.approx(2.55)
+    assert metrics["rotation_error_deg"] == [-5.0, 0.1]      # the per-pair list keeps the sign
+    assert [f["decimate"]["faces"] for f in metrics["fingerprints"]["frames"]] == \
+        [f.n_faces_decimated for f in result.frames]

@@ -12,7 +12,8 @@ from eval.commands.sweep import sweep_progress
 
 __all__ = ["add_parser", "run"]
 
-_STYLE = {"ok": "", "better": "green", "worse": "bold red", "failed": "bold red"}
+_STYLE = {"ok": "", "better": "green", "worse": "bold red", "changed": "bold red",
+          "failed": "bold red"}
 
 
 def _table(title: str, verdicts) -> Table:
@@ -25,7 +26,9 @@ def _table(title: str, verdicts) -> Table:
         allowed = "-"
         if v.tolerance is not None:
             sign = "+" if v.tolerance.direction == "lower" else "-"
-            allowed = f"{sign}{v.tolerance.tolerance:g}"
+            amount = v.tolerance.tolerance if v.baseline is None else \
+                v.tolerance.allowed(v.baseline)
+            allowed = f"{sign}{amount:.3g}"
         change = "-" if v.change is None else f"{v.change:+.4g}"
         verdict = v.status + (f" ({v.note})" if v.note else "")
         style = _STYLE[v.status]
@@ -36,7 +39,7 @@ def _table(title: str, verdicts) -> Table:
 
 def _case_table(title: str, baseline: dict, verdicts) -> Table:
     """One row per case: the headline metrics now (baseline) and how many checks passed."""
-    headline = [m for m in ("contour_error_cm", "iou") if m in baseline["tolerances"]]
+    headline = [m for m in ("boundary_error_cm", "iou") if m in baseline["tolerances"]]
     table = Table(title=title)
     table.add_column("case")
     for metric in headline:
@@ -48,8 +51,8 @@ def _case_table(title: str, baseline: dict, verdicts) -> Table:
         by_metric = {v.metric: v for v in mine}
         if any(v.status == "failed" for v in mine):
             verdict = "[bold red]failed[/bold red]"
-        elif any(v.status == "worse" for v in mine):
-            worse = ", ".join(v.metric for v in mine if v.status == "worse")
+        elif any(v.status in ("worse", "changed") for v in mine):
+            worse = ", ".join(v.metric for v in mine if v.status in ("worse", "changed"))
             verdict = f"[bold red]worse: {worse}[/bold red]"
         elif any(v.status == "better" for v in mine):
             verdict = "[green]better[/green]"
@@ -65,9 +68,12 @@ def _case_table(title: str, baseline: dict, verdicts) -> Table:
 def _run_cells(cells, args, title: str) -> list[dict]:
     from eval.sweep import ResultsLog, execute, write_results_csv
 
+    from eval.outputs import REGRESS_FOLDER, check_output_dir
+
     log = None
-    if args.out:  # a fresh log each run: a regression check must never reuse old results
-        out = Path(args.out)
+    if args.out is not None:  # a fresh log each run: never reuse old results
+        out = check_output_dir(args.out, REGRESS_FOLDER, force=args.force,
+                               inputs=[args.baseline] if args.baseline else [])
         out.mkdir(parents=True, exist_ok=True)
         (out / "results.jsonl").unlink(missing_ok=True)
         log = ResultsLog(out / "results.jsonl")
@@ -77,7 +83,7 @@ def _run_cells(cells, args, title: str) -> list[dict]:
     from eval.sweep import cell_hash
 
     records = [report.records.get(cell_hash(cell)) for cell in cells]
-    if args.out:
+    if args.out is not None:
         write_results_csv(Path(args.out) / "results.csv", [r for r in records if r])
     return records
 
@@ -144,12 +150,21 @@ def run(args) -> int:
     if drifted:
         console.print(f"note: the defaults of {len(drifted)} cases changed since the baseline "
                       "was written (a parameter was added or its default moved)")
-    bad = [v for v in verdicts if v.status in ("worse", "failed")]
+    bad = [v for v in verdicts if v.status in ("worse", "changed", "failed")]
     better = [v for v in verdicts if v.status == "better"]
     if bad:
-        names = sorted({v.metric for v in bad if v.metric != "-"})
+        names = sorted({v.metric for v in bad if v.metric != "-"
+                        and not v.metric.startswith("stage ")})
+        from mapping.fingerprints import STAGE_ORDER
+
+        order = {name: k for k, name in enumerate(STAGE_ORDER)}
+        stages = sorted({v.metric[len("stage "):] for v in bad if v.metric.startswith("stage ")},
+                        key=lambda name: (order.get(name, len(order)), name))
         failed = sorted({v.case for v in bad if v.status == "failed"})
-        what = ", ".join(names) + (f"; failed cases: {', '.join(failed)}" if failed else "")
+        what = ", ".join(names)
+        if stages:
+            what += ("; " if what else "") + f"stages changed: {', '.join(stages)}"
+        what += f"; failed cases: {', '.join(failed)}" if failed else ""
         err_console.print(f"regress {baseline_path.stem}: {len(bad)} got worse: {what} "
                           f"({elapsed:.1f} s)", highlight=False, soft_wrap=True)
         return 1
@@ -167,7 +182,10 @@ def add_parser(sub) -> None:
                     "Exit 0 with the table when nothing got worse, 1 with the table of what got "
                     "worse. --update re-runs the suite's definition (SUITE.toml) and rewrites "
                     "the baseline.",
-        epilog="Suites: smoke (4 cells, under a minute, run by CI); full (every built-in scene "
+        epilog="Besides the metrics, every pipeline stage's fingerprint (mapping/fingerprints.py: "
+               "planes, floor faces, rotations, common points, raster cells, contour pieces) is "
+               "compared with the baseline's; a stage that moved fails the check by name. "
+               "Suites: smoke (every stage, fast and faithful, run by CI); full (every built-in scene "
                "x 3 noise settings x 3 seeds, for a cluster: --scheduler tcp://HOST:8786).")
     p.add_argument("--suite", default="smoke", help="suite name (default smoke)")
     p.add_argument("--baseline", metavar="JSON",
@@ -180,7 +198,10 @@ def add_parser(sub) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--out", metavar="DIR",
-                   help="also write this run's results.jsonl and results.csv into DIR")
+                   help="also write this run's results.jsonl and results.csv into DIR (a new "
+                        "or empty folder, or an earlier regress --out)")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it is not an earlier regress --out folder")
     p.add_argument("--all", action="store_true",
                    help="show every metric of every case (default: those not ok)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
