@@ -1,20 +1,303 @@
-"""Atomic outputs shared by every layer: a file or a folder finished in a temporary sibling and
-renamed into place, so a reader finds the previous complete output or the new one, never half
-of one.
+"""Safe outputs shared by every layer: what a command may replace, and how it replaces it.
+
+One rule for every folder a command writes (a capture, a map, a run, a sweep):
+
+* a folder is replaced only if it is absent, empty, or a previous floorbench output of the same
+  kind (:class:`OutputKind`: its marker file is there and every file in it is one the command
+  writes); anything else needs ``force=True``;
+* never one that is, contains or lies inside one of the command's inputs, even with ``force``;
+* ``/``, the home folder, the current folder (and their ancestors) and ``""`` are refused always.
+
+The new folder is built in a temporary sibling (``.NAME.PID-XXXX.tmp``) and swapped in whole
+(:func:`building_dir`), so a reader finds the previous complete output or the new one, never
+half of one. Temporaries left by a killed process (its PID is no longer alive) are removed the
+next time the same target is written, and a swap cut short between its two renames is undone.
+While a folder is being built, SIGTERM raises :class:`Terminated` (a ``KeyboardInterrupt``) so
+the temporary is removed as on Ctrl-C.
 
 It sits in the lowest layer (``kinect_model`` imports nothing of the project) so that the
-sensor's importer, ``sim``'s captures and ``eval`` can all use it.
+sensor's importer, ``sim``'s captures, ``mapping``'s maps and ``eval`` can all use it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fnmatch
+import json
 import os
+import re
 import shutil
+import signal
 import tempfile
+import threading
+from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["replace_dir", "write_bytes_atomic"]
+from kinect_model.errors import FloorbenchError
 
+__all__ = ["CAPTURE_FOLDER", "OutputError", "OutputKind", "Terminated", "building_dir", "check_output_dir",
+           "check_output_file", "clean_stale_temporaries", "json_loads_bounded",
+           "replace_dir", "terminate_as_interrupt", "write_bytes_atomic", "MAX_JSON_DEPTH"]
+
+#: Deepest JSON nesting any floorbench file needs (a scene: 6 levels) with a wide margin.
+MAX_JSON_DEPTH = 64
+
+
+class OutputError(FloorbenchError):
+    """An output path the command must not write (it would lose the user's files)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into an interrupt so that temporaries are cleaned up on the way out."""
+
+
+@dataclass(frozen=True)
+class OutputKind:
+    """What a previous output of one command looks like.
+
+    Parameters
+    ----------
+    name : str
+        For messages: ``"capture folder"``.
+    marker : str
+        A file the command always writes (its manifest): ``"capture.json"``.
+    patterns : tuple of str
+        ``fnmatch`` patterns of every file path (relative, ``/``-separated) the command writes;
+        ``*`` matches across ``/``.
+    """
+
+    name: str
+    marker: str
+    patterns: tuple[str, ...]
+
+    def foreign_file(self, folder: Path) -> str | None:
+        """The first file under ``folder`` this kind never writes, or None."""
+        for root, dirs, files in os.walk(folder):
+            dirs.sort()
+            for name in sorted(files) + [d for d in dirs if Path(root, d).is_symlink()]:
+                relative = Path(root, name).relative_to(folder).as_posix()
+                if not any(fnmatch.fnmatchcase(relative, p) for p in self.patterns):
+                    return relative
+        return None
+
+
+#: A capture folder (DESIGN.md), as ``floorbench capture`` and ``import-depth`` write it.
+CAPTURE_FOLDER = OutputKind("capture folder", "capture.json",
+                            ("capture.json", "ground_truth.geojson", "frames/*.ply"))
+
+
+# ----------------------------------------------------------------------------- the rule
+
+def _resolve(path: str | os.PathLike) -> Path:
+    return Path(os.path.abspath(os.path.expanduser(os.fspath(path)))).resolve()
+
+
+def _contains(outer: Path, inner: Path) -> bool:
+    return inner == outer or inner.is_relative_to(outer)
+
+
+def _check_path_text(target: str | os.PathLike, what: str) -> Path:
+    text = os.fspath(target)
+    if not isinstance(text, str) or not text.strip():
+        raise OutputError(f"{what} is empty: give a folder name")
+    if Path(text).name in ("", ".", ".."):
+        resolved = _resolve(text)
+        if resolved.parent == resolved or resolved.name == "":
+            raise OutputError(f"{what} {text!r} is the root folder: give a folder of its own")
+    return Path(text)
+
+
+def _refuse_special(target: Path, resolved: Path, what: str) -> None:
+    specials = {"the root folder": Path("/").resolve(), "the home folder": _resolve("~"),
+                "the current folder": _resolve(".")}
+    for label, special in specials.items():
+        if _contains(resolved, special):
+            relation = "is" if resolved == special else "contains"
+            raise OutputError(f"{what} {str(target)!r} {relation} {label} ({resolved}): refusing "
+                              "to replace it; give a folder of its own")
+
+
+def _refuse_inputs(target: Path, resolved: Path, inputs, what: str) -> None:
+    for item in inputs:
+        if item is None:
+            continue
+        source = _resolve(item)
+        if _contains(resolved, source):
+            relation = "is" if source == resolved else "contains"
+            raise OutputError(f"{what} {str(target)!r} {relation} the input {str(item)!r}: "
+                              "an input is never replaced; write somewhere else")
+        if _contains(source, resolved):
+            raise OutputError(f"{what} {str(target)!r} lies inside the input {str(item)!r}: "
+                              "write it outside the input")
+
+
+def check_output_dir(target: str | os.PathLike, kind: OutputKind, *, inputs=(),
+                     force: bool = False, what: str = "--out") -> Path:
+    """Check that the folder ``target`` may be replaced by a new output of ``kind``.
+
+    Parameters
+    ----------
+    target : path
+    kind : OutputKind
+    inputs : iterable of path
+        The command's inputs (files or folders): never replaced, even with ``force``.
+    force : bool
+        Replace a folder that is not a previous output of ``kind``.
+    what : str
+        How messages name the target (the option: ``--out``).
+
+    Returns
+    -------
+    Path
+        ``target`` as given.
+
+    Raises
+    ------
+    OutputError
+        One line naming the target and why.
+    """
+    target = _check_path_text(target, what)
+    resolved = _resolve(target)
+    _refuse_special(target, resolved, what)
+    _refuse_inputs(target, resolved, inputs, what)
+    if target.is_symlink() or (target.exists() and not target.is_dir()):
+        kind_of = "a symbolic link" if target.is_symlink() else "a file"
+        raise OutputError(f"{what} {str(target)!r} is {kind_of}, not a folder: remove it or "
+                          "write somewhere else")
+    if not target.exists() or force or not any(target.iterdir()):
+        return target
+    if not (target / kind.marker).is_file():
+        raise OutputError(f"{what} {str(target)!r} exists and is not a {kind.name} (no "
+                          f"{kind.marker}): refusing to replace it; use an empty or new "
+                          "folder, or --force")
+    foreign = kind.foreign_file(target)
+    if foreign is not None:
+        raise OutputError(f"{what} {str(target)!r} holds {foreign!r}, which a {kind.name} "
+                          "never holds: refusing to replace it; move that away, or --force")
+    return target
+
+
+def check_output_file(target: str | os.PathLike, *, inputs=(), force: bool = False,
+                      what: str = "--out", is_previous=None) -> Path:
+    """Check that the file ``target`` may be written.
+
+    Parameters
+    ----------
+    target : path
+    inputs : iterable of path
+        Never overwritten, and ``target`` may not be a folder holding one.
+    force : bool
+        Overwrite an existing file that ``is_previous`` does not recognise.
+    is_previous : callable(Path) -> bool, optional
+        Whether an existing file is a previous output of the same kind (default: any file).
+
+    Raises
+    ------
+    OutputError
+    """
+    target = _check_path_text(target, what)
+    resolved = _resolve(target)
+    _refuse_special(target, resolved, what)
+    for item in inputs:
+        if item is not None and _contains(resolved, _resolve(item)):
+            raise OutputError(f"{what} {str(target)!r} is the input {str(item)!r}: an input is "
+                              "never overwritten; write somewhere else")
+    if target.is_dir():
+        raise OutputError(f"{what} {str(target)!r} is a folder: give a file name")
+    if target.exists() and not force and is_previous is not None and not is_previous(target):
+        raise OutputError(f"{what} {str(target)!r} exists and is not an earlier output of this "
+                          "command: refusing to overwrite it; use another name, or --force")
+    return target
+
+
+# ----------------------------------------------------------------------------- temporaries
+
+_TMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[^.]+\.tmp$")
+_LEGACY_TMP = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")  # mkstemp/mkdtemp, no PID
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def _temp_prefix(name: str) -> str:
+    return f".{name}.{os.getpid()}-"
+
+
+def clean_stale_temporaries(target: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries a killed writer of ``target`` left beside it.
+
+    A temporary ``.NAME.PID-XXXX.tmp`` is stale when process PID is gone; one without a PID
+    (written before PIDs were recorded) always is. A ``.NAME.old`` left by a swap cut short
+    between its two renames is put back when ``target`` is missing (it is the previous complete
+    output), else removed.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+    """
+    target = Path(target)
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        return []
+    removed = []
+    for entry in parent.iterdir():
+        match = _TMP_NAME.match(entry.name) or _LEGACY_TMP.match(entry.name)
+        if match is None or match["name"] != target.name:
+            continue
+        pid = match.groupdict().get("pid")
+        if pid is not None and _alive(int(pid)):
+            continue
+        _remove(entry)
+        removed.append(entry)
+    old = parent / f".{target.name}.old"
+    if old.exists() or old.is_symlink():
+        if not target.exists() and not target.is_symlink() and old.is_dir():
+            os.replace(old, target)
+        else:
+            _remove(old)
+            removed.append(old)
+    return removed
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated(f"terminated by signal {signum}")
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """While inside, SIGTERM raises :class:`Terminated` (in the main thread; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is _raise_terminated:
+        yield
+        return
+    signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+# ----------------------------------------------------------------------------- writing
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes, *, mode: int | None = None) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder, flushed to disk
@@ -26,7 +309,12 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes, *, mode: int | None
         Permission bits of the file (the temporary file is created ``0o600``).
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        clean_stale_temporaries(path)
+        fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path.name), suffix=".tmp",
+                                   dir=path.parent)
+    except OSError as exc:  # name the file the user asked for, not our temporary
+        raise OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
@@ -35,6 +323,9 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes, *, mode: int | None
         if mode is not None:
             os.chmod(tmp, mode)
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -43,14 +334,75 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes, *, mode: int | None
 def replace_dir(new: Path, target: Path) -> None:
     """Put the finished folder ``new`` at ``target``, replacing what was there.
 
-    The old folder is moved aside first and removed only once the new one is in place.
+    The old folder is moved aside first and removed only once the new one is in place; a kill
+    between the two renames is undone by :func:`clean_stale_temporaries`.
     """
     new, target = Path(new), Path(target)
     if target.exists():
         old = target.with_name(f".{target.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
+        _remove(old)
         os.replace(target, old)
         os.replace(new, target)
-        shutil.rmtree(old, ignore_errors=True)
+        _remove(old)
     else:
         os.replace(new, target)
+
+
+@contextlib.contextmanager
+def building_dir(target: str | os.PathLike, kind: OutputKind | None = None, *, inputs=(),
+                 force: bool = False, what: str = "--out"):
+    """Build a folder in a temporary sibling of ``target``; swap it in when the block ends.
+
+    Checks ``target`` first (:func:`check_output_dir`, unless ``kind`` is None: the caller has
+    checked), removes stale temporaries of earlier killed writers, and while the block runs turns
+    SIGTERM into :class:`Terminated`. On any exception the temporary is removed and ``target``
+    is left as it was.
+
+    Yields
+    ------
+    Path
+        The temporary folder to fill.
+    """
+    if kind is not None:
+        target = check_output_dir(target, kind, inputs=inputs, force=force, what=what)
+    target = Path(target)
+    if str(target.parent):
+        target.parent.mkdir(parents=True, exist_ok=True)
+    with terminate_as_interrupt():
+        clean_stale_temporaries(target)
+        tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(target.name), suffix=".tmp",
+                                    dir=target.parent))
+        try:
+            yield tmp
+            replace_dir(tmp, target)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+
+# ----------------------------------------------------------------------------- reading
+
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+def json_loads_bounded(text: str, *, max_depth: int = MAX_JSON_DEPTH):
+    """``json.loads`` that refuses nesting deeper than ``max_depth`` before parsing.
+
+    Raises
+    ------
+    ValueError
+        ``"nested N levels deep (at most M)"``; ``json.JSONDecodeError`` for bad JSON.
+    """
+    import numpy as np
+
+    bare = _JSON_STRING.sub("", text) if '"' in text else text
+    codes = np.frombuffer(bare.encode("utf-8", "surrogatepass"), dtype=np.uint8)
+    step = (np.isin(codes, (ord("["), ord("{"))).astype(np.int32)
+            - np.isin(codes, (ord("]"), ord("}"))).astype(np.int32))
+    depth = int(np.cumsum(step).max()) if len(step) else 0
+    if depth > max_depth:
+        raise ValueError(f"nested {depth} levels deep (at most {max_depth})")
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise ValueError(f"nested too deeply (at most {max_depth} levels)") from None

@@ -22,14 +22,13 @@ import json
 import math
 import os
 import re
-import shutil
-import tempfile
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from kinect_model.atomic import replace_dir
+from kinect_model.atomic import CAPTURE_FOLDER, building_dir, check_output_dir
 from kinect_model.errors import CaptureError
 from kinect_model.fusion import FusionParams, fusion_mesh
 from kinect_model.mesh import organized_mesh
@@ -45,6 +44,9 @@ WORLD_UP_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -
 #: Optical camera frame (x right, y down, z forward) -> Kinect frame (x right, y up, -z forward).
 _OPTICAL_TO_KINECT = np.diag([1.0, -1.0, -1.0])
 _IMAGE_SUFFIXES = (".png", ".pgm")
+#: Largest depth image read (4096 x 4096; depth cameras give 640 x 480 to 1280 x 720), checked
+#: from the header before any pixel is decoded.
+MAX_IMAGE_PIXELS = 4096 * 4096
 
 
 class DepthImportError(CaptureError):
@@ -96,15 +98,29 @@ def read_depth_image(path: str | os.PathLike, *, depth_scale: float,
 
 
 def _read_png(path: Path) -> np.ndarray:
+    import warnings
+
     from PIL import Image, UnidentifiedImageError
 
+    _check_regular_file(path)
     try:
-        with Image.open(path) as image:
-            mode = image.mode
-            data = np.array(image)
+        with warnings.catch_warnings():
+            # the size is checked below, against our own limit, before anything is decoded
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as image:
+                mode = image.mode
+                width, height = image.size
+                if width * height > MAX_IMAGE_PIXELS:
+                    raise DepthImportError(f"{path}: image is {width}x{height}, more than "
+                                           f"{MAX_IMAGE_PIXELS} pixels (not a depth image of a "
+                                           "depth camera)")
+                data = np.array(image)
+    except Image.DecompressionBombError:  # PIL's own limit, far above ours
+        raise DepthImportError(f"{path}: image has more than {MAX_IMAGE_PIXELS} pixels (not a "
+                               "depth image of a depth camera)") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
         if isinstance(exc, FileNotFoundError):
-            raise
+            raise DepthImportError(f"{path}: no such depth image") from None
         raise DepthImportError(f"{path}: not a readable PNG: {exc}") from None
     if mode not in ("I;16", "I;16B", "I;16L", "I") or data.ndim != 2:
         raise DepthImportError(f"{path}: expected a 16-bit greyscale depth image, got PNG mode "
@@ -118,12 +134,32 @@ _PGM_HEADER = re.compile(rb"\AP5\s+(?:#[^\n]*\n\s*)*(\d+)\s+(?:#[^\n]*\n\s*)*(\d
                          rb"(?:#[^\n]*\n\s*)*(\d+)\s")
 
 
+def _check_regular_file(path: Path) -> None:
+    """A clear line for a depth "image" that is a folder, a FIFO, a device or a dangling link."""
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        if path.is_symlink():
+            raise DepthImportError(f"{path}: a symbolic link to nothing") from None
+        raise DepthImportError(f"{path}: no such depth image") from None
+    except OSError as exc:  # ELOOP: a symlink loop
+        raise DepthImportError(f"{path}: cannot open: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(info.st_mode):
+        what = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file (a FIFO, " \
+            "socket or device)"
+        raise DepthImportError(f"{path}: {what}, not a file to read")
+
+
 def _read_pgm(path: Path, byte_order: str) -> np.ndarray:
+    _check_regular_file(path)
     data = path.read_bytes()
     match = _PGM_HEADER.match(data)
     if match is None:
         raise DepthImportError(f"{path}: not a binary PGM (expected 'P5 width height maxval')")
     width, height, maxval = (int(g) for g in match.groups())
+    if width * height > MAX_IMAGE_PIXELS:
+        raise DepthImportError(f"{path}: image is {width}x{height}, more than "
+                               f"{MAX_IMAGE_PIXELS} pixels (not a depth image of a depth camera)")
     if maxval < 256 or maxval > 65535:
         raise DepthImportError(f"{path}: expected 16-bit samples (maxval 256-65535), got "
                                f"maxval {maxval}")
@@ -151,8 +187,13 @@ def read_poses(path: str | os.PathLike) -> list[tuple[np.ndarray, np.ndarray]]:
         ``t`` (3,) float64 metres; ``q`` (4,) float64 unit quaternion ``[qx, qy, qz, qw]``.
     """
     path = Path(path)
+    _check_regular_file(path)
+    try:
+        text_lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DepthImportError(f"{path}: cannot read the pose file: {exc}") from None
     poses = []
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+    for line_no, line in enumerate(text_lines, start=1):
         text = line.strip()
         if not text or text.startswith("#"):
             continue
@@ -258,8 +299,9 @@ def list_depth_images(source: str | os.PathLike) -> list[Path]:
         if not images:
             raise DepthImportError(f"{source}: no .png or .pgm depth images in the folder")
         return images
-    if not source.is_file():
+    if not source.exists() and not source.is_symlink():
         raise DepthImportError(f"{source}: no such depth image or folder")
+    _check_regular_file(source)
     return [source]
 
 
@@ -268,7 +310,8 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
                  world_up: str | None = None, pgm_byte_order: str = "big",
                  mesh: str = "grid", max_jump_ratio: float = 0.05,
                  fusion: FusionParams | None = None,
-                 encoding: str = "binary_little_endian", progress=None) -> ImportSummary:
+                 encoding: str = "binary_little_endian", progress=None,
+                 force: bool = False) -> ImportSummary:
     """Turn real depth images into a capture folder.
 
     Parameters
@@ -276,7 +319,9 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
     images : list of paths
         16-bit depth images, in frame order; each ``(spec.height, spec.width)``.
     out_dir : path
-        The capture folder; replaced as a whole if it exists (built in a temporary sibling).
+        The capture folder, built in a temporary sibling and swapped in whole. It replaces only
+        an absent or empty folder or an earlier capture folder (else ``force``), and never one
+        that is, holds or lies inside an input (an image, the pose file), even with ``force``.
     spec : KinectSpec
         With the camera's intrinsics (:meth:`KinectSpec.from_intrinsics`); readings outside
         ``[spec.min_range_m, spec.max_range_m]`` are dropped.
@@ -292,10 +337,17 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
     fusion : FusionParams, optional
     encoding : {"binary_little_endian", "binary_big_endian", "ascii"}
     progress : callable(done, total), optional
+    force : bool
+        Replace an ``out_dir`` that is not an earlier capture folder.
 
     Returns
     -------
     ImportSummary
+
+    Raises
+    ------
+    kinect_model.atomic.OutputError
+        For an ``out_dir`` that must not be replaced (checked before any image is read).
     """
     images = [Path(p) for p in images]
     if not images:
@@ -315,10 +367,9 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
         {"odometry": {"translation_m": [0.0, 0.0], "rotation_deg": 0.0}} for _ in images]
     fusion = FusionParams() if (fusion is None and mesh == "fusion") else fusion
 
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
-    try:
+    out_dir = check_output_dir(out_dir, CAPTURE_FOLDER, force=force,
+                               inputs=[*images, *([poses] if poses is not None else [])])
+    with building_dir(out_dir) as tmp:
         (tmp / "frames").mkdir()
         frames, n_vertices, n_faces = [], [], []
         for k, image in enumerate(images):
@@ -357,8 +408,4 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
             "frames": frames,
         }
         (tmp / "capture.json").write_text(json.dumps(manifest, indent=2) + "\n")
-        replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return ImportSummary(out_dir, len(frames), tuple(n_vertices), tuple(n_faces))

@@ -8,15 +8,13 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Literal
 
 import numpy as np
 
-from kinect_model.atomic import replace_dir
+from kinect_model.atomic import CAPTURE_FOLDER, building_dir, check_output_dir
 from kinect_model.fusion import FusionParams, fusion_mesh
 from kinect_model.mesh import organized_mesh
 from kinect_model.noise import NoiseModel, NoNoise
@@ -35,6 +33,12 @@ __all__ = ["CAPTURE_SCHEMA_VERSION", "CaptureSummary", "write_capture", "frame_m
 MESH_MODES = ("grid", "fusion")
 
 CAPTURE_SCHEMA_VERSION = 1
+
+#: Largest sensor image a capture renders unless ``max_pixels`` lifts it (2048 x 2048; the
+#: Kinect's is 640 x 480): a mistyped resolution is refused before any memory is taken.
+MAX_PIXELS = 2048 * 2048
+#: Most frames a capture renders unless ``max_frames`` lifts it.
+MAX_FRAMES = 2000
 
 
 @dataclass(frozen=True)
@@ -85,14 +89,17 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
                   mesh: Literal["grid", "fusion"] = "grid",
                   fusion: FusionParams | None = None,
                   renderer: str = "raycast",
-                  odometry_noise: OdometryNoise | None = None) -> CaptureSummary:
+                  odometry_noise: OdometryNoise | None = None,
+                  inputs=(), force: bool = False, max_pixels: int = MAX_PIXELS,
+                  max_frames: int = MAX_FRAMES) -> CaptureSummary:
     """Render every pose of a trajectory and write the capture folder.
 
     Parameters
     ----------
     scene : Scene
     out_dir : path
-        The capture folder; replaced as a whole if it exists.
+        The capture folder; replaced as a whole if it is absent, empty or an earlier capture
+        folder (:func:`kinect_model.atomic.check_output_dir`), else refused unless ``force``.
     spec : KinectSpec
     trajectory : str, optional
         Name of the scene's trajectory; its first one by default.
@@ -118,6 +125,20 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         frames'). ``frames[k].odometry`` is then the noisy odometry the mapper reads,
         ``frames[k].true_odometry`` the exact one, and ``odometry_noise`` in capture.json the
         model (null without noise; ``true_odometry`` equals ``odometry`` then).
+    inputs : iterable of path
+        The files the capture is made from (the scene file): ``out_dir`` may not be, hold or
+        lie inside one, even with ``force``.
+    force : bool
+        Replace an ``out_dir`` that is not an earlier capture folder.
+    max_pixels, max_frames : int
+        Limits checked before any work: sensor pixels per frame, frames of the trajectory.
+
+    Raises
+    ------
+    OutputError
+        For an ``out_dir`` that must not be replaced (nothing is written).
+    ValueError
+        For a limit exceeded, a bad option.
     """
     from sim.render import make_renderer
 
@@ -130,8 +151,14 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         raise ValueError(f"odometry_noise must be an OdometryNoise, got {odometry_noise!r:.60}")
     fusion = FusionParams() if (fusion is None and mesh == "fusion") else fusion
     traj = scene.trajectory(trajectory)
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    if spec.width * spec.height > max_pixels:
+        raise ValueError(f"resolution {spec.width}x{spec.height} is {spec.width * spec.height} "
+                         f"pixels a frame, more than the limit {max_pixels} "
+                         "(lift it with --max-pixels)")
+    if len(traj.poses) > max_frames:
+        raise ValueError(f"trajectory {traj.name!r} has {len(traj.poses)} poses, more than the "
+                         f"limit {max_frames} (lift it with --max-frames)")
+    out_dir = check_output_dir(out_dir, CAPTURE_FOLDER, inputs=inputs, force=force)
     depth_renderer = make_renderer(scene, spec, backend=renderer)
     true_odometry = odometry_of(traj.poses)
     odometry = true_odometry
@@ -142,8 +169,7 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
     if mesh == "fusion":
         mesh_info["fusion"] = fusion.to_dict()
 
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
-    try:
+    with building_dir(out_dir) as tmp:
         (tmp / "frames").mkdir()
         frames, n_vertices, n_faces = [], [], []
         for k, pose in enumerate(traj.poses):
@@ -179,8 +205,4 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         (tmp / "capture.json").write_text(json.dumps(manifest, indent=2) + "\n")
         geojson = ground_truth_geojson(scene, traj.poses, spec)
         (tmp / "ground_truth.geojson").write_text(json.dumps(geojson) + "\n")
-        replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return CaptureSummary(out_dir, len(frames), tuple(n_vertices), tuple(n_faces))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from eval.commands.common import console, load_scene, progress_bar
+from eval.outputs import CAPTURE_FOLDER, add_force_option, check_output_dir
 from eval.commands.sensor_options import (
     add_renderer_option,
     add_sensor_options,
@@ -14,20 +15,35 @@ from eval.commands.sensor_options import (
 )
 
 
-def do_capture(scene, out: Path, args, *, sensor: dict | None = None, quiet: bool = False):
-    from sim.capture import write_capture
+def do_capture(scene, out: Path, args, *, sensor: dict | None = None, quiet: bool = False,
+               inputs=(), force: bool = False):
+    from sim.capture import MAX_FRAMES, MAX_PIXELS, write_capture
 
     options = capture_options_from_args(args)
+    options["max_pixels"] = getattr(args, "max_pixels", None) or MAX_PIXELS
+    options["max_frames"] = getattr(args, "max_frames", None) or MAX_FRAMES
     n = len(scene.trajectory(args.trajectory).poses)
     with progress_bar(f"capture {scene.name}", n, enabled=not quiet) as update:
         return write_capture(scene, out, spec=spec_from_args(args, sensor),
                              trajectory=args.trajectory, noise=noise_from_args(args),
-                             seed=args.seed, progress=update, **options)
+                             seed=args.seed, progress=update, inputs=inputs, force=force,
+                             **options)
+
+
+def add_limit_options(p) -> None:
+    """``--max-pixels`` and ``--max-frames``: the limits checked before a capture starts
+    (defaults: sim.capture.MAX_PIXELS and MAX_FRAMES, not imported here: MuJoCo loads slowly)."""
+    p.add_argument("--max-pixels", type=int, default=None, metavar="N",
+                   help="refuse a sensor image of more than N pixels (default 2048x2048)")
+    p.add_argument("--max-frames", type=int, default=None, metavar="N",
+                   help="refuse a trajectory of more than N poses (default 2000)")
 
 
 def run(args) -> int:
+    inputs = [args.scene_file] if args.scene_file else []
+    out = check_output_dir(args.out, CAPTURE_FOLDER, inputs=inputs, force=args.force)
     scene = load_scene(args)
-    summary = do_capture(scene, Path(args.out), args)
+    summary = do_capture(scene, Path(out), args, inputs=inputs, force=args.force)
     console.print(f"wrote {summary.n_frames} frames of {scene.name} to {summary.path} "
                   f"({sum(summary.n_faces)} faces in all)")
     return 0
@@ -41,7 +57,11 @@ def add_parser(sub) -> None:
     p.add_argument("scene", nargs="?", default="classroom",
                    help="built-in scene name (see 'floorbench scenes'; default classroom)")
     p.add_argument("--scene-file", help="a scene JSON file instead of a built-in scene")
-    p.add_argument("--out", required=True, help="capture folder to write (replaced whole)")
+    p.add_argument("--out", required=True,
+                   help="capture folder to write: a new or empty folder, or an earlier capture "
+                        "folder (replaced whole)")
+    add_force_option(p)
+    add_limit_options(p)
     add_sensor_options(p)
     add_renderer_option(p)
     p.set_defaults(func=run)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from eval.commands.common import console, progress_bar
+from eval.outputs import add_force_option
 
 
 def run(args) -> int:
@@ -12,6 +13,10 @@ def run(args) -> int:
     from kinect_model.importer import import_depth, list_depth_images
     from kinect_model.spec import KinectSpec
 
+    from eval.outputs import CAPTURE_FOLDER, check_output_dir
+
+    inputs = [*args.depth, *([args.poses] if args.poses else [])]
+    out = check_output_dir(args.out, CAPTURE_FOLDER, inputs=inputs, force=args.force)
     images = [image for source in args.depth for image in list_depth_images(source)]
     fx, fy, cx, cy = args.intrinsics
     width, height = args.size
@@ -21,8 +26,9 @@ def run(args) -> int:
     if args.mesh == "fusion" and args.voxels_per_metre is not None:
         fusion = FusionParams(voxels_per_metre=args.voxels_per_metre)
     with progress_bar("import depth", len(images)) as update:
-        summary = import_depth(images, Path(args.out), spec=spec, depth_scale=args.depth_scale,
-                               poses=args.poses, world_up=args.world_up,
+        summary = import_depth(images, Path(out), spec=spec, force=args.force,
+                               depth_scale=args.depth_scale, poses=args.poses,
+                               world_up=args.world_up,
                                pgm_byte_order=args.pgm_byte_order, mesh=args.mesh,
                                fusion=fusion, encoding=args.ply_encoding, progress=update)
     console.print(f"wrote {summary.n_frames} real frames to {summary.path} "
@@ -48,7 +54,10 @@ def add_parser(sub) -> None:
                     "tum_fr3_cabinet/groundtruth_keyframes.txt --world-up +z --out cap")
     p.add_argument("depth", nargs="+",
                    help="depth images, or folders of them (*.png, *.pgm, sorted by name)")
-    p.add_argument("--out", required=True, help="capture folder to write (replaced whole)")
+    p.add_argument("--out", required=True,
+                   help="capture folder to write: a new or empty folder, or an earlier capture "
+                        "folder (replaced whole); never one holding the depth images")
+    add_force_option(p)
     p.add_argument("--depth-scale", type=float, required=True, metavar="UNITS",
                    help="stored units per metre (TUM 5000, millimetres 1000)")
     p.add_argument("--intrinsics", type=float, nargs=4, required=True,

@@ -278,20 +278,28 @@ def _run_table9(out: Path, args) -> None:
 
 
 def run(args) -> int:
+    from eval.outputs import REAL_TUM_FOLDER, RUN_FOLDER, building_run_dir
+
     name = args.experiment
     if getattr(args, "scene_file", None) and name not in ("exp1", "exp2"):
         raise ValueError(f"--scene-file runs exp1's or exp2's settings on a scene file, not "
                          f"{name!r}")
     out = Path(args.out) if args.out else Path("floorbench-out") / name
     started = time.perf_counter()
-    if name == "table8":
-        _run_table8(out, args)
-    elif name == "table9":
-        _run_table9(out, args)
-    elif name == "real-tum":
-        _run_real_tum(out, args)
-    else:
-        _run_experiment_command(name, out, args)
+    # the whole folder is built beside --out and swapped in (issue 15): never half a run
+    inputs = [getattr(args, "data", None), getattr(args, "params", None),
+              getattr(args, "scene_file", None)]
+    with building_run_dir(out if args.out is None else args.out,
+                          REAL_TUM_FOLDER if name == "real-tum" else RUN_FOLDER,
+                          inputs=inputs, force=getattr(args, "force", False)) as work:
+        if name == "table8":
+            _run_table8(work, args)
+        elif name == "table9":
+            _run_table9(work, args)
+        elif name == "real-tum":
+            _run_real_tum(work, args)
+        else:
+            _run_experiment_command(name, work, args)
     elapsed = time.perf_counter() - started
     if name == "real-tum":
         written = "real_tum.json, real_tum.md, real_tum.png" + ("" if args.no_report
@@ -323,7 +331,10 @@ def add_parser(sub) -> None:
                    help="exp1, exp2 (default), table8, table9 or real-tum")
     p.add_argument("--data", metavar="DIR",
                    help="real-tum: the tum_fr3_cabinet folder (default ../shared/realdata/...)")
-    p.add_argument("--out", help="output folder (default ./floorbench-out/EXPERIMENT)")
+    p.add_argument("--out", help="output folder (default ./floorbench-out/EXPERIMENT): a new "
+                                 "or empty folder, or an earlier run's (replaced whole)")
+    p.add_argument("--force", action="store_true",
+                   help="replace --out even if it is not an earlier run's folder")
     p.add_argument("--scene-file", metavar="FILE",
                    help="exp1/exp2: run the experiment's sensor and mapping settings on this "
                         "scene JSON file instead (see scenes/io.py; scenes/library/ has "

@@ -13,6 +13,7 @@ from __future__ import annotations
 from rich.table import Table
 
 from eval.commands.common import console
+from eval.outputs import add_force_option
 from kinect_model.errors import SceneError
 
 ACTIONS = ("list", "show", "export")
@@ -64,6 +65,11 @@ def run(args) -> int:
     if not args.out:
         raise SceneError(f"'floorbench scenes {action}' needs --out "
                          f"({'a .png file' if action == 'show' else 'a .json file'})")
+    from eval.outputs import check_output_file, is_json_with, is_png
+
+    inputs = [args.scene_file] if args.scene_file else []
+    check_output_file(args.out, inputs=inputs, force=args.force,
+                      is_previous=is_png if action == "show" else is_json_with("name", "outline"))
     scene = _scene(args)
     if action == "show":
         from eval.scene_plot import save_scene_plot
@@ -101,5 +107,7 @@ def add_parser(sub) -> None:
     p.add_argument("--trajectory", default=None, metavar="NAME",
                    help="the trajectory to draw (default: the scene's first)")
     p.add_argument("--out", default=None, metavar="PATH",
-                   help="output file: the PNG of 'show', the JSON of 'export'")
+                   help="output file: the PNG of 'show', the JSON of 'export' (replaces only "
+                        "an earlier one unless --force)")
+    add_force_option(p)
     p.set_defaults(func=run)

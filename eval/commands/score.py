@@ -5,17 +5,62 @@ from __future__ import annotations
 from pathlib import Path
 
 from eval.commands.common import console
+from eval.outputs import add_force_option
+
+
+def check_map_of_capture(capture_dir: Path, map_dir: Path, the_map: dict,
+                         manifest: dict) -> None:
+    """One clear line when ``map_dir`` was not made from ``capture_dir``.
+
+    The map records the SHA-256 of the ``capture.json`` it was made from
+    (``capture_manifest_sha256``); maps written before that are checked by their frame files.
+
+    Raises
+    ------
+    CaptureError
+    """
+    from kinect_model.errors import CaptureError
+    from mapping.map_io import capture_manifest_sha256
+
+    recorded = the_map.get("capture_manifest_sha256")
+    made_from = the_map.get("capture_dir") or "another capture"
+    if recorded is not None and recorded != capture_manifest_sha256(capture_dir):
+        raise CaptureError(f"{map_dir / 'map.json'}: the map was made from {made_from}, not "
+                           f"from {capture_dir} (its capture.json differs); score a map "
+                           "against the capture it was made from")
+    files = [frame.get("file") for frame in manifest["frames"]]
+    mapped = [frame.get("file") for frame in the_map.get("frames", [])
+              if isinstance(frame, dict)]
+    missing = [name for name in mapped if name not in files]
+    if missing or len(mapped) != len(files):
+        detail = (f"frame {missing[0]!r} is not in it" if missing else
+                  f"{len(mapped)} frames mapped, the capture has {len(files)}")
+        raise CaptureError(f"{map_dir / 'map.json'}: the map was not made from {capture_dir} "
+                           f"({detail})")
+
 
 def run(args) -> int:
     from eval.atomic import write_json_atomic
+    from eval.outputs import check_output_file, is_json_with
     from eval.score import score_capture_map
+    from mapping.capture_io import read_manifest
+    from mapping.map_io import read_map
 
     if getattr(args, "map_file", None) is not None:
         return _run_map_file(args)
     if args.map is None:
         raise ValueError("name a map folder (MAP) or a map file (--map FILE)")
-    score = score_capture_map(args.capture, args.map)
-    out = Path(args.out) if args.out else Path(args.map) / "metrics.json"
+    capture, map_dir = Path(args.capture), Path(args.map)
+    out = args.out if args.out is not None else str(map_dir / "metrics.json")
+    inputs = [capture, map_dir / "map.json", map_dir / "map.png", map_dir / "artifacts.npz"]
+    out = check_output_file(out, inputs=inputs, force=args.force,
+                            is_previous=is_json_with("contour_error_cm", "iou"))
+    if out.resolve().is_relative_to(capture.resolve()):
+        raise ValueError(f"--out {str(out)!r} lies inside the input capture {str(capture)!r}: "
+                         "write the metrics elsewhere")
+    manifest = read_manifest(capture, simulated=True)
+    check_map_of_capture(capture, map_dir, read_map(map_dir), manifest)
+    score = score_capture_map(capture, map_dir)
     write_json_atomic(out, score.to_dict())
     console.print(f"contour_error_cm {score.contour_error_cm:.2f}  iou {score.iou:.3f}  "
                   f"-> {out}")
@@ -54,5 +99,7 @@ def add_parser(sub) -> None:
                    help="frame of --map: world (the capture's world, as a TUM export's "
                         "groundtruth.txt) or first-pose (origin at the first sensor on the "
                         "floor, x along its heading, y to its left); default world")
-    p.add_argument("--out", help="metrics file (default MAP/metrics.json)")
+    p.add_argument("--out", help="metrics file (default MAP/metrics.json); replaces only an "
+                                 "earlier metrics file unless --force")
+    add_force_option(p)
     p.set_defaults(func=run)

@@ -120,7 +120,7 @@ def run(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    sweep = load_sweep(args.sweep, default_seed=args.seed)
+    sweep = load_sweep(args.sweep, default_seed=args.seed, max_cells=args.max_cells)
     if args.list:
         varying = sweep.varying()
         for cell, key in zip(sweep.cells, sweep.hashes):
@@ -128,9 +128,15 @@ def run(args) -> int:
             console.print(f"{key}  " + ", ".join(f"{k}={fmt(v)}" for k, v in values.items()))
         console.print(f"{len(sweep.cells)} cells")
         return 0
-    out = Path(args.out) if args.out else Path("floorbench-out") / "sweeps" / sweep.name
+    from eval.outputs import (SWEEP_FOLDER, check_output_dir, clean_stale_cell_dirs,
+                              terminate_as_interrupt)
+
+    out = check_output_dir(args.out if args.out is not None else
+                           Path("floorbench-out") / "sweeps" / sweep.name, SWEEP_FOLDER,
+                           inputs=[args.sweep], force=args.force)
+    clean_stale_cell_dirs()
     started = time.perf_counter()
-    with directory_lock(out):
+    with terminate_as_interrupt(), directory_lock(out):
         write_json_atomic(out / "sweep.json", {
             "name": sweep.name, "description": sweep.description, "source": sweep.source,
             "n_cells": len(sweep.cells), "varying": sweep.varying(), "hashes": sweep.hashes,
@@ -189,6 +195,12 @@ def add_parser(sub) -> None:
                    help="run the cells recorded as failed again (default: failed cells count "
                         "as finished)")
     p.add_argument("--list", action="store_true", help="list the cells and exit")
+    p.add_argument("--max-cells", type=int, default=None, metavar="N",
+                   help="refuse a sweep of more than N cells, counted before any is built "
+                        "(default 10000)")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it is not an earlier sweep folder (nothing "
+                        "in it is deleted; the sweep file is never overwritten)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
