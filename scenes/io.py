@@ -65,7 +65,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 from shapely.validation import explain_validity
 
-from kinect_model.atomic import write_bytes_atomic
+from kinect_model.atomic import json_loads_bounded, write_bytes_atomic
 from kinect_model.errors import SceneError
 from kinect_model.spec import TILT_LIMIT_DEG
 from scenes.furniture import FURNITURE, furniture
@@ -608,11 +608,35 @@ def load_scene_file(path: str | os.PathLike) -> Scene:
     except (OSError, UnicodeDecodeError) as exc:
         raise SceneError(f"{path}: cannot read scene file ({exc})") from exc
     try:
-        data = json.loads(text)
+        data = json_loads_bounded(text)
     except json.JSONDecodeError as exc:
         raise SceneError(f"{path}: invalid JSON at line {exc.lineno} column {exc.colno}: "
                          f"{exc.msg}") from exc
+    except ValueError as exc:  # nested too deeply (issue 15)
+        raise SceneError(f"{path}: {exc}") from None
+    _check_scene_size(data, path)
     return scene_from_dict(data, source=str(path))
+
+
+#: Limits checked at the JSON load, before any validation or geometry (issue 15).
+MAX_SCENE_POSES = 5000
+MAX_OUTLINE_VERTICES = 1000
+
+
+def _check_scene_size(data: Any, path: Path) -> None:
+    if not isinstance(data, dict):
+        return  # scene_from_dict names it
+    outline = data.get("outline")
+    if isinstance(outline, list) and len(outline) > MAX_OUTLINE_VERTICES:
+        raise SceneError(f"{path}: outline has {len(outline)} vertices, more than "
+                         f"{MAX_OUTLINE_VERTICES}")
+    trajectories = data.get("trajectories")
+    if isinstance(trajectories, list):
+        n = sum(len(t["poses"]) for t in trajectories
+                if isinstance(t, dict) and isinstance(t.get("poses"), list))
+        if n > MAX_SCENE_POSES:
+            raise SceneError(f"{path}: trajectories hold {n} poses, more than "
+                             f"{MAX_SCENE_POSES}")
 
 
 def save_scene_file(scene: Scene, path: str | os.PathLike) -> None:
