@@ -17,6 +17,8 @@ from mapping.ransac import Plane
 
 __all__ = [
     "WallMatch",
+    "wall_extent",
+    "wall_mask",
     "estimate_rotation_deg",
     "match_walls",
     "rotation_z",
@@ -159,7 +161,9 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
                 translation_b: Sequence[float] | None = None,
                 rotation_a_deg: float = 0.0,
                 max_offset_residual_m: float | None = None,
-                assignment: str = "greedy") -> list[WallMatch]:
+                assignment: str = "greedy",
+                eligible_a: Sequence[bool] | None = None,
+                eligible_b: Sequence[bool] | None = None) -> list[WallMatch]:
     """Match the walls of two consecutive frames by nearest normal given the odometry prior.
 
     Each wall of frame b is paired with the wall of frame a whose normal is nearest to it once
@@ -196,6 +200,9 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
     assignment : {"greedy", "global"}
         The thesis's wall-by-wall pairing (default), or one global assignment (the pose from
         planes uses it).
+    eligible_a, eligible_b : sequence of bool, optional
+        Per plane: may it be a wall at all (:func:`wall_mask`: a pillar's plane may not);
+        default every plane.
 
     Returns
     -------
@@ -211,6 +218,10 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
     abcd_a, abcd_b = _as_abcd(planes_a), _as_abcd(planes_b)
     walls_a = _wall_indices(abcd_a, max_tilt_deg) if len(abcd_a) else np.zeros(0, int)
     walls_b = _wall_indices(abcd_b, max_tilt_deg) if len(abcd_b) else np.zeros(0, int)
+    if eligible_a is not None:
+        walls_a = walls_a[np.asarray(eligible_a, dtype=bool)[walls_a]]
+    if eligible_b is not None:
+        walls_b = walls_b[np.asarray(eligible_b, dtype=bool)[walls_b]]
     size_a = np.ones(len(abcd_a), dtype=np.int64) if sizes_a is None else np.asarray(sizes_a)
     size_b = np.ones(len(abcd_b), dtype=np.int64) if sizes_b is None else np.asarray(sizes_b)
     if len(walls_a):
@@ -266,6 +277,85 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
             weight=int(min(size_a[walls_a[ia]], size_b[walls_b[jb]]))))
     matches.sort(key=lambda m: -m.weight)
     return matches
+
+
+def wall_extent(points_levelled: np.ndarray, plane_levelled: np.ndarray, sensor_height_m: float,
+                *, bin_m: float = 0.05, max_gap_m: float = 0.1,
+                min_height_m: float = 0.05) -> tuple[float, int]:
+    """How far a vertical plane's inliers reach along it, without bridging gaps.
+
+    Parameters
+    ----------
+    points_levelled : (n, 3) float, metres
+        The plane's inliers in the frame's levelled frame (floor at ``z = -sensor_height_m``).
+    plane_levelled : (4,) float
+        ``[a, b, c, d]`` in the levelled frame (its horizontal normal gives the direction along
+        the plane).
+    sensor_height_m : float, metres
+    bin_m, max_gap_m, min_height_m : float, metres
+        See :class:`mapping.params.WallParams`.
+
+    Returns
+    -------
+    extent_m : float
+        Length of the longest run of occupied ``bin_m`` bins along the plane's horizontal
+        direction, gaps up to ``max_gap_m`` bridged (0 without points high enough).
+    n_points : int
+        Inliers in that run.
+    """
+    points = np.asarray(points_levelled, dtype=np.float64).reshape(-1, 3)
+    points = points[points[:, 2] + float(sensor_height_m) >= min_height_m]
+    normal = np.asarray(plane_levelled[:2], dtype=np.float64)
+    if len(points) == 0 or not np.hypot(*normal) > 0:
+        return 0.0, 0
+    along = np.array([-normal[1], normal[0]]) / np.hypot(*normal)
+    u = points[:, :2] @ along
+    bins = np.floor((u - u.min()) / bin_m).astype(np.int64)
+    counts = np.bincount(bins)
+    occupied = np.flatnonzero(counts)
+    # runs: split where the gap between occupied bins is wider than max_gap_m
+    breaks = np.flatnonzero(np.diff(occupied) - 1 > max_gap_m / bin_m + 1e-9)
+    starts = np.concatenate([[0], breaks + 1])
+    stops = np.concatenate([breaks, [len(occupied) - 1]])
+    best_extent, best_points = 0.0, 0
+    for a, b in zip(starts, stops):
+        extent = (occupied[b] - occupied[a] + 1) * bin_m
+        n = int(counts[occupied[a]:occupied[b] + 1].sum())
+        if (extent, n) > (best_extent, best_points):
+            best_extent, best_points = float(extent), n
+    return best_extent, best_points
+
+
+def wall_mask(points_per_plane: Sequence[np.ndarray], planes_levelled: np.ndarray,
+              sensor_height_m: float, params) -> np.ndarray:
+    """Which planes may be walls for the rotation and the pose (extent and inlier support).
+
+    Parameters
+    ----------
+    points_per_plane : sequence of (n_k, 3) float
+        Each plane's inliers, levelled frame.
+    planes_levelled : (p, 4) float
+    sensor_height_m : float
+    params : mapping.params.WallParams
+
+    Returns
+    -------
+    (p,) bool
+        True where the plane's extent is at least ``params.min_extent_m`` with at least
+        ``params.min_points`` inliers in it (horizontal planes get True: the tilt test of
+        :func:`match_walls` decides those).
+    """
+    planes_levelled = np.asarray(planes_levelled, dtype=np.float64).reshape(-1, 4)
+    out = np.ones(len(planes_levelled), dtype=bool)
+    for k, plane in enumerate(planes_levelled):
+        if k >= len(points_per_plane):
+            break
+        if np.hypot(*plane[:2]) < 1e-6:
+            continue
+        extent, n = wall_extent(points_per_plane[k], plane, sensor_height_m, bin_m=params.bin_m,
+                                max_gap_m=params.max_gap_m, min_height_m=params.min_height_m)
+        out[k] = extent >= params.min_extent_m and n >= params.min_points
+    return out
 
 
 def _assign_globally(walls_a: np.ndarray, walls_b: np.ndarray, angle: np.ndarray,
