@@ -116,7 +116,8 @@ def test_region_growing_follows_the_running_mean_normal_along_a_gentle_curve():
     the seed's own normal (a mean frozen at the seed's would stop there, 23 strips of 40)."""
     vertices, faces = _gentle_arc()
     seed = 0                                                   # the first strip, tilt 1 deg
-    region = grow_region(vertices, faces, seed, RegionGrowingParams(normal_threshold=0.3))
+    assert RegionGrowingParams().normal_threshold == 0.3          # the thesis (3.1.1, 3.2.1)
+    region = grow_region(vertices, faces, seed, RegionGrowingParams())
     # independent of the module: each face's tilt from the seed face's normal
     e1 = vertices[faces[:, 1]] - vertices[faces[:, 0]]
     e2 = vertices[faces[:, 2]] - vertices[faces[:, 0]]
