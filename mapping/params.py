@@ -236,6 +236,9 @@ class WallParams:
     min_height_m : float, metres
         Inliers lower than this above the floor are not counted (the floor's strip along
         the plane's foot).
+    max_normal_residual_deg : float, degrees
+        The pose from planes drops the matched wall whose normal its rotation leaves further
+        than this from its partner's, and estimates again (down to the odometry's step).
     """
 
     min_extent_m: float = 0.5
@@ -243,6 +246,7 @@ class WallParams:
     bin_m: float = 0.05
     max_gap_m: float = 0.1
     min_height_m: float = 0.05
+    max_normal_residual_deg: float = 2.0
 
     def __post_init__(self) -> None:
         _check_range(self, "min_extent_m", 0.0, math.inf)
@@ -250,6 +254,7 @@ class WallParams:
         _check_positive(self, "bin_m")
         _check_range(self, "max_gap_m", 0.0, math.inf)
         _check_range(self, "min_height_m", 0.0, math.inf)
+        _check_positive(self, "max_normal_residual_deg")
 
 
 @dataclass(frozen=True)

@@ -367,15 +367,31 @@ def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: n
     components)`` with ``components`` the translation's directions (levelled frame of the
     previous frame) and what fixed each (``"floor"``, ``"walls"``, ``"wall_ends"`` or
     ``"odometry"``)."""
-    rows_a = [[0.0, 0.0, 1.0, previous.sensor_height_m]]
-    rows_b = [[0.0, 0.0, 1.0, height_m]]
-    for match in matches:
-        rows_a.append(previous.pose_planes_levelled[match.plane_a])
-        rows_b.append(planes_levelled[match.plane_b])
-    relative = estimate_relative_pose(np.array(rows_a), np.array(rows_b),
-                                      prior_rotation=rotation_z(odometry_step[0]),
-                                      prior_translation=odometry_step[1],
-                                      min_angle_deg=params.pose.min_angle_deg)
+    matches, dropped = list(matches), 0
+    while True:
+        rows_a = [[0.0, 0.0, 1.0, previous.sensor_height_m]]
+        rows_b = [[0.0, 0.0, 1.0, height_m]]
+        for match in matches:
+            rows_a.append(previous.pose_planes_levelled[match.plane_a])
+            rows_b.append(planes_levelled[match.plane_b])
+        relative = estimate_relative_pose(np.array(rows_a), np.array(rows_b),
+                                          prior_rotation=rotation_z(odometry_step[0]),
+                                          prior_translation=odometry_step[1],
+                                          min_angle_deg=params.pose.min_angle_deg)
+        if not matches:
+            break
+        # A wall the estimate leaves far off its partner is not the same surface (or not a
+        # plane): it would make the rotation worse than the prior it corrects. Drop the
+        # worst and estimate again, down to the odometry's step (issue 19).
+        a = np.array(rows_a[1:])[:, :3]
+        b = np.array(rows_b[1:])[:, :3] @ relative.rotation.T
+        cos = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+        misfit = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        worst = int(np.argmax(misfit))
+        if misfit[worst] <= params.walls.max_normal_residual_deg:
+            break
+        matches.pop(worst)
+        dropped += 1
     source = "planes" if relative.rotation_axes_from_planes == 3 else "odometry"
     components = [([0.0, 0.0, 1.0], "floor")]
     horizontal = relative.translation_axes_from_planes - 1
@@ -410,7 +426,7 @@ def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: n
             trim_fraction=p.icp_trim_fraction, free=(False, False, True, True, True, True))
         relative = dataclasses.replace(relative, rotation=rotation, translation=translation)
         source = "icp"
-    return relative, source, components
+    return relative, source, components, dropped
 
 
 def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: FrameInput,
@@ -442,11 +458,13 @@ def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: Frame
               "relative_camera": {"rotation": rotation_cam.tolist(),
                                   "translation_m": [float(v) for v in translation_cam]}}
     if relative is not None:
-        # what the planes fixed of this step (issue 19): the rotation needs three independent
-        # normals (floor and two walls), each horizontal axis a wall across it
+        # what the planes fixed of this step (issue 19): the rotation needs the floor and a
+        # wall, each horizontal axis a wall across it; walls whose normals the estimate
+        # could not bring within WallParams.max_normal_residual_deg were dropped
         record["planes_constrain"] = {
             "rotation": relative[0].rotation_axes_from_planes == 3,
-            "translation_axes": int(max(0, relative[0].translation_axes_from_planes - 1))}
+            "translation_axes": int(max(0, relative[0].translation_axes_from_planes - 1)),
+            "walls_dropped": int(relative[3]) if len(relative) > 3 else 0}
         record["relative_levelled"] = relative[0].to_dict()
         record["translation_components"] = [{"direction": direction, "from": source}
                                             for direction, source in relative[2]]
