@@ -303,19 +303,16 @@ def _min_data_bytes(header: _Header) -> int:
     """The fewest data bytes that can hold every element the header declares."""
     total = 0
     for element in header.elements:
-        is_face = element.name == "face"
         if header.encoding == "ascii":
-            # each value is at least one character plus one separator
-            tokens = sum(1 + (3 if is_face and p.name in _FACE_LIST_NAMES else 0)
-                         for p in element.properties)
+            # each value is at least one character plus one separator; a face list may be
+            # short (the parser then names the face), so only its count is assumed
+            tokens = len(element.properties)
             total += 2 * tokens * element.count
         else:
             record = 0
             for p in element.properties:
-                if p.is_list:
-                    items = 3 if is_face and p.name in _FACE_LIST_NAMES else 0
+                if p.is_list:  # its items may be fewer than 3: the parser names such a face
                     record += np.dtype(p.count_code).itemsize
-                    record += items * np.dtype(p.type_code).itemsize
                 else:
                     record += np.dtype(p.type_code).itemsize
             total += record * element.count
