@@ -130,6 +130,10 @@ def validate_manifest(data: object, where: str = MANIFEST_NAME, *,
         raise CaptureError(f"{where}: frames missing")
     if not isinstance(frames, list) or not frames:
         raise CaptureError(f"{where}: frames must be a non-empty list, got {frames!r:.60}")
+    kind = data.get("kind")
+    if kind is not None and not (isinstance(kind, str) and kind.strip()):
+        raise CaptureError(f"{where}: kind must be a name such as "
+                           f"{' or '.join(map(repr, CAPTURE_KINDS))}, got {kind!r:.60}")
     if simulated:
         for name in ("kind", "sensor", "noise", "seed", "mesh", "scene"):
             if data.get(name) is None:
@@ -138,10 +142,6 @@ def validate_manifest(data: object, where: str = MANIFEST_NAME, *,
         if data["kind"] != "simulated":
             raise CaptureError(f"{where}: kind is {data['kind']!r}; only simulated captures "
                                "carry the true poses and ground truth that scoring needs")
-    kind = data.get("kind")
-    if kind is not None and not (isinstance(kind, str) and kind.strip()):
-        raise CaptureError(f"{where}: kind must be a name such as "
-                           f"{' or '.join(map(repr, CAPTURE_KINDS))}, got {kind!r:.60}")
     _check_sensor(data.get("sensor"), where)
     for name in ("noise", "mesh", "scene", "odometry_noise", "import"):
         value = data.get(name)

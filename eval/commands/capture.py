@@ -43,7 +43,11 @@ def run(args) -> int:
     inputs = [args.scene_file] if args.scene_file else []
     out = check_output_dir(args.out, CAPTURE_FOLDER, inputs=inputs, force=args.force)
     scene = load_scene(args)
-    summary = do_capture(scene, Path(out), args, inputs=inputs, force=args.force)
+    try:
+        summary = do_capture(scene, Path(out), args, inputs=inputs, force=args.force)
+    except MemoryError:  # a limit lifted past what the machine holds
+        raise ValueError(f"not enough memory for this capture ({args.out}); lower "
+                         "--resolution or --max-pixels") from None
     console.print(f"wrote {summary.n_frames} frames of {scene.name} to {summary.path} "
                   f"({sum(summary.n_faces)} faces in all)")
     return 0
