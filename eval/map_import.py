@@ -10,8 +10,9 @@ Readers, each returning the floor as a shapely (Multi)Polygon in the map file's 
 - GeoJSON (``.geojson``/``.json``): a Polygon or MultiPolygon, a Feature, or a FeatureCollection
   (its features named ``floor``, or all of them, united).
 - A floor mesh (``.ply``): its triangles projected onto the floor plane and united.
-- OctoMap (``.bt``/``.ot``, with ``pyoctomap``): columns whose voxels just above the floor
-  (:data:`OCTOMAP_FLOOR_BAND_M`) are known free and none occupied.
+- OctoMap (``.bt``/``.ot``, with ``pyoctomap``): columns where the floor was hit or the voxels
+  just above it (:data:`OCTOMAP_FLOOR_BAND_M`) are known free, and none of those is occupied
+  (:func:`octree_floor`).
 
 The map's frame is given, not guessed (:data:`MAP_FRAMES`): ``world`` is the capture's world
 frame (what ``groundtruth.txt`` of a TUM export uses); ``first-pose`` has its origin at the first
@@ -253,12 +254,14 @@ def read_octomap_floor(path: str | os.PathLike, *, floor_z_m: float = 0.0,
 
 def octree_floor(tree, *, floor_z_m: float = 0.0,
                  band_m: tuple[float, float] = OCTOMAP_FLOOR_BAND_M) -> BaseGeometry:
-    """The floor of a ``pyoctomap.OcTree``: columns free just above the floor.
+    """The floor of a ``pyoctomap.OcTree``: floor seen, or free just above it.
 
-    A column of the tree's finest cells is floor when a voxel whose centre lies in
-    ``(floor_z_m + lo, floor_z_m + hi]`` is known free and none there is occupied. The band
-    starts above the floor's own voxels (which the floor's points make occupied) and stays
-    below a robot's clearance; rays that reach the floor pass through it just before they land.
+    A column of the tree's finest cells is floor when nothing in the band
+    ``(floor_z_m + lo, floor_z_m + hi]`` (the voxels whose centres lie there) is occupied and
+    either a voxel in the band is known free (rays crossed it on their way down) or the floor
+    voxel under the band, centre in ``(floor_z_m - resolution, floor_z_m + lo]``, is occupied
+    (rays ended on the floor there). The band starts above the floor's own voxels and stays
+    below a robot's clearance.
 
     Parameters
     ----------
@@ -269,23 +272,29 @@ def octree_floor(tree, *, floor_z_m: float = 0.0,
     lo_m, hi_m = (float(v) for v in band_m)
     if not (0 <= lo_m < hi_m):
         raise ValueError(f"band_m must be (lo, hi) with 0 <= lo < hi, got {band_m!r}")
-    lo_z, hi_z = floor_z_m + lo_m, floor_z_m + hi_m
     resolution = float(tree.getResolution())
-    free_cells, occupied_cells = set(), set()
+    lo_z, hi_z = floor_z_m + lo_m, floor_z_m + hi_m
+    free_cells, occupied_cells, floor_hits = set(), set(), set()
     for leaf in tree.begin_leafs():
         x, y, z = leaf.getCoordinate()
         size = float(leaf.getSize())
         n = max(1, int(round(size / resolution)))
-        # a coarse leaf covers n x n x n finest voxels: does one of their centres fall in?
+        # a coarse leaf covers n x n x n finest voxels: where do their centres fall?
         centres_z = z - size / 2 + (np.arange(n) + 0.5) * resolution
-        if not np.any((centres_z > lo_z) & (centres_z <= hi_z)):
+        in_band = np.any((centres_z > lo_z) & (centres_z <= hi_z))
+        at_floor = np.any((centres_z > floor_z_m - resolution) & (centres_z <= lo_z))
+        occupied = tree.isNodeOccupied(leaf)
+        if not (in_band or (at_floor and occupied)):
             continue
         offsets = (np.arange(n) + 0.5) * resolution - size / 2
         cols = np.floor((x + offsets) / resolution).astype(int)
         rows = np.floor((y + offsets) / resolution).astype(int)
         cells = {(int(c), int(r)) for c in cols for r in rows}
-        (occupied_cells if tree.isNodeOccupied(leaf) else free_cells).update(cells)
-    floor = free_cells - occupied_cells
+        if in_band:
+            (occupied_cells if occupied else free_cells).update(cells)
+        if at_floor and occupied:
+            floor_hits.update(cells)
+    floor = (free_cells | floor_hits) - occupied_cells
     if not floor:
         return shapely.Polygon()
     ij = np.array(sorted(floor))

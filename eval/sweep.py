@@ -905,7 +905,8 @@ def execute(cells: Iterable[dict], log: ResultsLog | None = None, *, workers: in
             scheduler: str | None = None, keep_dir: str | os.PathLike | None = None,
             retry_failed: bool = False,
             on_start: Callable[[int, int, str], None] | None = None,
-            on_record: Callable[[dict], None] | None = None) -> ExecutionReport:
+            on_record: Callable[[dict], None] | None = None,
+            task: Callable[[dict, str | None], dict] | None = None) -> ExecutionReport:
     """Run the cells not yet in ``log`` on worker processes or a Dask cluster.
 
     Both backends get the same task, ``run_cell(cell, keep_dir)``, and its record is appended
@@ -928,6 +929,9 @@ def execute(cells: Iterable[dict], log: ResultsLog | None = None, *, workers: in
     on_start : callable(n_to_run, n_skipped, backend_description), optional
     on_record : callable(record), optional
         Called in the main process after each record is written.
+    task : callable(cell, keep_dir) -> record, optional
+        A module-level function run instead of :func:`run_cell` (the leaderboard's entrant
+        cells, eval/leaderboard.py); same contract: never raises for the cell's own failure.
 
     Returns
     -------
@@ -963,7 +967,8 @@ def execute(cells: Iterable[dict], log: ResultsLog | None = None, *, workers: in
         on_start(len(todo), report.skipped, backend.description)
     abandon = False
     try:
-        futures = {backend.submit(run_cell, cell, keep, key=key): key for key, cell in todo}
+        futures = {backend.submit(run_cell if task is None else task, cell, keep, key=key): key
+                   for key, cell in todo}
         pending = set(futures)
 
         def collect(future) -> None:
