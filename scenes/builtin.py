@@ -26,6 +26,9 @@ office-v1
     pillar and a bin.
 procedural-v1:<seed>
     Generated floor plans (:mod:`scenes.procedural`), the same for the same seed.
+apartment-v1:<seed>
+    Generated furnished apartments of 3-6 rooms (tables, desks, shelves, sofas, beds, chairs
+    from :mod:`scenes.furniture`).
 """
 
 from __future__ import annotations
@@ -36,7 +39,14 @@ from collections.abc import Callable
 from kinect_model.errors import SceneError
 from scenes.io import scene_from_dict
 from scenes.model import Scene
-from scenes.procedural import PROCEDURAL_PREFIX, parse_procedural_name, procedural_scene_dict
+from scenes.procedural import (
+    APARTMENT_PREFIX,
+    PROCEDURAL_PREFIX,
+    apartment_scene_dict,
+    parse_apartment_name,
+    parse_procedural_name,
+    procedural_scene_dict,
+)
 
 __all__ = ["get_scene", "list_scenes"]
 
@@ -312,6 +322,12 @@ def _procedural(seed: int) -> Scene:
     return scene_from_dict(procedural_scene_dict(seed), source=f"procedural scene {seed}")
 
 
+@functools.lru_cache(maxsize=64)
+def _apartment(seed: int) -> Scene:
+    """A furnished apartment of 3-6 rooms (:func:`scenes.procedural.apartment_scene_dict`)."""
+    return scene_from_dict(apartment_scene_dict(seed), source=f"apartment scene {seed}")
+
+
 def list_scenes() -> list[str]:
     """The ids of the fixed built-in scenes (versioned, without aliases), sorted.
 
@@ -328,7 +344,8 @@ def get_scene(name: str) -> Scene:
     ----------
     name : str
         A listed id or alias, or ``procedural:<seed>`` / ``procedural-v1:<seed>`` (``seed`` an
-        integer >= 0) for a generated floor plan.
+        integer >= 0) for a generated floor plan, ``apartment:<seed>`` /
+        ``apartment-v1:<seed>`` for a furnished one of 3-6 rooms.
 
     Returns
     -------
@@ -342,10 +359,12 @@ def get_scene(name: str) -> Scene:
     """
     if isinstance(name, str) and name.startswith(PROCEDURAL_PREFIX):
         return _procedural(parse_procedural_name(name))
+    if isinstance(name, str) and name.startswith(APARTMENT_PREFIX):
+        return _apartment(parse_apartment_name(name))
     key = _ALIASES.get(name, name) if isinstance(name, str) else None
     if key not in _BUILDERS:
         known = ", ".join(list_scenes())
         aliases = ", ".join(f"{a} -> {t}" for a, t in sorted(_ALIASES.items()))
         raise SceneError(f"unknown scene {name!r}; known scenes: {known}, "
-                         f"procedural:<seed> (aliases: {aliases})")
+                         f"procedural:<seed>, apartment:<seed> (aliases: {aliases})")
     return scene_from_dict(_BUILDERS[key](), source=f"builtin scene {key!r}")

@@ -392,7 +392,7 @@ def _read_outline_openings(r: _Reader, value: Any, raw_outline: Any, outline: tu
             raise r.fail(f"{where}.offset_m", f"must be >= 0, got {_num(offset)}")
         width = r.positive(r.get(o, "width_m", where), f"{where}.width_m")
         if offset + width > length + 1e-9:
-            raise r.fail(where, f"offset_m + width_m = {_num(offset + width)} must not exceed "
+            raise r.fail(where, f"offset_m + width_m = {offset + width:.6g} must not exceed "
                                 f"the length {length:.6g} of outline edge {edge}")
         height = r.positive(r.get(o, "height_m", where, min(2.0, wall_height)),
                             f"{where}.height_m")

@@ -28,6 +28,15 @@ Version history
 ---------------
 procedural-v1
     The generator above.
+
+Apartments (``apartment_scene_dict(seed)``, scenes ``apartment:<seed>`` / ``apartment-v1:<seed>``)
+are the same generator, redrawn until the plan has 3 to 6 rooms, furnished from
+:mod:`scenes.furniture` instead of plain solids: every room gets one to three pieces (a table,
+a desk, a shelf, a sofa, a bed or a chair, axis-aligned or turned by 90 degrees), placed by
+the same rejection sampling, so a table's top and a bed's mattress stand off the floor on legs.
+
+apartment-v1
+    The furnished generator above.
 """
 
 from __future__ import annotations
@@ -44,10 +53,15 @@ from kinect_model.errors import SceneError
 from kinect_model.spec import KinectSpec
 
 __all__ = ["PROCEDURAL_PREFIX", "PROCEDURAL_VERSION", "procedural_scene_dict",
-           "parse_procedural_name", "CLEARANCE_M", "OBSTACLE_CLEARANCE_M", "MIN_SEEN_M2"]
+           "parse_procedural_name", "APARTMENT_PREFIX", "APARTMENT_VERSION",
+           "apartment_scene_dict", "parse_apartment_name", "APARTMENT_ROOMS", "CLEARANCE_M", "OBSTACLE_CLEARANCE_M", "MIN_SEEN_M2"]
 
 PROCEDURAL_PREFIX = "procedural"
 PROCEDURAL_VERSION = 1
+APARTMENT_PREFIX = "apartment"
+APARTMENT_VERSION = 1
+#: An apartment has this many rooms (inclusive).
+APARTMENT_ROOMS = (3, 6)
 #: Grid of the floor plan, metres.
 CELL_M = 0.5
 #: Rooms are at least this many cells thick in every row and column (2 m).
@@ -85,6 +99,49 @@ def parse_procedural_name(name: str) -> int:
     return int(tail)
 
 
+def parse_apartment_name(name: str) -> int:
+    """The seed of ``apartment:<seed>`` or ``apartment-v1:<seed>``.
+
+    Raises
+    ------
+    SceneError
+        Another version, or a seed that is not an integer >= 0.
+    """
+    head, sep, tail = name.partition(":")
+    if head not in (APARTMENT_PREFIX, f"{APARTMENT_PREFIX}-v{APARTMENT_VERSION}") or not sep:
+        raise SceneError(f"unknown scene {name!r}: apartments are named 'apartment:<seed>' or "
+                         f"'apartment-v{APARTMENT_VERSION}:<seed>'")
+    if not tail.isdigit():
+        raise SceneError(f"scene {name!r}: the seed must be an integer >= 0, got {tail!r}")
+    return int(tail)
+
+
+def apartment_scene_dict(seed: int) -> dict:
+    """The scene JSON dict of one furnished apartment of 3-6 rooms (module docstring).
+
+    Parameters
+    ----------
+    seed : int
+        >= 0; the same seed gives the same dict on every run.
+
+    Returns
+    -------
+    dict
+        Validated and canonical (furniture expanded into its boxes), named
+        ``apartment-v1:<seed>``.
+    """
+    from scenes.io import scene_from_dict, scene_to_dict
+
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    rng = np.random.default_rng([int(seed), 19])
+    for _ in range(_MAX_ATTEMPTS * 5):
+        data = _attempt(rng, int(seed), furnished=True)
+        if data is not None:
+            return scene_to_dict(scene_from_dict(data, source=f"apartment seed {seed}"))
+    raise RuntimeError(f"apartment seed {seed}: no valid layout in {_MAX_ATTEMPTS * 5} attempts")
+
+
 def procedural_scene_dict(seed: int) -> dict:
     """The scene JSON dict of one procedural floor plan.
 
@@ -115,7 +172,7 @@ def procedural_scene_dict(seed: int) -> dict:
 # One attempt
 # --------------------------------------------------------------------------------------------
 
-def _attempt(rng: np.random.Generator, seed: int) -> dict | None:
+def _attempt(rng: np.random.Generator, seed: int, *, furnished: bool = False) -> dict | None:
     nx, ny = int(rng.integers(14, 21)), int(rng.integers(10, 15))
     inside = np.ones((ny, nx), dtype=bool)          # [row = y, column = x]
     shape = "rectangle"
@@ -142,6 +199,8 @@ def _attempt(rng: np.random.Generator, seed: int) -> dict | None:
     n_rooms = next_label
     if n_rooms < 2:
         return None
+    if furnished and not APARTMENT_ROOMS[0] <= n_rooms <= APARTMENT_ROOMS[1]:
+        return None
     for k in range(n_rooms):
         if not _thick_enough(labels == k, 3 if (corridor is not None and k == 0)
                              else MIN_ROOM_CELLS):
@@ -164,18 +223,28 @@ def _attempt(rng: np.random.Generator, seed: int) -> dict | None:
     route = _route(rng, rooms, doors, walkable, corridor is not None)
     if route is None:
         return None
-    obstacles = _obstacles(rng, rooms, walls, doors, route, outline, wall_height)
-    name = f"{PROCEDURAL_PREFIX}-v{PROCEDURAL_VERSION}:{seed}"
-    kinds = {"box": 0, "cylinder": 0, "polygon": 0}
-    for o in obstacles:
-        kinds[o["type"]] += 1
+    obstacles = _obstacles(rng, rooms, walls, doors, route, outline, wall_height,
+                           furnished=furnished)
+    if furnished:
+        name = f"{APARTMENT_PREFIX}-v{APARTMENT_VERSION}:{seed}"
+        pieces = ", ".join(o["type"] for o in obstacles) or "no furniture"
+        description = (f"Procedural apartment (seed {seed}): a {nx * CELL_M:g} x "
+                       f"{ny * CELL_M:g} m {shape} plan, {n_rooms} rooms"
+                       f"{' (one a corridor)' if corridor is not None else ''}, "
+                       f"{len(doors)} doors; furniture: {pieces}.")
+    else:
+        name = f"{PROCEDURAL_PREFIX}-v{PROCEDURAL_VERSION}:{seed}"
+        kinds = {"box": 0, "cylinder": 0, "polygon": 0}
+        for o in obstacles:
+            kinds[o["type"]] += 1
+        description = (f"Procedural floor plan (seed {seed}): a {nx * CELL_M:g} x "
+                       f"{ny * CELL_M:g} m {shape} house, {n_rooms} rooms"
+                       f"{' (one a corridor)' if corridor is not None else ''}, "
+                       f"{len(doors)} doors, {kinds['box']} boxes, {kinds['cylinder']} "
+                       f"cylinders, {kinds['polygon']} extruded polygons.")
     data = {
         "name": name,
-        "description": (f"Procedural floor plan (seed {seed}): a {nx * CELL_M:g} x "
-                        f"{ny * CELL_M:g} m {shape} house, {n_rooms} rooms"
-                        f"{' (one a corridor)' if corridor is not None else ''}, "
-                        f"{len(doors)} doors, {kinds['box']} boxes, {kinds['cylinder']} "
-                        f"cylinders, {kinds['polygon']} extruded polygons."),
+        "description": description,
         "outline": _coords(outline),
         "wall_height_m": wall_height,
         "wall_thickness_m": WALL_THICKNESS_M,
@@ -572,7 +641,8 @@ def _poses(data: dict, route, height: float, tilt: float) -> list[dict]:
 # --------------------------------------------------------------------------------------------
 
 def _obstacles(rng: np.random.Generator, rooms: list[Polygon], walls: list[dict],
-               doors: list[dict], route, outline: Polygon, wall_height: float) -> list[dict]:
+               doors: list[dict], route, outline: Polygon, wall_height: float, *,
+               furnished: bool = False) -> list[dict]:
     keep_out = [LineString(route).buffer(OBSTACLE_CLEARANCE_M)]
     keep_out += [p.buffer(0.05) for p in _wall_polygons(walls)]
     for d in doors:   # the doorway and a metre of floor on either side
@@ -592,7 +662,8 @@ def _obstacles(rng: np.random.Generator, rooms: list[Polygon], walls: list[dict]
         n = int(rng.integers(1, 4))
         for _ in range(n):
             for _try in range(30):
-                item = _random_obstacle(rng, room, wall_height)
+                item = (_random_furniture(rng, room) if furnished
+                        else _random_obstacle(rng, room, wall_height))
                 footprint = _footprint_of(item)
                 if footprint is None or not footprint.within(inner):
                     continue
@@ -638,8 +709,22 @@ def _random_obstacle(rng: np.random.Generator, room: Polygon, wall_height: float
     return {"type": "polygon", "name": "", "vertices": vertices, "height_m": h}
 
 
+def _random_furniture(rng: np.random.Generator, room: Polygon) -> dict:
+    """One piece of :mod:`scenes.furniture` somewhere in the room's bounds."""
+    from scenes.furniture import FURNITURE_DEFAULTS
+
+    minx, miny, maxx, maxy = room.bounds
+    kind = str(rng.choice(["table", "desk", "shelf", "sofa", "bed", "chair"]))
+    (w, d), _height = FURNITURE_DEFAULTS[kind]
+    scale = float(rng.uniform(0.8, 1.1))
+    return {"type": kind, "name": "", "center": [round(float(rng.uniform(minx, maxx)), 2),
+                                                 round(float(rng.uniform(miny, maxy)), 2)],
+            "size": [round(w * scale, 2), round(d * scale, 2)],
+            "yaw_deg": float(rng.choice([0.0, 90.0, 180.0, 270.0]))}
+
+
 def _footprint_of(item: dict) -> Polygon | None:
-    if item["type"] == "box":
+    if item["type"] in ("box", "table", "desk", "shelf", "sofa", "bed", "chair"):
         sx, sy = item["size"]
         b = box(-sx / 2, -sy / 2, sx / 2, sy / 2)
         b = shapely.affinity.rotate(b, item["yaw_deg"], origin=(0, 0))
