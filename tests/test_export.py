@@ -189,3 +189,37 @@ def test_export_cli_and_errors(capture, tmp_path, capsys):
     (real / "capture.json").write_text(json.dumps(manifest))
     with pytest.raises(CaptureError, match=r"frames\[0\].true_pose missing"):
         export_tum(real, tmp_path / "x")
+
+
+def test_evo_trajectory_errors_match_the_definitions(capture):
+    pytest.importorskip("evo", reason="evo (floorbench[evo]) not installed",
+                        exc_type=ImportError)
+    from eval.trajectory import odometry_errors, trajectory_errors
+
+    rng = np.random.default_rng(7)
+    true, estimated = [], []
+    for _ in range(5):
+        for poses, scale in ((true, 1.0), (estimated, 0.0)):
+            pose = np.eye(4)
+            if scale:
+                pose[:3, :3] = Rotation.from_rotvec(rng.normal(0, 0.5, 3)).as_matrix()
+                pose[:3, 3] = rng.normal(0, 2.0, 3)
+            else:
+                pose[:3, :3] = true[-1][:3, :3] @ Rotation.from_rotvec(
+                    rng.normal(0, 0.02, 3)).as_matrix()
+                pose[:3, 3] = true[-1][:3, 3] + rng.normal(0, 0.05, 3)
+            poses.append(pose)
+    errors = trajectory_errors(true, estimated)
+    ate = [np.linalg.norm(p[:3, 3] - q[:3, 3]) for p, q in zip(estimated, true)]
+    np.testing.assert_allclose(errors["ate_m"]["values"], ate, rtol=1e-9)
+    by_hand_t, by_hand_r = [], []
+    for a in range(4):
+        q_rel = np.linalg.inv(true[a]) @ true[a + 1]
+        p_rel = np.linalg.inv(estimated[a]) @ estimated[a + 1]
+        e = np.linalg.inv(q_rel) @ p_rel
+        by_hand_t.append(np.linalg.norm(e[:3, 3]))
+        by_hand_r.append(np.degrees(np.arccos(np.clip((np.trace(e[:3, :3]) - 1) / 2, -1, 1))))
+    np.testing.assert_allclose(errors["rpe_translation_m"]["values"], by_hand_t, rtol=1e-7)
+    np.testing.assert_allclose(errors["rpe_rotation_deg"]["values"], by_hand_r, rtol=1e-6)
+    # a capture without odometry noise: its odometry is the truth
+    assert odometry_errors(capture)["ate_m"]["max"] == pytest.approx(0.0, abs=1e-9)
