@@ -221,7 +221,8 @@ def export_tum(capture_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
                start_s: float = 1.0, frame_period_s: float = 1.0) -> ExportSummary:
     """Write a capture as a TUM RGB-D sequence (depth only).
 
-    The folder holds ``depth/<timestamp>.png`` (16-bit, 5000 per metre, 0 = no reading),
+    The folder holds ``depth/<timestamp>.png`` (16-bit, 5000 per metre, 0 = no reading; the
+    timestamp zero-padded to 10 digits before the point, so names sort in time order),
     ``depth.txt`` (``timestamp filename``), ``groundtruth.txt`` and ``odometry.txt``
     (``timestamp tx ty tz qx qy qz qw``, optical camera-to-world), ``camera.txt``
     (``fx fy cx cy width height``), ``intrinsics.json`` (Open3D's ``PinholeCameraIntrinsic``
@@ -258,7 +259,8 @@ def export_tum(capture_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
             if raw.max(initial=0) > 65535:
                 raise CaptureError(f"{capture_dir}: a depth beyond {65535 / TUM_DEPTH_SCALE} m "
                                    "does not fit a TUM depth PNG")
-            name = f"depth/{t:.6f}.png"
+            # zero-padded, so that sorting by name (import-depth, most readers) keeps time order
+            name = f"depth/{t:017.6f}.png"
             Image.fromarray(raw.astype(np.uint16)).save(tmp / name)
             listing.append(f"{t:.6f} {name}")
         (tmp / "depth.txt").write_text("\n".join(listing) + "\n")

@@ -64,6 +64,10 @@ def test_tum_layout(capture, tum):
     for _, name in listing:
         with Image.open(tum / name) as image:
             assert image.mode.startswith("I;16") and image.size == (160, 120)
+    # names sort in time order across a change of digit count (9 s -> 10 s)
+    late = export_tum(capture, capture.parent / "late", start_s=9.0)
+    names = [f for f in late.files if f.startswith("depth/")]
+    assert names == sorted(names) == [f"depth/{t:017.6f}.png" for t in (9.0, 10.0, 11.0)]
     fx, fy, cx, cy, w, h = (tum / "camera.txt").read_text().splitlines()[1].split()
     assert (float(fx), float(cx), int(w), int(h)) == (pytest.approx(SPEC.fx), 79.5, 160, 120)
     for name in ("groundtruth.txt", "odometry.txt"):
@@ -87,7 +91,7 @@ def test_tum_depth_is_the_mesh_depth(capture, tum):
     from kinect_model.ply import read_ply
 
     depth = capture_depth(read_ply(capture / "frames" / "frame_001.ply").vertices, SPEC)
-    raw = np.asarray(Image.open(tum / "depth" / "2.000000.png"), dtype=float)
+    raw = np.asarray(Image.open(tum / "depth" / "0000000002.000000.png"), dtype=float)
     np.testing.assert_allclose(raw / 5000.0, depth, atol=0.5 / 5000.0 + 1e-12)
     assert np.count_nonzero(raw) > 0.5 * raw.size
 
@@ -112,7 +116,7 @@ def test_open3d_and_evo_read_the_tum_export(tum):
     intrinsic = o3d.io.read_pinhole_camera_intrinsic(str(tum / "intrinsics.json"))
     assert (intrinsic.width, intrinsic.height) == (160, 120)
     assert intrinsic.get_focal_length()[0] == pytest.approx(SPEC.fx)
-    image = np.asarray(o3d.io.read_image(str(tum / "depth" / "1.000000.png")))
+    image = np.asarray(o3d.io.read_image(str(tum / "depth" / "0000000001.000000.png")))
     assert image.dtype == np.uint16 and image.shape == (120, 160)
     file_interface = pytest.importorskip("evo.tools.file_interface",
                                          reason="evo (floorbench[evo]) not installed",
