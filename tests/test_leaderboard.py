@@ -73,6 +73,14 @@ def test_a_perfect_entrant_scores_zero_and_floorbench_close(truth_entrant, board
     assert record["timings_s"]["capture"] < 1.0
     assert record["metrics"]["iou"] > 0.8
     assert 0 < record["metrics"]["boundary_error_cm"] < 3.0
+    # its map file, read back through score --map, scores as floorbench scores its own map
+    from eval.score import score_capture_map
+
+    native = score_capture_map(board / record["map"]["capture"],
+                               board / "cells" / record["hash"] / "map")
+    assert record["metrics"]["boundary_error_cm"] == pytest.approx(native.boundary_error_cm,
+                                                                   abs=1e-6)
+    assert record["metrics"]["iou"] == pytest.approx(native.iou, abs=1e-9)
 
 
 def test_a_failing_entrant_is_recorded_not_raised(tmp_path):
