@@ -227,3 +227,21 @@ def test_evo_trajectory_errors_match_the_definitions(capture):
     np.testing.assert_allclose(errors["rpe_rotation_deg"]["values"], by_hand_r, rtol=1e-6)
     # a capture without odometry noise: its odometry is the truth
     assert odometry_errors(capture)["ate_m"]["max"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_odometry_poses_follow_the_map_frame_convention():
+    from eval.export import camera_poses
+
+    true = {"x": 1.0, "y": 2.0, "z": 0.5, "yaw_deg": 90.0, "tilt_deg": 0.0}
+    manifest = {"frames": [
+        {"true_pose": true, "odometry": {"translation_m": [0.0, 0.0], "rotation_deg": 0.0}},
+        # one metre along the first sensor's forward (the map frame's -x), turned 10 degrees
+        {"true_pose": dict(true, x=9.0), "odometry": {"translation_m": [-1.0, 0.0],
+                                                      "rotation_deg": 10.0}}]}
+    first, second = camera_poses(manifest, "odometry")
+    np.testing.assert_allclose(first[:3, 3], [1.0, 2.0, 0.5])
+    np.testing.assert_allclose(second[:3, 3], [1.0, 3.0, 0.5], atol=1e-12)
+    yaw = math.radians(100.0)
+    np.testing.assert_allclose(second[:3, 2], [math.cos(yaw), math.sin(yaw), 0.0], atol=1e-12)
+    truth = camera_poses(manifest, "groundtruth")[1]
+    np.testing.assert_allclose(truth[:3, 3], [9.0, 2.0, 0.5])
