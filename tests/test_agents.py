@@ -103,3 +103,62 @@ def test_nav_eval_bad_resolution_is_one_line_exit_2(capsys):
                  "--resolution", "big"])
     assert code == 2
     assert "--resolution must be WxH" in capsys.readouterr().err
+
+
+class _StopAtOnce:
+    """A scripted policy with stable-baselines3's ``predict``: always ``stop``."""
+
+    def predict(self, observation, deterministic=True):
+        return STOP, None
+
+
+def test_policy_evaluation_runs_every_fixed_office_episode():
+    from eval.commands.train_rl import evaluate_policy_on_fixed
+
+    env = MappedFloorNavEnv("office", resolution=(80, 60))
+    result = evaluate_policy_on_fixed(_StopAtOnce(), env, max_steps=5)
+    # 20 fixed episodes, none starts within 0.3 m of its goal (geodesic >= 1 m)
+    assert result == {"success": 0.0, "spl": 0.0, "steps": 1.0, "collisions": 0.0,
+                      "refused_moves": 0.0, "episodes": 20}
+
+
+def test_learning_curve_figure_is_written(tmp_path):
+    from eval.commands.train_rl import plot_curve
+
+    curve = {"scene": "office-v1", "resolution": [80, 60], "envs": 2,
+             "evaluations": [{"env_steps": 0, "success": 0.0, "spl": 0.0},
+                             {"env_steps": 1000, "success": 0.1, "spl": 0.05}],
+             "training_episodes": [{"env_steps": 10 * k, "success": k % 3 == 0}
+                                   for k in range(20)]}
+    plot_curve(curve, tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_train_rl_bad_resolution_is_one_line_exit_2(capsys):
+    code = main(["train-rl", "--steps", "10", "--resolution", "big", "--out", "unused"])
+    assert code == 2
+    assert "--resolution must be WxH" in capsys.readouterr().err
+
+
+def test_bench_replay_reports_what_the_robot_did():
+    import numpy as np
+
+    from sim.envs.bench import cycle_path, replay
+
+    path = cycle_path(24)
+    kwargs = {"resolution": (80, 60), "mapped_floor_only": False}
+    result = replay(MappedFloorExploreEnv("office", **kwargs), path)
+    # the same path stepped by hand: its collisions and valid depth pixels
+    env = MappedFloorExploreEnv("office", **kwargs)
+    env.reset(seed=0, options={"episode": 0})
+    shares = [np.mean(env._depth > 0)]
+    collided = 0
+    for _, action in path:
+        _, _, _, _, info = env.step(action)
+        collided += info["collided"]
+        shares.append(np.mean(env._depth > 0))
+    assert result["steps"] == 24 and result["frames"] == 25 and result["episodes"] == 1
+    assert result["collisions"] == collided == info["collisions"]
+    assert result["floor_frames"] == 25 - info["no_floor_frames"]
+    assert result["valid_pixel_share"] == pytest.approx(float(np.mean(shares)))
+    assert result["steps_per_cpu_s"] > 0

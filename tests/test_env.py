@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -12,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 
 from kinect_model.errors import SceneError
 from scenes.builtin import get_scene
-from sim.envs import ENV_IDS, NAV_ID, register_envs
+from sim.envs import ENV_IDS, EXPLORE_ID, NAV_ID, NAV_ID_V0, register_envs
 from sim.envs.episodes import Episode, episodes_path, load_episodes, sample_episode
 from sim.envs.floor_grid import WorldGrid
 from sim.envs.mapped_floor import (
@@ -24,6 +27,8 @@ from sim.envs.mapped_floor import (
     TURN_RIGHT,
     MappedFloorExploreEnv,
     MappedFloorNavEnv,
+    POSE_BOUND_M,
+    V0_KWARGS,
     OdometryNoise,
 )
 
@@ -38,21 +43,97 @@ def nav():
     return MappedFloorNavEnv("classroom", render_mode="rgb_array")
 
 
+def _make(env_id, **kwargs):
+    """``gym.make``; a v0 id warns that v1 exists (Gymnasium's out-of-date deprecation)."""
+    if env_id.endswith("-v0"):
+        with pytest.warns(DeprecationWarning, match="out of date"):
+            return gym.make(env_id, **kwargs)
+    return gym.make(env_id, **kwargs)
+
+
 def test_register_is_idempotent_and_ids_make_envs():
     register_envs()
     register_envs()
+    assert ENV_IDS == ("floorbench/MappedFloorNav-v1", "floorbench/MappedFloorExplore-v1",
+                       "floorbench/MappedFloorNav-v0", "floorbench/MappedFloorExplore-v0")
     for env_id in ENV_IDS:
         assert env_id in gym.registry
-        env = gym.make(env_id, scene="classroom")
+        env = _make(env_id, scene="classroom")
         assert env.spec.max_episode_steps == 500
         env.close()
+    # the registry's v0 options (written out in sim.envs so registering imports no MuJoCo)
+    assert gym.registry[NAV_ID_V0].kwargs == V0_KWARGS
+    assert gym.registry[NAV_ID].kwargs == {}
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_check_env_passes_with_render(env_id):
-    env = gym.make(env_id, scene="office", render_mode="rgb_array")
+    env = _make(env_id, scene="office", render_mode="rgb_array")
     check_env(env.unwrapped, skip_render_check=False)
     env.close()
+
+
+@pytest.mark.parametrize("env_id", [NAV_ID, EXPLORE_ID])
+def test_stable_baselines3_check_env_passes(env_id):
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id, scene="classroom", resolution=(80, 60))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_checker.check_env(env.unwrapped, warn=True)
+    # only its advice on images that are not uint8 in [0, 255] (use normalize_images=False)
+    assert all("is an image" in str(w.message) for w in caught), [str(w.message) for w in caught]
+    env.close()
+
+
+def test_image_observations_have_a_channel_axis():
+    env = MappedFloorNavEnv("classroom", resolution=(80, 60))
+    obs, _ = env.reset(seed=0, options={"episode": OPEN})
+    assert obs["depth"].shape == (1, 60, 80) and obs["depth"].dtype == np.float32
+    assert obs["map"].shape == (1, 64, 64) and obs["map"].dtype == np.uint8
+    assert env.observation_space["depth"].shape == (1, 60, 80)
+    np.testing.assert_array_equal(obs["last_move"], [0, 0])
+    as_uint8 = MappedFloorNavEnv("classroom", resolution=(80, 60), depth_dtype="uint8")
+    obs8, _ = as_uint8.reset(seed=0, options={"episode": OPEN})
+    assert obs8["depth"].dtype == np.uint8 and as_uint8.observation_space["depth"].high.max() == 255
+    # steps of max_range / 255 = 3.5 / 255 m (the Kinect v1 card), rounded; 0 stays 0
+    expected = np.rint(obs["depth"].astype(np.float64) * (255 / 3.5)).astype(np.uint8)
+    np.testing.assert_array_equal(obs8["depth"], expected)
+    assert np.count_nonzero(obs8["depth"]) == np.count_nonzero(obs["depth"])
+    old = MappedFloorNavEnv("classroom", resolution=(80, 60), **V0_KWARGS)
+    obs0, _ = old.reset(seed=0, options={"episode": OPEN})
+    assert obs0["depth"].shape == (60, 80) and obs0["map"].shape == (64, 64)
+    assert "last_move" not in obs0
+    np.testing.assert_array_equal(obs0["depth"], obs["depth"][0])
+
+
+def test_spaces_are_equal_across_scenes_in_v1_only():
+    office = MappedFloorNavEnv("office", resolution=(80, 60))
+    classroom = MappedFloorNavEnv("classroom", resolution=(80, 60))
+    assert office.observation_space == classroom.observation_space
+    np.testing.assert_array_equal(office.observation_space["pose"].high,
+                                  np.float32([POSE_BOUND_M, POSE_BOUND_M, math.pi]))
+    assert office.observation_space["pointgoal"].high[0] == 2 * POSE_BOUND_M
+    assert (MappedFloorNavEnv("office", resolution=(80, 60), **V0_KWARGS).observation_space
+            != MappedFloorNavEnv("classroom", resolution=(80, 60),
+                                 **V0_KWARGS).observation_space)
+    # so a vector env may mix the scenes
+    envs = gym.vector.SyncVectorEnv([lambda: MappedFloorNavEnv("office", resolution=(80, 60)),
+                                     lambda: MappedFloorNavEnv("classroom",
+                                                               resolution=(80, 60))])
+    obs, _ = envs.reset(seed=[0, 1])
+    assert obs["depth"].shape == (2, 1, 60, 80)
+    envs.close()
+
+
+def test_make_without_importing_sim_in_a_fresh_interpreter():
+    code = ("import sys, gymnasium as gym\n"
+            "env = gym.make('sim:floorbench/MappedFloorNav-v1', scene='classroom', "
+            "resolution=(80, 60))\n"
+            "obs, _ = env.reset(seed=0)\n"
+            "print(obs['depth'].shape, 'sim' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert out.stdout.strip() == "(1, 60, 80) True"
 
 
 def _rollout(env_id, seed, n=50, **kwargs):
@@ -71,7 +152,7 @@ def _rollout(env_id, seed, n=50, **kwargs):
     return trace, rewards
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", [NAV_ID, EXPLORE_ID])
 def test_same_seed_same_50_step_rollout(env_id):
     trace_a, rewards_a = _rollout(env_id, 7)
     trace_b, rewards_b = _rollout(env_id, 7)
@@ -88,7 +169,7 @@ def test_make_vec_async_two_envs():
     envs = gym.make_vec(NAV_ID, num_envs=2, vectorization_mode="async", scene="classroom")
     try:
         obs, infos = envs.reset(seed=[1, 2])
-        assert obs["depth"].shape == (2, 120, 160)
+        assert obs["depth"].shape == (2, 1, 120, 160)
         assert obs["map"].dtype == np.uint8
         obs, rewards, _terminated, _truncated, infos = envs.step(np.array([FORWARD, TURN_LEFT]))
         assert rewards.shape == (2,)
@@ -151,8 +232,8 @@ def test_first_frame_maps_true_floor_in_the_map_frame(nav):
     # floor ahead of the robot (rows above the centre) and nothing behind it
     assert info["mapped_floor_m2"] > 2.0
     assert info["false_floor_m2"] < 0.05 * info["mapped_floor_m2"]
-    assert info["iou"] > 0.5
-    crop = obs["map"]
+    assert "iou" not in info and nav.episode_iou() > 0.5
+    crop = obs["map"][0]
     assert (crop[:20] == FLOOR).sum() > 200
     assert (crop[40:] == FLOOR).sum() == 0
     assert set(np.unique(crop)) <= {0, FLOOR, NOT_FLOOR}
@@ -186,8 +267,10 @@ def test_explore_reward_is_newly_mapped_true_floor():
         _, reward, _, _, info = env.step(a)
         total_new += info["reward_new_floor"]
         total_false += info["reward_false_floor"]
-        assert reward == pytest.approx(info["reward_new_floor"] + info["reward_false_floor"]
-                                       + info["reward_collision"] + info["reward_refused"])
+        terms = [k for k in info if k.startswith("reward_")]
+        assert sorted(terms) == ["reward_collision", "reward_failed_stop", "reward_false_floor",
+                                 "reward_new_floor", "reward_refused"]
+        assert reward == pytest.approx(sum(info[k] for k in terms))
     true_gain = (info["mapped_floor_m2"] - info["false_floor_m2"]) \
         - (info0["mapped_floor_m2"] - info0["false_floor_m2"])
     assert total_new == pytest.approx(true_gain)
@@ -253,6 +336,10 @@ def test_bad_episode_file_names_the_field(tmp_path):
     ({"geodesic_range_m": (3.0, 1.0)}, "geodesic_range_m"),
     ({"render_mode": "human"}, "render_mode"),
     ({"noise": "bogus"}, "name must be one of"),
+    ({"depth_dtype": "float16"}, "depth_dtype"),
+    ({"renderer": "vulkan"}, "renderer"),
+    ({"refused_penalty": -1.0}, "refused_penalty"),
+    ({"pose_bound_m": 0.0}, "pose_bound_m"),
 ])
 def test_bad_parameters_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -265,3 +352,69 @@ def test_bad_episode_option_and_step_before_reset():
         env.step(FORWARD)
     with pytest.raises(ValueError, match="options\\['episode'\\]"):
         env.reset(options={"episode": 99})
+
+
+def test_nav_reward_terms_on_a_scripted_episode():
+    """Each term's default weight, on moves whose outcome is known."""
+    # told nothing at the start: the first forward lies in the blind zone and is refused
+    env = MappedFloorNavEnv("classroom", resolution=(80, 60), start_known_radius_m=0.0)
+    env.reset(seed=0, options={"episode": OPEN})
+    obs, reward, terminated, _, info = env.step(FORWARD)
+    assert info["refused"] and not terminated
+    assert info["reward_refused"] == -0.05 and info["reward_slack"] == -0.01
+    assert info["reward_progress"] == 0.0 and reward == pytest.approx(-0.06)
+    np.testing.assert_array_equal(obs["last_move"], [1, 0])
+    obs, *_ = env.step(TURN_LEFT)                        # a turn is never refused
+    np.testing.assert_array_equal(obs["last_move"], [0, 0])
+    # a stop 2 m from the goal: the episode ends as a failure and costs 2.5
+    _, reward, terminated, _, info = env.step(STOP)
+    assert terminated and not info["success"]
+    assert info["reward_failed_stop"] == -2.5 and reward == pytest.approx(-2.51)
+    # a contact: 0.6 m from the wall x = 0, facing it, free to move; the second step hits it
+    wall = MappedFloorNavEnv("classroom", resolution=(80, 60), mapped_floor_only=False)
+    wall.reset(seed=0, options={"episode": Episode((0.6, 2.5, 180.0), (3.0, 2.5), 2.4)})
+    wall.step(FORWARD)
+    obs, reward, _, _, info = wall.step(FORWARD)
+    assert info["collided"] and info["reward_collision"] == -0.1
+    np.testing.assert_array_equal(obs["last_move"], [0, 1])
+    # the stop within 0.3 m of the goal after a straight 1 m: +2.5, no failure cost
+    run = MappedFloorNavEnv("classroom", resolution=(80, 60))
+    run.reset(seed=0, options={"episode": Episode((1.2, 0.88, 0.0), (2.2, 0.88), 1.0)})
+    total = 0.0
+    for _ in range(4):
+        total += run.step(FORWARD)[1]
+    _, reward, terminated, _, info = run.step(STOP)
+    total += reward
+    assert terminated and info["success"]
+    assert info["reward_success"] == 2.5 and info["reward_failed_stop"] == 0.0
+    # 5 steps of slack, the success, and the geodesic progress (1 m on the grid, to a cell)
+    assert total == pytest.approx(2.5 - 5 * 0.01 + 1.0, abs=0.05)
+    # v0 charged nothing for either
+    old = MappedFloorNavEnv("classroom", resolution=(80, 60), start_known_radius_m=0.0,
+                            **V0_KWARGS)
+    old.reset(seed=0, options={"episode": OPEN})
+    assert old.step(FORWARD)[1] == pytest.approx(-0.01)
+    assert old.step(STOP)[1] == pytest.approx(-0.01)
+
+
+def test_explore_premature_stop_costs():
+    env = MappedFloorExploreEnv("classroom", resolution=(80, 60))
+    env.reset(seed=0, options={"episode": OPEN})
+    _, reward, terminated, _, info = env.step(STOP)
+    assert terminated and not info["success"] and info["reward_failed_stop"] == -2.5
+    assert reward == pytest.approx(-2.5)
+
+
+def test_episode_iou_equals_the_per_step_iou():
+    actions = [FORWARD, FORWARD, TURN_LEFT, TURN_LEFT, FORWARD, TURN_RIGHT, FORWARD]
+    every = MappedFloorNavEnv("classroom", resolution=(80, 60), iou_every_step=True)
+    lazy = MappedFloorNavEnv("classroom", resolution=(80, 60))
+    every.reset(seed=3, options={"episode": OPEN})
+    lazy.reset(seed=3, options={"episode": OPEN})
+    for a in actions:
+        _, _, _, _, info = every.step(a)
+        lazy.step(a)
+    assert "iou" not in lazy._info()
+    assert 0.3 < info["iou"] < 1.0
+    assert lazy.episode_iou() == info["iou"]
+    assert lazy.episode_iou() == info["iou"]      # asking again rasterises nothing twice

@@ -10,6 +10,10 @@ Suites:
   else noted as skipped); the median over ``--repeats`` runs, the stages, and the PLY's size.
   Goal: median < 100 ms on a 2-core machine, PLY < 30 MB. The ``fusion`` mesh of the same frame
   is timed once beside it.
+- ``env``: steps per second of ``MappedFloorNav-v1`` on the frontier agent's path at 80x60 and
+  160x120, the defaults beside ``iou_every_step``, ``renderer="gl"`` and the old jammed loop,
+  with collisions, frames with floor and valid pixels per row (see :mod:`eval.bench_env`);
+  one core.
 
 Each suite owns one section of BENCHMARKS.md (between ``<!-- bench:NAME -->`` markers), so
 suites can be re-run one at a time without losing the others' results.
@@ -32,7 +36,7 @@ from eval.bench_mapping import mapping_markdown
 from eval.commands.common import console
 from kinect_model.errors import FloorbenchError
 
-SUITES = ("sensor", "mapping")
+SUITES = ("sensor", "mapping", "env")
 
 
 def machine_info() -> dict:
@@ -218,6 +222,24 @@ def bench_mapping_one_core(repeats: int, seed: int) -> dict:
         return json.loads(out.read_text())
 
 
+def bench_env_one_core(steps: int) -> dict:
+    """The env suite in a child process with one BLAS/OpenMP thread, pinned to one core."""
+    import subprocess
+
+    from eval.bench_mapping import ONE_CORE_ENV
+
+    def pin_to_one_core() -> None:  # runs in the child before it starts Python
+        if hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "env.json"
+        subprocess.run([sys.executable, "-m", "eval.bench_env", "--json", str(out),
+                        "--steps", str(steps)], check=True,
+                       env={**os.environ, **ONE_CORE_ENV}, preexec_fn=pin_to_one_core)
+        return json.loads(out.read_text())
+
+
 def _replace_section(text: str, suite: str, body: str) -> str:
     start, end = f"<!-- bench:{suite} -->", f"<!-- /bench:{suite} -->"
     block = f"{start}\n{body}\n{end}"
@@ -242,6 +264,17 @@ def run(args) -> int:
     results = json.loads(json_path.read_text()) if json_path.is_file() else {}
     text = md_path.read_text() if md_path.is_file() else ""
     for suite in args.suite:
+        if suite == "env":
+            from eval.bench_env import env_markdown
+
+            result = bench_env_one_core(getattr(args, "env_steps", 300))
+            results[suite] = {**info, **result}
+            text = _replace_section(text, suite, env_markdown(result, info))
+            for row in result["rows"]:
+                if "steps_per_cpu_s" in row:
+                    console.print(f"{suite} {row['resolution']} {row['config']}: "
+                                  f"{row['steps_per_cpu_s']:.0f} steps/s")
+            continue
         if suite == "mapping":
             result = bench_mapping_one_core(args.repeats, args.seed)
             results[suite] = {**info, **result}
@@ -268,8 +301,10 @@ def add_parser(sub) -> None:
                        description="Run benchmark suites and write their results into a "
                                    "section of BENCHMARKS.md and into a JSON file.")
     p.add_argument("--suite", action="append", choices=SUITES, default=None,
-                   help="suite to run (repeatable; default all: sensor, mapping)")
+                   help="suite to run (repeatable; default all: sensor, mapping, env)")
     p.add_argument("--repeats", type=int, default=7, help="runs per measurement (default 7)")
+    p.add_argument("--env-steps", type=int, default=300,
+                   help="env suite: steps per row on the frontier path (default 300)")
     p.add_argument("--out", default="BENCHMARKS.md", help="markdown file (default BENCHMARKS.md)")
     p.add_argument("--json", default="benchmarks.json",
                    help="JSON results (default benchmarks.json)")

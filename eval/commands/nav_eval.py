@@ -20,7 +20,8 @@ def evaluate(agent_name: str, *, scene: str = "office", episodes: int = 20, task
     scene : str
     episodes : int, >= 1
     task : {"nav", "explore"}
-        ``MappedFloorNav-v0`` or ``MappedFloorExplore-v0``.
+        ``MappedFloorNav-v1`` or ``MappedFloorExplore-v1`` (their defaults; the episode's IoU
+        from :meth:`MappedFloorEnv.episode_iou` at its end).
     max_steps : int, >= 1
         Steps before an episode is cut.
     seed : int
@@ -71,7 +72,7 @@ def evaluate(agent_name: str, *, scene: str = "office", episodes: int = 20, task
         row = {"episode": i, "fixed": i < n_fixed, "success": bool(info["success"]),
                "coverage": float(info["coverage"]), "collisions": int(info["collisions"]),
                "refused_moves": int(info["refused_moves"]),
-               "false_floor_m2": float(info["false_floor_m2"]), "iou": float(info["iou"]),
+               "false_floor_m2": float(info["false_floor_m2"]), "iou": env.episode_iou(),
                "steps": int(info["steps"]), "path_length_m": float(info["path_length_m"])}
         if task == "nav":
             row["spl"] = float(info["spl"])

@@ -7,32 +7,53 @@ its odometry, and ORs the frame's floor into its map. With ``mapped_floor_only=T
 move where its own map says there is floor: false floor then shows up as collisions, missed
 floor as refused moves.
 
-Environments (registered by :func:`sim.envs.register_envs`):
+Environments (registered through Gymnasium's ``gymnasium.envs`` entry point, and by
+:func:`sim.envs.register_envs`):
 
-- ``floorbench/MappedFloorNav-v0`` (:class:`MappedFloorNavEnv`): reach a point goal (PointNav,
+- ``floorbench/MappedFloorNav-v1`` (:class:`MappedFloorNavEnv`): reach a point goal (PointNav,
   Anderson et al. 2018) and call ``stop`` within ``success_distance_m`` of it.
-- ``floorbench/MappedFloorExplore-v0`` (:class:`MappedFloorExploreEnv`): map as much of the
+- ``floorbench/MappedFloorExplore-v1`` (:class:`MappedFloorExploreEnv`): map as much of the
   free floor as possible.
+- ``-v0`` of both: the first version (see the history).
 
 Version history
 ---------------
+v1
+    Observations for image policies: ``depth`` (1, H, W) (float32 metres, or uint8 with
+    ``depth_dtype="uint8"``) and ``map`` (1, S, S) with a leading channel axis; ``pose`` and
+    ``pointgoal`` bounded by :data:`POSE_BOUND_M` whatever the scene (so office and classroom
+    envs share one observation space); a new ``last_move`` ``MultiBinary(2)`` (refused,
+    collided). The reward teaches: a refused move costs ``refused_penalty`` (0.05), a
+    ``stop`` that is not a success ends the episode as a failure and costs
+    ``failed_stop_penalty`` (2.5). The exact observed floor behind ``info["iou"]`` is no
+    longer computed every step (``iou_every_step=False``; :meth:`MappedFloorEnv.episode_iou`
+    gives it on demand, the same number). Optional OpenGL depth (``renderer="gl"``).
 v0
     First version: Discrete(stop, forward 0.25 m, turn left 10 deg, turn right 10 deg) or a
     normalised Box (v, omega); 160x120 depth; fast mapping at 5 cm; egocentric 64x64 map crop
-    at 10 cm; 500 steps per episode.
+    at 10 cm; 500 steps per episode. Still registered; it is v1's class with the v0 options
+    (:data:`V0_KWARGS`).
 
-Spaces
-------
+Spaces (v1)
+-----------
 Observation ``Dict``:
 
-- ``depth``: (H, W) float32, metres along the optical axis, 0 = no reading.
-- ``map``: (S, S) uint8 egocentric crop of the robot's map, centred on the robot, its heading
-  up (row 0 is ahead, column 0 on its left): 0 unknown, 1 mapped floor, 2 observed, not floor
-  (a depth reading fell in the cell, none of the floor).
-- ``pose``: (3,) float32 ``(x, y, theta)`` from odometry in the map frame: metres and radians
-  (counter-clockwise, in ``[-pi, pi)``); the start is ``(0, 0, 0)``; forward is -x.
+- ``depth``: (1, H, W) float32, metres along the optical axis, 0 = no reading; with
+  ``depth_dtype="uint8"`` the depth in steps of ``max_range / 255`` (rounded; 0 = no reading).
+- ``map``: (1, S, S) uint8 egocentric crop of the robot's map, centred on the robot, its
+  heading up (row 0 is ahead, column 0 on its left): 0 unknown, 1 mapped floor, 2 observed,
+  not floor (a depth reading fell in the cell, none of the floor).
+- ``pose``: (3,) float32 ``(x, y, theta)`` from odometry in the map frame: metres (clipped to
+  ``+-POSE_BOUND_M``) and radians (counter-clockwise, in ``[-pi, pi)``); the start is
+  ``(0, 0, 0)``; forward is -x.
+- ``last_move``: (2,) int8 ``MultiBinary``: the last action's move was refused (it would have
+  left the traversable cells) / a contact stopped it; ``(0, 0)`` after reset.
 - ``pointgoal`` (Nav only): (2,) float32 ``(distance_m, angle_rad)`` of the goal from the
-  robot's odometry pose, the angle counter-clockwise from its heading, in ``[-pi, pi)``.
+  robot's odometry pose (distance clipped to ``2 POSE_BOUND_M``), the angle
+  counter-clockwise from its heading, in ``[-pi, pi)``.
+
+v0 had ``depth`` (H, W), ``map`` (S, S), no ``last_move``, and ``pose``/``pointgoal`` bounds
+from the scene's diagonal plus 10 m.
 
 Starting the map: a Kinect sees no floor closer than about 0.9 m (its 0.8 m minimum range and
 the tilt), so at reset the robot is told the free floor within ``start_known_radius_m`` of its
@@ -75,6 +96,8 @@ __all__ = [
     "MappedFloorExploreEnv",
     "MappedFloorNavEnv",
     "OdometryNoise",
+    "POSE_BOUND_M",
+    "V0_KWARGS",
 ]
 
 #: Discrete actions (Habitat's PointNav order).
@@ -84,6 +107,12 @@ UNKNOWN, FLOOR, NOT_FLOOR = 0, 1, 2
 #: Fast-mapper settings for the environment: fewer RANSAC samples than a capture's default, as
 #: a 160x120 frame has fewer points (measured: same floor, 3x faster).
 ENV_FAST_PARAMS = FastParams(subsample=1000, hypotheses=100, pixel_size_m=0.05)
+#: Bound of the ``pose`` observation's x and y (metres, either sign) in v1, whatever the scene;
+#: ``pointgoal``'s distance is bounded by twice this.
+POSE_BOUND_M = 50.0
+#: The options that make v1's class behave as v0 (registered as ``-v0``).
+V0_KWARGS = {"channel_axis": False, "last_move_observation": False, "pose_bound_m": None,
+             "refused_penalty": 0.0, "failed_stop_penalty": 0.0, "iou_every_step": True}
 
 
 @dataclass(frozen=True)
@@ -238,9 +267,31 @@ class MappedFloorEnv(gym.Env):
         i})`` always runs fixed episode ``i``.
     geodesic_range_m : (float, float)
     collision_penalty : float
-        Subtracted from the reward on a step that a contact stopped.
+        Subtracted from the reward on a step that a contact stopped (default 0.1).
     refused_penalty : float
-        Subtracted on a refused move.
+        Subtracted on a refused move (default 0.05; v0: 0).
+    failed_stop_penalty : float
+        Subtracted when ``stop`` ends the episode without success (default 2.5, the success
+        bonus: with a discount of 0.99 the slack of walking on costs at most 1, so stopping
+        early never pays; v0: 0).
+    depth_dtype : {"float32", "uint8"}
+        ``depth`` in metres, or in uint8 steps of ``max_range / 255`` (0 = no reading).
+    channel_axis : bool
+        ``depth`` and ``map`` as (1, H, W) and (1, S, S) images (v1), or without the channel
+        axis (v0).
+    last_move_observation : bool
+        Add the ``last_move`` observation (v1).
+    pose_bound_m : float or None
+        Bound of ``pose``'s x, y (and half the bound of ``pointgoal``'s distance), metres;
+        None: the scene's diagonal plus 10 m (v0, so the space depends on the scene).
+    iou_every_step : bool
+        Rasterise the exact observed floor of every frame during the step so ``info["iou"]``
+        is current (a third of a step at 160x120); False (default) leaves it to
+        :meth:`episode_iou`, which gives the same number when asked.
+    renderer : {"raycast", "gl"}
+        Depth by ``mujoco.mj_multiRay`` (default) or by MuJoCo's OpenGL depth
+        (:class:`sim.render_gl.GLRenderer`, needs EGL or OSMesa; the same depth within 1 mm,
+        3.5x faster at 160x120).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -256,7 +307,10 @@ class MappedFloorEnv(gym.Env):
                  mapping_params: FastParams = ENV_FAST_PARAMS, map_size: int = 64,
                  map_cell_m: float = 0.1, episodes: str = "sampled",
                  geodesic_range_m=(1.0, 6.0), collision_penalty: float = 0.1,
-                 refused_penalty: float = 0.0):
+                 refused_penalty: float = 0.05, failed_stop_penalty: float = 2.5,
+                 depth_dtype: str = "float32", channel_axis: bool = True,
+                 last_move_observation: bool = True, pose_bound_m: float | None = POSE_BOUND_M,
+                 iou_every_step: bool = False, renderer: str = "raycast"):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of "
                              f"{self.metadata['render_modes']}, got {render_mode!r}")
@@ -265,6 +319,19 @@ class MappedFloorEnv(gym.Env):
                              f"{action_type!r}")
         if episodes not in ("sampled", "fixed"):
             raise ValueError(f"episodes must be 'sampled' or 'fixed', got {episodes!r}")
+        if depth_dtype not in ("float32", "uint8"):
+            raise ValueError(f"depth_dtype must be 'float32' or 'uint8', got {depth_dtype!r}")
+        if renderer not in ("raycast", "gl"):
+            raise ValueError(f"renderer must be 'raycast' or 'gl', got {renderer!r}")
+        penalties = {"collision_penalty": collision_penalty, "refused_penalty": refused_penalty,
+                     "failed_stop_penalty": failed_stop_penalty}
+        for name, value in penalties.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a number >= 0, got {value!r}")
+        if pose_bound_m is not None and not (isinstance(pose_bound_m, (int, float))
+                                             and math.isfinite(pose_bound_m)
+                                             and pose_bound_m > 0):
+            raise ValueError(f"pose_bound_m must be a number > 0 or None, got {pose_bound_m!r}")
         positive = {"forward_step_m": forward_step_m, "turn_deg": turn_deg,
                     "max_speed_m_s": max_speed_m_s, "max_turn_rad_s": max_turn_rad_s,
                     "control_period_s": control_period_s, "map_cell_m": map_cell_m}
@@ -307,8 +374,19 @@ class MappedFloorEnv(gym.Env):
         self.geodesic_range_m = low_high
         self.collision_penalty, self.refused_penalty = float(collision_penalty), \
             float(refused_penalty)
+        self.failed_stop_penalty = float(failed_stop_penalty)
+        self.depth_dtype, self.channel_axis = depth_dtype, bool(channel_axis)
+        self.last_move_observation = bool(last_move_observation)
+        self.iou_every_step, self.renderer = bool(iou_every_step), renderer
 
         self.sim = RobotSim(self.scene, self.kinect_spec, robot)
+        self._gl = None
+        if renderer == "gl":
+            # the scene alone: the robot's body lies below the sensor's view (the lowest ray
+            # is 36 degrees down, 0.4 m above the body at its rim)
+            from sim.render_gl import GLRenderer
+
+            self._gl = GLRenderer(self.scene, self.kinect_spec)
         self.grid = WorldGrid(self.scene, self.pixel_m, robot.radius_m)
         self._needs = self.noise.required_inputs()
         self._fixed: tuple[Episode, ...] | None = None
@@ -319,17 +397,29 @@ class MappedFloorEnv(gym.Env):
         else:
             self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         outline = np.asarray(self.scene.outline, dtype=np.float64)
-        # bounds of positions in the map frame: the scene's diagonal plus room for odometry drift
-        self._reach_m = float(np.hypot(*(outline.max(axis=0) - outline.min(axis=0)))) + 10.0
+        if pose_bound_m is None:
+            # v0: the scene's diagonal plus room for odometry drift
+            self._reach_m = float(np.hypot(*(outline.max(axis=0) - outline.min(axis=0)))) + 10.0
+        else:
+            self._reach_m = float(pose_bound_m)
         reach = self._reach_m
+        image = (1,) if self.channel_axis else ()
+        depth_shape = image + (self.kinect_spec.height, self.kinect_spec.width)
+        if depth_dtype == "uint8":
+            depth_space = spaces.Box(0, 255, shape=depth_shape, dtype=np.uint8)
+        else:
+            depth_space = spaces.Box(0.0, float(self.kinect_spec.max_range_m),
+                                     shape=depth_shape, dtype=np.float32)
         obs = {
-            "depth": spaces.Box(0.0, float(self.kinect_spec.max_range_m),
-                                shape=(self.kinect_spec.height, self.kinect_spec.width), dtype=np.float32),
-            "map": spaces.Box(0, 2, shape=(self.map_size, self.map_size), dtype=np.uint8),
+            "depth": depth_space,
+            "map": spaces.Box(0, 2, shape=image + (self.map_size, self.map_size),
+                              dtype=np.uint8),
             "pose": spaces.Box(np.array([-reach, -reach, -math.pi], dtype=np.float32),
                                np.array([reach, reach, math.pi], dtype=np.float32),
                                dtype=np.float32),
         }
+        if self.last_move_observation:
+            obs["last_move"] = spaces.MultiBinary(2)
         obs.update(self._extra_observation_spaces())
         self.observation_space = spaces.Dict(obs)
 
@@ -418,6 +508,9 @@ class MappedFloorEnv(gym.Env):
         self._trail = [self.sim.pose[:2].copy()]
         self._mark_visited()
         self._last_new = (0, 0)
+        self._last_move = np.zeros(2, dtype=np.int8)
+        self._sensor_poses: list[Pose] = []   # true sensor poses, for the exact observed floor
+        self._poses_rasterised = 0
         self._sense()
         self._geodesic = self.grid.lookup(self._goal_field, self.sim.pose[:2])
         return self._observation(), self._info()
@@ -433,7 +526,22 @@ class MappedFloorEnv(gym.Env):
         info = self._info()
         info.update(terms)
         info.update(collided=moved["collided"], refused=moved["refused"])
+        self._last_move = np.array([moved["refused"], moved["collided"]], dtype=np.int8)
         return self._observation(), reward, terminated, False, info
+
+    def episode_iou(self) -> float:
+        """IoU of the robot's mapped floor with the floor its frames truly saw, so far.
+
+        The exact observed floor (:func:`scenes.ground_truth.observed_floor` of every frame's
+        true sensor pose) is rasterised on the map grid for the frames not yet done; with
+        ``iou_every_step`` this is ``info["iou"]``.
+        """
+        if self.episode is None:
+            raise gym.error.ResetNeeded("call reset() before episode_iou()")
+        self._rasterise_pending_truth()
+        inter = int(np.count_nonzero(self._floor & self._gt_observed))
+        union = int(np.count_nonzero(self._floor | self._gt_observed))
+        return inter / union if union else 0.0
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -518,30 +626,29 @@ class MappedFloorEnv(gym.Env):
         """Render a frame from the true pose and map it with the odometry pose."""
         true_pose = self.sim.sensor_pose()
         normals = None
-        if "normals" in self._needs:
+        source = self._gl if self._gl is not None else self.sim
+        if self._gl is not None:
+            if "normals" in self._needs:
+                depth, normals = self._gl.render_with_normals(true_pose)
+            else:
+                depth = self._gl.render(true_pose)
+        elif "normals" in self._needs:
             depth, normals, _ = self.sim.cast(true_pose, with_normals=True)
         else:
             depth, _, _ = self.sim.cast(true_pose)
         visible = None
         if "projector_visible" in self._needs:
-            visible = self.sim.projector_visibility(true_pose, depth)
+            visible = source.projector_visibility(true_pose, depth)
         if not isinstance(self.noise, NoNoise):
             depth = self.noise.apply(depth, self.np_random, spec=self.kinect_spec, normals=normals,
                                      projector_visible=visible)
         self._depth = depth.astype(np.float32, copy=False)
 
-        # the exact observed floor of this frame, on the map grid
-        self._rasterise_observed_truth(true_pose)
+        self._sensor_poses.append(true_pose)
+        if self.iou_every_step:
+            self._rasterise_pending_truth()
 
-        valid = depth.reshape(-1) > 0
-        est_pose = self.sim.sensor_pose(self._est)
-        rotation = est_pose.camera_to_world()
-        points_cam = depth.reshape(-1)[valid, None].astype(np.float64) * self._rays[valid]
-        if len(points_cam):
-            world_xy = points_cam @ rotation[:2].T + est_pose.position[:2]
-            cells = np.floor(self._world_to_map(world_xy) / self.pixel_m).astype(np.int64)
-            idx, inside = self._cells_index(cells)
-            self._observed[idx[inside, 0], idx[inside, 1]] = True
+        self._mark_observed(depth)
 
         new_true = new_false = 0
         vertices, faces = organized_mesh(depth, self.kinect_spec)
@@ -562,6 +669,37 @@ class MappedFloorEnv(gym.Env):
             self._floor[idx[:, 0], idx[:, 1]] = True
             self._outside_cells += outside
         self._last_new = (new_true, new_false)
+
+    def _map_affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, b)``: world ``xy`` to map ``xy`` is ``M @ xy + b`` (see :meth:`_world_to_map`)."""
+        m = -np.vstack([self._f0, self._l0])
+        return m, -(m @ self._start)
+
+    def _mark_observed(self, depth: np.ndarray) -> None:
+        """Mark the map cells that hold a depth reading (as the odometry pose places them)."""
+        flat_depth = depth.reshape(-1)
+        index = np.flatnonzero(flat_depth)
+        if index.size == 0:
+            return
+        est_pose = self.sim.sensor_pose(self._est)
+        m, b = self._map_affine()
+        # camera -> map cells in one affine map, in cell units (float64: float32 moves a few
+        # boundary cells, and the frontier agent's path with them)
+        a = (m @ est_pose.camera_to_world()[:2]) / self.pixel_m
+        offset = (m @ est_pose.position[:2] + b) / self.pixel_m - self._lo
+        points = self._rays.take(index, axis=0) * flat_depth.take(index)[:, None]
+        cells = np.floor(points @ a.T + offset).astype(np.int64)
+        nx, ny = self._shape
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) \
+            & (cells[:, 1] < ny)
+        flat = cells[inside, 0] * ny + cells[inside, 1]
+        self._observed.reshape(-1)[flat] = True
+
+    def _rasterise_pending_truth(self) -> None:
+        """The exact observed floor of the frames not yet rasterised, on the map grid."""
+        for pose in self._sensor_poses[self._poses_rasterised:]:
+            self._rasterise_observed_truth(pose)
+        self._poses_rasterised = len(self._sensor_poses)
 
     def _rasterise_observed_truth(self, pose: Pose) -> None:
         seen = observed_floor(self.scene, pose, self.kinect_spec)
@@ -682,32 +820,41 @@ class MappedFloorEnv(gym.Env):
     # ------------------------------------------------------------------ observation and info
 
     def _observation(self) -> dict:
-        obs = {"depth": self._depth, "map": self._egocentric_map(),
-               "pose": self._pose_observation()}
+        depth, crop = self._depth, self._egocentric_map()
+        if self.depth_dtype == "uint8":
+            scale = 255.0 / self.kinect_spec.max_range_m
+            depth = np.minimum(np.rint(depth * scale), 255).astype(np.uint8)
+        if self.channel_axis:
+            depth, crop = depth[None], crop[None]
+        obs = {"depth": depth, "map": crop, "pose": self._pose_observation()}
+        if self.last_move_observation:
+            obs["last_move"] = self._last_move.copy()
         obs.update(self._extra_observation())
         return obs
 
     def _egocentric_map(self) -> np.ndarray:
         x, y, yaw = self._est
-        f = np.array([math.cos(yaw), math.sin(yaw)])
-        left = np.array([-math.sin(yaw), math.cos(yaw)])
-        wx = x + self._crop_ahead * f[0] + self._crop_left * left[0]
-        wy = y + self._crop_ahead * f[1] + self._crop_left * left[1]
-        cells = np.floor(self._world_to_map(np.column_stack([wx.ravel(), wy.ravel()]))
-                         / self.pixel_m).astype(np.int64)
-        idx, inside = self._cells_index(cells)
-        out = np.zeros(len(cells), dtype=np.uint8)
-        i, j = idx[inside, 0], idx[inside, 1]
-        out[inside] = np.where(self._floor[i, j], FLOOR,
-                               np.where(self._observed[i, j], NOT_FLOOR, UNKNOWN))
+        m, b = self._map_affine()
+        # the crop's sample points, world (robot + ahead f + left l), taken to map cells
+        ahead = (m @ np.array([math.cos(yaw), math.sin(yaw)])) / self.pixel_m
+        left = (m @ np.array([-math.sin(yaw), math.cos(yaw)])) / self.pixel_m
+        origin = (m @ np.array([x, y]) + b) / self.pixel_m - self._lo
+        ci = np.floor(origin[0] + self._crop_ahead * ahead[0]
+                      + self._crop_left * left[0]).astype(np.int64).ravel()
+        cj = np.floor(origin[1] + self._crop_ahead * ahead[1]
+                      + self._crop_left * left[1]).astype(np.int64).ravel()
+        nx, ny = self._shape
+        inside = (ci >= 0) & (ci < nx) & (cj >= 0) & (cj < ny)
+        flat = ci[inside] * ny + cj[inside]
+        out = np.zeros(ci.shape, dtype=np.uint8)
+        out[inside] = np.where(self._floor.reshape(-1)[flat], FLOOR,
+                               np.where(self._observed.reshape(-1)[flat], NOT_FLOOR, UNKNOWN))
         return out.reshape(self.map_size, self.map_size)
 
     def _info(self) -> dict:
         p2 = self.pixel_m ** 2
         n_floor = int(np.count_nonzero(self._floor))
         n_true = int(np.count_nonzero(self._floor & self._gt_free))
-        inter = int(np.count_nonzero(self._floor & self._gt_observed))
-        union = int(np.count_nonzero(self._floor | self._gt_observed))
         info = {
             "steps": self.steps,
             "collisions": self.collisions,
@@ -716,9 +863,10 @@ class MappedFloorEnv(gym.Env):
             "mapped_floor_m2": n_floor * p2,
             "false_floor_m2": (n_floor - n_true + self._outside_cells) * p2,
             "coverage": n_true / self._gt_free_count if self._gt_free_count else 0.0,
-            "iou": inter / union if union else 0.0,
             "no_floor_frames": self.no_floor_frames,
         }
+        if self.iou_every_step:
+            info["iou"] = self.episode_iou()
         info.update(self._task_info())
         return info
 
@@ -760,12 +908,20 @@ class MappedFloorEnv(gym.Env):
 class MappedFloorNavEnv(MappedFloorEnv):
     """``floorbench/MappedFloorNav-v0``: reach a point goal on the floor the robot maps.
 
-    Reward per step: ``reward_progress`` (the decrease of the geodesic distance to the goal,
-    metres, on the free floor eroded by the robot's radius) + ``reward_slack`` (``slack``, per
-    step) + ``reward_success`` (``success_bonus`` when the robot stops within
-    ``success_distance_m`` of the goal) + ``reward_collision`` (``-collision_penalty`` on a
-    step a contact stopped) + ``reward_refused``. The episode terminates on ``stop`` (discrete)
-    or, with continuous actions, as soon as the robot is within ``success_distance_m``.
+    Reward per step, each term in ``info`` (defaults in brackets):
+
+    - ``reward_progress``: the decrease of the geodesic distance to the goal, metres, on the
+      free floor eroded by the robot's radius (weight 1);
+    - ``reward_slack``: ``slack`` every step (-0.01);
+    - ``reward_success``: ``success_bonus`` when the robot stops within
+      ``success_distance_m`` of the goal (+2.5, 0.3 m);
+    - ``reward_failed_stop``: ``-failed_stop_penalty`` when it stops anywhere else, which ends
+      the episode as a failure (-2.5; v0: 0);
+    - ``reward_collision``: ``-collision_penalty`` on a step a contact stopped (-0.1);
+    - ``reward_refused``: ``-refused_penalty`` on a refused move (-0.05; v0: 0).
+
+    The episode terminates on ``stop`` (discrete) or, with continuous actions, as soon as the
+    robot is within ``success_distance_m``.
 
     ``info`` adds ``success``, ``spl`` (``success * l / max(p, l)``, ``l`` the start's geodesic
     distance, ``p`` the path travelled; Anderson et al. 2018), ``distance_to_goal_m`` (geodesic)
@@ -810,6 +966,8 @@ class MappedFloorNavEnv(MappedFloorEnv):
         terms = {"reward_progress": float(progress) if math.isfinite(progress) else 0.0,
                  "reward_slack": self.slack,
                  "reward_success": self.success_bonus if self.success else 0.0,
+                 "reward_failed_stop": (-self.failed_stop_penalty
+                                        if moved["stop"] and not self.success else 0.0),
                  "reward_collision": -self.collision_penalty if moved["collided"] else 0.0,
                  "reward_refused": -self.refused_penalty if moved["refused"] else 0.0}
         return terms, terminated
@@ -825,10 +983,13 @@ class MappedFloorNavEnv(MappedFloorEnv):
 class MappedFloorExploreEnv(MappedFloorEnv):
     """``floorbench/MappedFloorExplore-v0``: map as much of the free floor as possible.
 
-    Reward per step: ``reward_new_floor`` (the true floor newly mapped this step, m^2) +
-    ``reward_false_floor`` (``-false_floor_penalty`` times the false floor newly mapped, m^2)
-    + ``reward_collision`` + ``reward_refused``. ``stop`` terminates the episode (the agent
-    declares the room explored). ``info["success"]``: coverage reached ``coverage_goal``. The
+    Reward per step, each term in ``info`` (defaults in brackets): ``reward_new_floor`` (the
+    true floor newly mapped this step, m^2, weight 1) + ``reward_false_floor``
+    (``-false_floor_penalty`` times the false floor newly mapped, m^2; 2) +
+    ``reward_failed_stop`` (``-failed_stop_penalty`` on a ``stop`` before the coverage reached
+    ``coverage_goal``; -2.5, v0: 0) + ``reward_collision`` (-0.1) + ``reward_refused``
+    (-0.05, v0: 0). ``stop`` terminates the episode (the agent declares the room explored).
+    ``info["success"]``: coverage reached ``coverage_goal``. The
     episode's goal is not used (``info["spl"]`` is absent). Other parameters:
     :class:`MappedFloorEnv`.
     """
@@ -846,13 +1007,18 @@ class MappedFloorExploreEnv(MappedFloorEnv):
     def _task_reward(self, action, moved: dict) -> tuple[dict, bool]:
         new_true, new_false = self._last_new
         p2 = self.pixel_m ** 2
+        covered = self._coverage() >= self.coverage_goal
         terms = {"reward_new_floor": new_true * p2,
                  "reward_false_floor": -self.false_floor_penalty * new_false * p2,
+                 "reward_failed_stop": (-self.failed_stop_penalty
+                                        if moved["stop"] and not covered else 0.0),
                  "reward_collision": -self.collision_penalty if moved["collided"] else 0.0,
                  "reward_refused": -self.refused_penalty if moved["refused"] else 0.0}
         return terms, bool(moved["stop"])
 
-    def _task_info(self) -> dict:
+    def _coverage(self) -> float:
         n_true = int(np.count_nonzero(self._floor & self._gt_free))
-        coverage = n_true / self._gt_free_count if self._gt_free_count else 0.0
-        return {"success": bool(coverage >= self.coverage_goal)}
+        return n_true / self._gt_free_count if self._gt_free_count else 0.0
+
+    def _task_info(self) -> dict:
+        return {"success": bool(self._coverage() >= self.coverage_goal)}

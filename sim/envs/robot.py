@@ -181,11 +181,9 @@ class RobotSim:
 
     def in_contact(self) -> bool:
         """Whether the robot's geom touches anything now."""
-        contact = self.data.contact
-        for i in range(self.data.ncon):
-            if contact.geom1[i] == self.geom_id or contact.geom2[i] == self.geom_id:
-                return True
-        return False
+        if self.data.ncon == 0:
+            return False
+        return bool(np.any(self.data.contact.geom == self.geom_id))
 
     # ------------------------------------------------------------------ motion
 
@@ -210,19 +208,23 @@ class RobotSim:
         touched = False
         reached = False
         n_steps = max(1, math.ceil(max_time_s / p.timestep_s))
+        # plain floats in the loop (the same float64 arithmetic, without numpy's overhead)
+        tx, ty, tyaw = (float(v) for v in target)
+        qpos, ctrl = self.data.qpos, self.data.ctrl
+        gain, vmax, wmax = self.GAIN, p.max_speed_m_s, p.max_turn_rad_s
         for _ in range(n_steps):
-            error = target - self.data.qpos[:3]
-            if (math.hypot(error[0], error[1]) < self.REACH_TOLERANCE[0]
-                    and abs(error[2]) < self.REACH_TOLERANCE[1]):
+            ex, ey, eyaw = tx - float(qpos[0]), ty - float(qpos[1]), tyaw - float(qpos[2])
+            if (math.hypot(ex, ey) < self.REACH_TOLERANCE[0]
+                    and abs(eyaw) < self.REACH_TOLERANCE[1]):
                 reached = True
                 break
-            linear = error[:2] * self.GAIN
-            speed = math.hypot(*linear)
-            if speed > p.max_speed_m_s:
-                linear *= p.max_speed_m_s / speed
-            self.data.ctrl[:2] = linear
-            self.data.ctrl[2] = float(np.clip(error[2] * self.GAIN, -p.max_turn_rad_s,
-                                              p.max_turn_rad_s))
+            vx, vy = ex * gain, ey * gain
+            speed = math.hypot(vx, vy)
+            if speed > vmax:
+                scale = vmax / speed
+                vx, vy = vx * scale, vy * scale
+            ctrl[0], ctrl[1] = vx, vy
+            ctrl[2] = min(max(eyaw * gain, -wmax), wmax)
             mujoco.mj_step(self.model, self.data)
             touched = touched or self.in_contact()
         else:
