@@ -13,6 +13,16 @@ frame's plus the angle between their matched walls, and the odometry's where no 
 (the map's ``warnings`` and each frame's ``rotation_from`` say so). ``--rotation odometry``
 merges with the odometry alone. ``rotation_error_deg`` of ``metrics.json`` always measures the
 rotation the map used, per consecutive frame pair, against the true headings.
+
+Rule sets
+---------
+A run maps its capture by two rule sets and scores each by its own rules (``extra.rules`` of
+``metrics.json``; :func:`compare_rules`): floorbench's (a pixel is floor where its centre lies
+in a floor triangle, the contour along the pixels' outer edges, every piece with its holes
+scored against every true ring, the 2.7 metric as the mean over placements of its grid) and
+the thesis's (``--rules thesis``: pixels holding a floor point, the traced boundary pixels back
+to metres as ``x = min(x) + p j``, the outer contour against the truth's exterior rings, and
+the literal ``imresize`` reading of 2.7). ``--rules`` picks which one makes the main map.
 """
 
 from __future__ import annotations
@@ -39,11 +49,16 @@ __all__ = [
     "Experiment",
     "ExperimentRun",
     "POSE_COMPARISON_KEYS",
+    "RULES_KEYS",
     "Table8Cell",
     "compare_pose_sources",
+    "compare_rules",
     "get_experiment",
     "map_with_artifacts",
+    "params_for_rules",
     "run_experiment",
+    "rules_of",
+    "rules_row",
     "run_table8",
     "true_relative_yaw_deg",
 ]
@@ -272,7 +287,9 @@ def map_with_artifacts(capture_dir: Path, params: PipelineParams,
 def run_experiment(experiment: Experiment, out: str | Path, *, spec, noise, seed: int,
                    params: PipelineParams, trajectory: str | None = None,
                    capture_options: dict | None = None,
-                   progress: ProgressCallback | None = None) -> ExperimentRun:
+                   progress: ProgressCallback | None = None,
+                   compare_rule_sets: bool = True,
+                   gt_phases: int | None = None) -> ExperimentRun:
     """Capture, map and score one seed of ``experiment`` into ``out``.
 
     Parameters
@@ -291,6 +308,12 @@ def run_experiment(experiment: Experiment, out: str | Path, *, spec, noise, seed
         More keyword arguments of :func:`sim.capture.write_capture` (``encoding``, ``mesh``...).
     progress : callable(done, total), optional
         Called after each captured and each mapped frame (``total`` = 2 x frames).
+    compare_rule_sets : bool
+        Also map the capture by the other rule set (``out/rules/<rules>/map``) and score both
+        by their own rules into ``metrics.json``'s ``extra.rules`` (:func:`compare_rules`).
+    gt_phases : int, optional
+        Placements per axis of the 2.7 metric's grid (1: the single placement; default
+        :data:`eval.metrics.THESIS_GT_PHASES`).
     """
     from eval.atomic import write_json_atomic
     from eval.score import score_capture_map
@@ -323,7 +346,8 @@ def run_experiment(experiment: Experiment, out: str | Path, *, spec, noise, seed
     wall["map"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
-    score = score_capture_map(out / "capture", out / "map")
+    score = score_capture_map(out / "capture", out / "map",
+                              **({} if gt_phases is None else {"gt_phases": gt_phases}))
     wall["score"] = time.perf_counter() - clock
     manifest = json.loads((out / "capture" / "capture.json").read_text())
     score.extra.update({
@@ -335,6 +359,10 @@ def run_experiment(experiment: Experiment, out: str | Path, *, spec, noise, seed
         "estimated_rotation_deg": [frame.estimated_rotation_deg for frame in result.frames[1:]],
         "wall_s": dict(wall),
     })
+    if compare_rule_sets:
+        score.extra["rules"] = compare_rules(out / "capture", params, out / "map",
+                                             out / "rules")
+        score.extra["rules_used"] = rules_of(params)
     comparison = compare_pose_sources(out / "capture", params, out / "pose_comparison")
     if comparison is not None:
         score.extra["pose_comparison"] = comparison
@@ -345,8 +373,74 @@ def run_experiment(experiment: Experiment, out: str | Path, *, spec, noise, seed
                          truth=truth, wall_s=wall)
 
 
+#: The figures :func:`compare_rules` keeps per rule set.
+RULES_KEYS = ("boundary_error_cm", "contour_error_cm", "contour_error_std_cm",
+              "contour_error_single_cm", "contour_error_imresize_cm", "iou")
+
+
+def params_for_rules(params: PipelineParams, rules: str) -> PipelineParams:
+    """``params`` with the rule set ``rules`` (:data:`mapping.params.RULE_PARAMS`) applied."""
+    from mapping.params import RULE_PARAMS, merge_params_dicts
+
+    if rules not in RULE_PARAMS:
+        raise ValueError(f"rules must be one of {', '.join(RULE_PARAMS)}, got {rules!r}")
+    return PipelineParams.from_dict(merge_params_dicts(params.to_dict(), RULE_PARAMS[rules]))
+
+
+def rules_of(params: PipelineParams) -> str:
+    """``"thesis"`` when ``params`` follow the thesis's rule set, else ``"floorbench"``."""
+    thesis = params_for_rules(params, "thesis")
+    return "thesis" if thesis.raster == params.raster and thesis.contour == params.contour \
+        else "floorbench"
+
+
+def rules_row(capture_dir: str | Path, map_dir: str | Path, rules: str) -> dict:
+    """One rule set's figures of a map made by it (:data:`RULES_KEYS`).
+
+    ``"floorbench"``: every piece of the contour with its holes against every true ring (the
+    primary score, the 2.7 metric as the mean over grid placements and at the single one);
+    ``"thesis"``: the outer contour against the truth's exterior rings
+    (:func:`eval.metrics.thesis_rules_scores`). Both carry the literal ``imresize`` metric of
+    the outer contour's pixels and the IoU of the mapped floor.
+    """
+    from eval.score import score_capture_map
+
+    score = score_capture_map(capture_dir, map_dir, rules="thesis")
+    thesis = score.thesis_rules
+    if rules == "thesis":
+        return {key: thesis[key] for key in RULES_KEYS}
+    return {"boundary_error_cm": score.boundary_error_cm,
+            "contour_error_cm": score.contour_error_cm,
+            "contour_error_std_cm": score.contour_error_std_cm,
+            "contour_error_single_cm": score.contour_error_single_cm,
+            "contour_error_imresize_cm": thesis["contour_error_imresize_cm"],
+            "iou": score.iou}
+
+
+def compare_rules(capture_dir: str | Path, params: PipelineParams, map_dir: str | Path,
+                  out: str | Path) -> dict:
+    """The map of ``map_dir`` (made with ``params``) and the same capture mapped by the other
+    rule set (into ``out/<rules>/map``), each scored by its own rules (:func:`rules_row`).
+
+    Returns
+    -------
+    dict
+        ``{"floorbench": row, "thesis": row}``.
+    """
+    from mapping.pipeline import map_capture, write_map
+
+    mine = rules_of(params)
+    other = "thesis" if mine == "floorbench" else "floorbench"
+    other_dir = Path(out) / other / "map"
+    write_map(map_capture(capture_dir, params_for_rules(params, other)), other_dir,
+              capture_dir=str(capture_dir))
+    rows = {mine: rules_row(capture_dir, map_dir, mine),
+            other: rules_row(capture_dir, other_dir, other)}
+    return {rules: rows[rules] for rules in ("floorbench", "thesis")}
+
+
 #: The scores :func:`compare_pose_sources` keeps per row.
-POSE_COMPARISON_KEYS = ("contour_error_cm", "contour_error_exact_cm", "iou", "false_floor_m2")
+POSE_COMPARISON_KEYS = ("boundary_error_cm", "contour_error_cm", "iou", "false_floor_m2")
 
 
 def compare_pose_sources(capture_dir: str | Path, params: PipelineParams,
@@ -454,6 +548,17 @@ class Table8Cell:
         return None if value is None else float(value)
 
     @property
+    def boundary_error_cm(self) -> float | None:
+        """The primary score (every piece and ring, no raster)."""
+        value = self.score.get("boundary_error_cm")
+        return None if value is None else float(value)
+
+    def rules_value(self, rules: str, key: str) -> float | None:
+        """``key`` of the rule set ``rules`` (``score["rules"]``), when it was measured."""
+        value = (self.score.get("rules") or {}).get(rules, {}).get(key)
+        return None if value is None else float(value)
+
+    @property
     def contour_error_phase_mean_cm(self) -> float | None:
         """The pixel contour's error averaged over grid placements, when it was measured."""
         value = self.score.get("contour_error_phase_mean_cm")
@@ -497,7 +602,8 @@ def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams,
                faces: Sequence[int] = (1000, 3000, 6000),
                pixel_sizes_m: Sequence[float] = (0.05, 0.10, 0.20),
                phase_samples: int = 3,
-               progress: ProgressCallback | None = None) -> list[Table8Cell]:
+               progress: ProgressCallback | None = None,
+               compare_rule_sets: bool = True) -> list[Table8Cell]:
     """Map one capture at every (faces, pixel size) of Table 8 and score each map.
 
     Each face count is decimated once (``out/faces_N/capture``), then mapped with decimation off
@@ -517,6 +623,9 @@ def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams,
         raster grid (:func:`eval.score.phase_averaged_contour_error`), giving
         ``contour_error_phase_mean_cm`` and ``contour_error_phase_std_cm``; 0 skips it.
     progress : callable(done, total), optional
+    compare_rule_sets : bool
+        Also map each cell by the other rule set (``.../pixel_Pcm/rules/<rules>/map``) and
+        keep both rule sets' figures in the cell's ``score["rules"]`` (:func:`compare_rules`).
 
     Returns
     -------
@@ -566,6 +675,9 @@ def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams,
                 phased = phase_averaged_contour_error(decimated, result, samples=phase_samples)
                 score["contour_error_phase_mean_cm"] = phased["mean_cm"]
                 score["contour_error_phase_std_cm"] = phased["std_cm"]
+            if compare_rule_sets:
+                score["rules"] = compare_rules(decimated, cell_params, map_dir,
+                                               map_dir.parent / "rules")
             score["extra"] = {**score.get("extra", {}), "faces": n_faces, "pixel_size_m": pixel}
             write_json_atomic(map_dir.parent / "metrics.json", score)
             cells.append(Table8Cell(n_faces, pixel, THESIS_TABLE8.get((n_faces, round(pixel, 4))),
@@ -574,8 +686,12 @@ def run_table8(capture_dir: str | Path, out: str | Path, params: PipelineParams,
     return cells
 
 
-def table8_trends(cells: Sequence[Table8Cell], key: str = "contour_error_cm") -> dict[str, bool]:
+def table8_trends(cells: Sequence[Table8Cell], key: str = "contour_error_cm",
+                  rules: str | None = None) -> dict[str, bool]:
     """The thesis's Table 8 trends in our cells.
+
+    ``key`` is read from each cell's score, or, with ``rules``, from that rule set's figures
+    (``score["rules"][rules]``).
 
     Returns
     -------
@@ -584,7 +700,8 @@ def table8_trends(cells: Sequence[Table8Cell], key: str = "contour_error_cm") ->
         ``more_faces_no_worse``: at every pixel size the most faces give an error no larger than
         the fewest.
     """
-    by = {(c.faces, c.pixel_size_m): c.score.get(key) for c in cells}
+    by = {(c.faces, c.pixel_size_m): (c.score.get(key) if rules is None
+                                      else c.rules_value(rules, key)) for c in cells}
     faces = sorted({c.faces for c in cells})
     pixels = sorted({c.pixel_size_m for c in cells})
     if any(v is None for v in by.values()):

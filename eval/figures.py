@@ -328,7 +328,8 @@ def figure_contour_pixels(raster, contour_m: np.ndarray, title: str) -> bytes:
 
 
 def figure_contour(floor_points: np.ndarray, contour_m: np.ndarray, truth_rings: list,
-                   title: str, subpixel_m: np.ndarray | None = None) -> bytes:
+                   title: str, subpixel_m: np.ndarray | None = None,
+                   pieces: list | None = None) -> bytes:
     """Floor points (black), the output contour (red) and the exact true contour (green)
     (Figs. 30 / 44), map frame.
 
@@ -337,9 +338,12 @@ def figure_contour(floor_points: np.ndarray, contour_m: np.ndarray, truth_rings:
     floor_points : (n, 2) float, metres
     contour_m : (k, 2) float, metres
     truth_rings : list of (j, 2) float, metres
-        The exact ground-truth contour, map frame.
+        The exact ground-truth contour (every ring, holes too), map frame.
     subpixel_m : (l, 2) float, metres, optional
         The sub-pixel contour, drawn in blue.
+    pieces : list of ((k, 2), list of (h, 2)), optional
+        Every piece of the map's contour with its holes (``contour_pieces_m``); drawn in red
+        instead of ``contour_m`` alone.
     """
     figure = _new_figure(6.5, 5.5)
     axes = _top_axes(figure, title)
@@ -350,10 +354,15 @@ def figure_contour(floor_points: np.ndarray, contour_m: np.ndarray, truth_rings:
         ring = np.asarray(ring, dtype=float)
         axes.plot(ring[:, 0], ring[:, 1], color="#2ca02c", linewidth=1.4, linestyle="--",
                   label="exact ground truth" if k == 0 else None)
-    contour = np.asarray(contour_m, dtype=float)
-    closed = np.vstack([contour, contour[:1]])
-    axes.plot(closed[:, 0], closed[:, 1], color="#d62728", linewidth=1.0,
-              label="output contour (pixel, thesis)")
+    rings = [np.asarray(contour_m, dtype=float)]
+    if pieces:
+        rings = [np.asarray(ring, dtype=float) for outer, holes in pieces
+                 for ring in [outer, *holes]]
+    for k, contour in enumerate(rings):
+        closed = np.vstack([contour, contour[:1]])
+        axes.plot(closed[:, 0], closed[:, 1], color="#d62728", linewidth=1.0,
+                  label=(f"output contour ({len(pieces)} piece(s) with holes)" if pieces
+                         else "output contour (pixel, thesis)") if k == 0 else None)
     if subpixel_m is not None:
         sub = np.asarray(subpixel_m, dtype=float)
         sub = np.vstack([sub, sub[:1]])
@@ -376,7 +385,8 @@ def _fig(experiment, key: str) -> str:
 
 
 def truth_rings_map(truth, first_pose: dict) -> list[np.ndarray]:
-    """Exterior rings of the observed floor, in the map frame (for drawing)."""
+    """Every ring (exteriors and holes) of the observed floor, in the map frame (for drawing;
+    the rings every score compares with)."""
     import shapely
 
     from eval.metrics import world_to_map
@@ -384,7 +394,8 @@ def truth_rings_map(truth, first_pose: dict) -> list[np.ndarray]:
     rings = []
     for polygon in shapely.get_parts(truth):
         if polygon.geom_type == "Polygon" and not polygon.is_empty:
-            rings.append(world_to_map(np.asarray(polygon.exterior.coords), first_pose))
+            for ring in [polygon.exterior, *polygon.interiors]:
+                rings.append(world_to_map(np.asarray(ring.coords), first_pose))
     return rings
 
 
@@ -478,14 +489,16 @@ def experiment_figures(experiment, run) -> list[FigureOut]:
     floor_points = np.concatenate([s[:, :2] for s in floor_sets if s is not None and len(s)])
     subpixel = _subpixel_contour(run)
     score = run.score
-    caption = (f"Floor points (black), the output contour (red, error "
-               f"{score.contour_error_cm:.2f} cm by thesis 2.7) and the exact ground truth "
-               "(green, dashed)")
+    pieces = getattr(result, "contour_pieces_m", None)
+    caption = (f"Floor points (black), the output contour, every piece with its holes (red, "
+               f"boundary error {score.boundary_error_cm:.2f} cm; "
+               f"{score.contour_error_cm:.2f} cm by thesis 2.7, mean over grid placements) "
+               "and the exact ground truth, every ring (green, dashed)")
     if subpixel is not None and score.contour_error_subpixel_cm is not None:
         caption += f"; the sub-pixel contour (blue, {score.contour_error_subpixel_cm:.2f} cm)"
     figures.append(FigureOut(
         "contour", _fig(experiment, "contour"), caption + ".",
         figure_contour(floor_points, result.contour_m, rings, "output contour and ground truth",
-                       subpixel),
+                       subpixel, pieces=pieces),
         "" if subpixel is not None else "The mapper wrote no sub-pixel contour."))
     return figures

@@ -28,6 +28,7 @@ __all__ = [
     "mean_std",
     "render_html",
     "render_markdown",
+    "rules_section",
     "seeds_section",
     "table8_sections",
     "table9_sections",
@@ -204,12 +205,13 @@ def _setup_paragraph(experiment, run, n_seeds: int) -> str:
     noise = manifest["noise"]
     return (f"Scene `{manifest['scene']['name']}`, {len(manifest['frames'])} frames at "
             f"{sensor.get('width', '?')}x{sensor.get('height', '?')}, depth noise "
-            f"`{noise.get('name')}`, {n_seeds} seed(s) from {run.seed}. Thesis settings: "
+            f"`{noise.get('name')}`, {n_seeds} seed(s) from {run.seed}. Experiment settings: "
             f"{params.decimation.target_faces} faces, RANSAC "
             f"{100 * params.ransac.distance_threshold_m:g} cm / "
             f"{100 * params.ransac.min_consensus_fraction:g} %, normal threshold "
             f"{params.region_growing.normal_threshold:g}, {100 * params.raster.pixel_size_m:g} cm "
-            f"pixels, rotation from `{params.rotation_source}`"
+            f"pixels, `{params.raster.fill}` fill, contour back to metres by "
+            f"`{params.contour.pixel_to_world}`, rotation from `{params.rotation_source}`"
             + (" (plane normals, as the thesis)" if params.rotation_source == "planes" else
                " (the thesis estimates it from plane normals)") + ".")
 
@@ -326,7 +328,11 @@ def experiment_sections(experiment, runs: list, figures: list) -> list[Section]:
             contour.blocks.append(fig(name))
 
     timings = Section("Running times (Table 9 / 10)", [_timing_table(experiment.name, runs)])
-    sections = [setup, init, decimation, planes, rotation, floor, contour, timings]
+    sections = [setup, init, decimation, planes, rotation, floor, contour]
+    rules = rules_section(experiment, runs)
+    if rules is not None:
+        sections.append(rules)
+    sections.append(timings)
     if len(runs) > 1:
         sections.append(seeds_section(runs))
     pose = pose_comparison_section(runs)
@@ -368,22 +374,87 @@ def pose_comparison_section(runs: list) -> Section | None:
         Table(["pose"] + list(POSE_COMPARISON_KEYS), rows)])
 
 
-#: Key numbers of an experiment: (label, metrics key or callable, thesis key).
+#: Key numbers of an experiment: (label, metrics key, thesis key).
 KEY_METRICS = [
-    ("contour_error_cm (2.7, pixel contour)", "contour_error_cm", "contour_error_cm"),
-    ("contour_error_subpixel_cm (2.7, sub-pixel contour)", "contour_error_subpixel_cm",
-     "contour_error_cm"),
-    ("contour_error_exact_cm", "contour_error_exact_cm", None),
-    ("contour_error_exact_subpixel_cm", "contour_error_exact_subpixel_cm", None),
-    ("gt_to_map_error_cm", "gt_to_map_error_cm", None),
+    ("boundary_error_cm (primary: every piece and ring, no raster)", "boundary_error_cm", None),
     ("hausdorff95_cm", "hausdorff95_cm", None),
     ("iou", "iou", None),
     ("precision", "precision", None),
     ("recall", "recall", None),
     ("false_floor_m2", "false_floor_m2", None),
     ("coverage", "coverage", None),
+    ("contour_error_cm (2.7, mean over grid placements)", "contour_error_cm",
+     "contour_error_cm"),
+    ("contour_error_std_cm (2.7, spread over placements)", "contour_error_std_cm", None),
+    ("contour_error_single_cm (2.7, one placement)", "contour_error_single_cm",
+     "contour_error_cm"),
+    ("contour_error_subpixel_cm (2.7, sub-pixel contour)", "contour_error_subpixel_cm",
+     "contour_error_cm"),
+    ("contour_error_exact_cm (map to truth)", "contour_error_exact_cm", None),
+    ("gt_to_map_error_cm (truth to map)", "gt_to_map_error_cm", None),
     ("rotation_error_max_deg", "rotation_error_max_deg", "rotation_error_max_deg"),
 ]
+
+#: The rule sets' rows: (rules, label).
+RULES_ROWS = (("floorbench", "floorbench's rules (default)"),
+              ("thesis", "the thesis's rules (--rules thesis)"))
+
+#: What each rule set's row holds: (key, column header).
+RULES_COLUMNS = (("boundary_error_cm", "boundary_error_cm (primary)"),
+                 ("contour_error_cm", "2.7, mean over placements"),
+                 ("contour_error_std_cm", "2.7, spread over placements"),
+                 ("contour_error_single_cm", "2.7, one placement"),
+                 ("contour_error_imresize_cm", "2.7 read literally (imresize)"),
+                 ("iou", "iou"))
+
+RULES_EXPLAINED = (
+    "Which rule gives which number. **floorbench's rules**: a pixel is floor where its centre "
+    "lies in a floor triangle, so the raster's floor edge falls where the mesh's edge does on "
+    "average; the contour runs along the floor pixels' outer edges (on that edge, not half a "
+    "pixel inside it); every piece of the map with its holes is scored against every ring of "
+    "the true floor. **The thesis's rules** (2.6 - 2.7): a pixel is floor when it holds a floor "
+    "vertex, and a decimated mesh's vertices are centimetres apart on the far floor, so the "
+    "image is ragged and gapped at its edges; its back conversion `x = min(x) + p j`, "
+    "`y = max(y) - p i` puts every contour point on a pixel's corner, half a pixel off the "
+    "pixel's centre towards (max x, min y); only the outer contour of the largest region "
+    "counts. The 2.7 metric draws both contours into a 3 cm grid: at one placement of that "
+    "grid it moves by up to a pixel's share with where the grid falls (the spread column), so "
+    "it is reported as the mean over placements, in the map's frame; the thesis's own "
+    "`imresize` of the output contour image onto the true one lays the map raster's extent "
+    "onto the truth's, which stretches a map whose extent differs. `boundary_error_cm` uses "
+    "no grid at all. The thesis reports one placement of its grid on real data, so none of "
+    "these is the same measurement as its figure.")
+
+
+def rules_section(experiment, runs: list) -> Section | None:
+    """Both rule sets' figures (``metrics.json``'s ``extra.rules``), mean ± spread over the
+    seeds, beside the thesis's; None when the runs did not compare them."""
+    comparisons = [r.score.extra.get("rules") for r in runs]
+    if any(c is None for c in comparisons):
+        return None
+    thesis = experiment.thesis_value("contour_error_cm")
+    rows = [[label] + [mean_std([c[rules][key] for c in comparisons]) for key, _ in
+                       RULES_COLUMNS] for rules, label in RULES_ROWS]
+    rows.append([f"the thesis ({experiment.thesis.get('contour_error_cm', (None, ''))[1]})",
+                 "-", "-", "-", fmt(thesis, 2), "-", "-"])
+    blocks = [Paragraph(RULES_EXPLAINED),
+              Table(["rule set"] + [header for _, header in RULES_COLUMNS], rows,
+                    caption="The same capture mapped and scored by each rule set (cm)")]
+    if thesis is not None:
+        own = [sum(c["thesis"][key] for c in comparisons) / len(comparisons)
+               for key in ("contour_error_single_cm", "contour_error_imresize_cm",
+                           "contour_error_cm")]
+        beats = [value <= thesis for value in own]
+        verdict = ("beat" if all(beats) else "do not beat" if not any(beats)
+                   else "partly beat")
+        blocks.append(Paragraph(
+            f"Under the thesis's own rules our 2.7 figures ({fmt(own[0], 2)} cm at one "
+            f"placement, {fmt(own[1], 2)} cm read literally, {fmt(own[2], 2)} cm over "
+            f"placements) {verdict} the thesis's {fmt(thesis, 2)} cm; under floorbench's, "
+            f"{mean_std([c['floorbench']['contour_error_cm'] for c in comparisons], 2)} cm "
+            f"over placements and a boundary error of "
+            f"{mean_std([c['floorbench']['boundary_error_cm'] for c in comparisons], 2)} cm."))
+    return Section("Rule sets: floorbench's and the thesis's (2.6 - 2.7)", blocks)
 
 
 def _metric_rows(experiment, runs: list) -> list[list[str]]:
@@ -449,8 +520,9 @@ def _timing_table(name: str, runs: list) -> Table:
 
 def seeds_section(runs: list) -> Section:
     """One row per seed of the key numbers."""
-    keys = ["contour_error_cm", "contour_error_subpixel_cm", "contour_error_exact_cm", "iou",
-            "false_floor_m2", "rotation_error_max_deg"]
+    keys = ["boundary_error_cm", "hausdorff95_cm", "iou", "contour_error_cm",
+            "contour_error_single_cm", "contour_error_subpixel_cm", "false_floor_m2",
+            "rotation_error_max_deg"]
     rows = [[str(r.seed)] + [fmt(getattr(r.score, k, None)) for k in keys] for r in runs]
     rows.append(["mean ± std"] + [mean_std([getattr(r.score, k, None) for r in runs])
                                   for k in keys])
@@ -458,6 +530,25 @@ def seeds_section(runs: list) -> Section:
 
 
 # ----------------------------------------------------------------------------- Table 8 and 9
+
+
+#: Table 8's trend checks: (key, rules or None, caption).
+TABLE8_TRENDS = (
+    ("boundary_error_cm", None, "The thesis's trends, primary score (boundary_error_cm)"),
+    ("contour_error_cm", None, "The thesis's trends, 2.7 mean over the truth grid's placements"),
+    ("contour_error_phase_mean_cm", None,
+     "The thesis's trends, 2.7 averaged over grid phases of the map raster too"),
+    ("contour_error_single_cm", "thesis",
+     "The thesis's trends, thesis's rules, 2.7 at one placement"),
+    ("contour_error_imresize_cm", "thesis",
+     "The thesis's trends, thesis's rules, 2.7 read literally (imresize)"),
+    ("contour_error_cm", "thesis",
+     "The thesis's trends, thesis's rules, 2.7 mean over placements"),
+)
+
+
+def _cell_value(cell, key: str, rules: str | None):
+    return cell.score.get(key) if rules is None else cell.rules_value(rules, key)
 
 
 def table8_sections(cells_per_seed: list[list], setup: str) -> list[Section]:
@@ -470,7 +561,7 @@ def table8_sections(cells_per_seed: list[list], setup: str) -> list[Section]:
     setup : str
         A paragraph on what was run.
     """
-    from eval.experiments import table8_trends
+    from eval.experiments import Table8Cell, table8_trends
 
     first = cells_per_seed[0]
     rows = []
@@ -479,53 +570,51 @@ def table8_sections(cells_per_seed: list[list], setup: str) -> list[Section]:
     at_or_below = []
     for index, cell in enumerate(first):
         seeds = [cells[index] for cells in cells_per_seed]
-        pixel = mean_std([c.contour_error_cm for c in seeds], 2)
-        phased = mean_std([c.contour_error_phase_mean_cm for c in seeds], 2)
         sub_values = [c.contour_error_subpixel_cm for c in seeds]
-        sub = mean_std(sub_values, 2)
-        exact = mean_std([c.score.get("contour_error_exact_cm") for c in seeds], 2)
-        iou = mean_std([c.score.get("iou") for c in seeds], 3)
         if subpixel_known and cell.thesis_cm is not None:
             at_or_below.append(sum(sub_values) / len(sub_values) <= cell.thesis_cm)
         rows.append([str(cell.faces), f"{100 * cell.pixel_size_m:g} cm", fmt(cell.thesis_cm, 2),
-                     pixel, phased, sub, exact, iou])
+                     mean_std([c.boundary_error_cm for c in seeds], 2),
+                     mean_std([c.contour_error_cm for c in seeds], 2),
+                     mean_std([c.contour_error_phase_mean_cm for c in seeds], 2),
+                     mean_std(sub_values, 2),
+                     mean_std([c.rules_value("thesis", "contour_error_single_cm")
+                               for c in seeds], 2),
+                     mean_std([c.rules_value("thesis", "contour_error_imresize_cm")
+                               for c in seeds], 2),
+                     mean_std([c.rules_value("thesis", "contour_error_cm") for c in seeds], 2),
+                     mean_std([c.score.get("iou") for c in seeds], 3)])
     blocks = [Paragraph(setup), Table(
-        ["faces", "pixel size", "thesis error (cm)", "our error, pixel contour (cm)",
-         "pixel contour, mean over grid phases (cm)", "our error, sub-pixel contour (cm)",
-         "exact error (cm)", "iou"], rows,
-        caption="Table 8: contour error (thesis 2.7) by faces after decimation and pixel size")]
-    phase_known = all(c.contour_error_phase_mean_cm is not None
-                      for cells in cells_per_seed for c in cells)
-    for key, caption in [("contour_error_cm", "The thesis's trends, pixel contour"),
-                         ("contour_error_phase_mean_cm",
-                          "The thesis's trends, pixel contour averaged over grid phases")]:
-        if key != "contour_error_cm" and not phase_known:
+        ["faces", "pixel size", "thesis error (cm)", "boundary_error_cm (primary)",
+         "2.7, mean over placements (cm)", "2.7, map raster phases too (cm)",
+         "2.7, sub-pixel contour (cm)", "thesis's rules: 2.7 one placement (cm)",
+         "thesis's rules: 2.7 imresize (cm)", "thesis's rules: 2.7 mean (cm)", "iou"], rows,
+        caption="Table 8: errors by faces after decimation and pixel size; floorbench's rules "
+                "unless named")]
+    for key, rules, caption in TABLE8_TRENDS:
+        if any(_cell_value(c, key, rules) is None for cells in cells_per_seed for c in cells):
             continue
         trend_rows = []
         for seed_index, cells in enumerate(cells_per_seed):
-            trends = table8_trends(cells, key)
+            trends = table8_trends(cells, key, rules)
             trend_rows.append([str(seed_index), fmt(trends["grows_with_pixel"]),
                                fmt(trends["more_faces_no_worse"])])
         if len(cells_per_seed) > 1:
-            from eval.experiments import Table8Cell
-
             mean_cells = [Table8Cell(c.faces, c.pixel_size_m, c.thesis_cm, {key: sum(
-                cells[i].score[key] for cells in cells_per_seed) / len(cells_per_seed)})
-                for i, c in enumerate(first)]
+                _cell_value(cells[i], key, rules) for cells in cells_per_seed)
+                / len(cells_per_seed)}) for i, c in enumerate(first)]
             trends = table8_trends(mean_cells, key)
             trend_rows.append(["mean", fmt(trends["grows_with_pixel"]),
                                fmt(trends["more_faces_no_worse"])])
         blocks.append(Table(["seed #", "error grows with pixel size at every face count",
                              "most faces no worse than fewest at every pixel size"], trend_rows,
                             caption=caption))
-    if phase_known:
-        blocks.append(Paragraph(
-            "The thesis's binary image starts at the floor's min(x) and max(y), so one pixel "
-            "edge sits on the floor's extreme points and where the others fall is luck: at 10-20 "
-            "cm pixels half a pixel along a whole wall outweighs a centimetre of better floor. "
-            "The grid-phase column re-rasterises the same merged floor with the grid shifted "
-            "by fractions of a pixel and averages the thesis's error over those placements "
-            "(its spread over placements is in metrics.json)."))
+    blocks.append(Paragraph(
+        "The thesis's binary image starts at the floor's min(x) and max(y), so one pixel "
+        "edge sits on the floor's extreme points and where the others fall is luck; its 3 cm "
+        "truth grid adds the same luck again. The 2.7 columns here are means over placements "
+        "of the truth grid (and, in the map-raster column, of the map's raster grid too); "
+        "their spreads are in metrics.json. " + RULES_EXPLAINED))
     if subpixel_known:
         blocks.append(Paragraph(
             f"Sub-pixel contour at or below the thesis's value in {sum(at_or_below)} of "

@@ -19,7 +19,7 @@ Moore-neighbour tracing); the holes are traced the same way on the hole's pixels
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
@@ -300,12 +300,16 @@ class Contours:
         Closed, counter-clockwise.
     holes_m : list of (h, 2) float64, metres
         Each closed, clockwise.
+    pieces_m : list of ((k, 2) float64, list of (h, 2) float64)
+        Every piece of floor (the largest first, whose rings are ``outer_m`` and ``holes_m``)
+        as ``(outer, holes)``, the same orientations, metres.
     """
 
     outer_px: np.ndarray
     holes_px: list[np.ndarray]
     outer_m: np.ndarray
     holes_m: list[np.ndarray]
+    pieces_m: list = field(default_factory=list)
 
 
 def _start_pixel(component: np.ndarray) -> tuple[int, int]:
@@ -332,15 +336,18 @@ def _closed(ring: np.ndarray) -> np.ndarray:
 
 def trace_contours(raster: Raster, *, connectivity: int = 8, first_step: str = "W",
                    direction: str = "counterclockwise", pixel_to_world: str = "centre",
-                   min_hole_pixels: int = 1) -> Contours:
-    """Trace the outer boundary and the holes of the raster's largest floor region (thesis 2.6).
+                   min_hole_pixels: int = 1, min_piece_area_m2: float = 0.0) -> Contours:
+    """Trace the outer boundary and the holes of every floor region of the raster (thesis 2.6).
 
-    The region is the largest ``connectivity``-connected component of floor pixels; its
+    A region is a ``connectivity``-connected component of floor pixels; the largest one's
     boundary is traced by :func:`trace_boundary` from MATLAB's ``find(BW, 1)`` pixel (leftmost
     column, topmost pixel in it) with ``first_step`` and ``direction``. Holes are the
     background components (connected the other way: 4 for an 8-connected floor) enclosed by
     the region, each of at least ``min_hole_pixels``; each is traced on its own pixels. The
-    pixels go back to metres by ``pixel_to_world`` (see the module docstring).
+    pixels go back to metres by ``pixel_to_world`` (see the module docstring). Every other
+    region of at least ``min_piece_area_m2`` is traced the same way into ``pieces_m`` (with
+    ``pixel_to_world="edges"`` each polygon of a region's pixel squares is a piece, so parts
+    joined only at a corner are kept too).
 
     Parameters
     ----------
@@ -350,23 +357,53 @@ def trace_contours(raster: Raster, *, connectivity: int = 8, first_step: str = "
         See :func:`trace_boundary`.
     pixel_to_world : {"centre", "thesis", "edges"}
     min_hole_pixels : int
+    min_piece_area_m2 : float, square metres
+        Smaller regions (stray specks of floor) are not pieces; the largest always is.
 
     Returns
     -------
     Contours
+        ``outer_m`` / ``holes_m`` of the largest region, ``pieces_m`` of all, largest first.
     """
     if not raster.mask.any():
         raise ValueError("raster is empty: no floor pixel to trace")
+    if isinstance(min_piece_area_m2, bool) or not isinstance(min_piece_area_m2, (int, float)) \
+            or not math.isfinite(min_piece_area_m2) or min_piece_area_m2 < 0:
+        raise ValueError(f"min_piece_area_m2 must be a finite number >= 0, got "
+                         f"{min_piece_area_m2!r}")
     full = np.ones((3, 3), dtype=bool)
     cross = ndimage.generate_binary_structure(2, 1)
     labels, _ = ndimage.label(raster.mask, structure=full if connectivity == 8 else cross)
     sizes = np.bincount(labels.ravel())[1:]
-    component = labels == (int(np.argmax(sizes)) + 1)
+    order = np.argsort(-sizes, kind="stable")
+    pixel_area = raster.pixel_size_m ** 2
+    pieces: list[tuple[np.ndarray, list[np.ndarray]]] = []
+    first = None
+    for rank, index in enumerate(order):
+        if rank > 0 and sizes[index] * pixel_area < min_piece_area_m2 - 1e-12:
+            break
+        component = labels == (int(index) + 1)
+        if pixel_to_world == "edges":
+            traced = _edge_contours(raster, component, connectivity, first_step, direction,
+                                    min_hole_pixels, min_piece_area_m2)
+        else:
+            traced = _component_contours(raster, component, connectivity, first_step,
+                                         direction, pixel_to_world, min_hole_pixels)
+        if first is None:
+            first = traced[0]
+        pieces += traced[1]
+    return Contours(outer_px=first.outer_px, holes_px=first.holes_px, outer_m=first.outer_m,
+                    holes_m=first.holes_m, pieces_m=pieces)
+
+
+def _component_contours(raster: Raster, component: np.ndarray, connectivity: int,
+                        first_step: str, direction: str, pixel_to_world: str,
+                        min_hole_pixels: int) -> tuple[Contours, list]:
+    """One region's :class:`Contours` (pixel centres or the thesis's corners) and its piece."""
+    full = np.ones((3, 3), dtype=bool)
+    cross = ndimage.generate_binary_structure(2, 1)
     outer_px = trace_boundary(component, _start_pixel(component), first_step, connectivity,
                               direction=direction)
-    if pixel_to_world == "edges":
-        return _edge_contours(raster, component, outer_px, connectivity, first_step, direction,
-                              min_hole_pixels)
     outer_m = _closed(_to_world(raster, outer_px, pixel_to_world))
     if signed_area(outer_m) < 0:
         outer_m = outer_m[::-1].copy()
@@ -385,21 +422,32 @@ def trace_contours(raster: Raster, *, connectivity: int = 8, first_step: str = "
             ring = ring[::-1].copy()
         holes_px.append(px)
         holes_m.append(ring)
-    return Contours(outer_px=outer_px, holes_px=holes_px, outer_m=outer_m, holes_m=holes_m)
+    contours = Contours(outer_px=outer_px, holes_px=holes_px, outer_m=outer_m, holes_m=holes_m)
+    return contours, [(outer_m, holes_m)]
 
 
-def _edge_contours(raster: Raster, component: np.ndarray, outer_px: np.ndarray,
-                   connectivity: int, first_step: str, direction: str,
-                   min_hole_pixels: int) -> Contours:
-    """:func:`trace_contours` with ``pixel_to_world="edges"``: the rings of the union of the
-    traced region's pixel squares (outer counter-clockwise, holes clockwise)."""
+def _edge_contours(raster: Raster, component: np.ndarray, connectivity: int, first_step: str,
+                   direction: str, min_hole_pixels: int,
+                   min_piece_area_m2: float) -> tuple[Contours, list]:
+    """:func:`trace_contours` with ``pixel_to_world="edges"`` for one region: the rings of the
+    union of its pixel squares (outer counter-clockwise, holes clockwise), the largest polygon
+    as its :class:`Contours` and every polygon of at least ``min_piece_area_m2`` (the largest
+    one always) as its pieces."""
+    outer_px = trace_boundary(component, _start_pixel(component), first_step, connectivity,
+                              direction=direction)
     region = floor_geometry(Raster(component, raster.origin, raster.pixel_size_m))
-    polygon = max(getattr(region, "geoms", [region]), key=lambda g: g.area)
-    polygon = orient(polygon, sign=1.0)
-    outer_m = np.asarray(polygon.exterior.coords, dtype=np.float64)
+    polygons = sorted(getattr(region, "geoms", [region]), key=lambda g: -g.area)
     min_area = min_hole_pixels * raster.pixel_size_m ** 2 - 1e-12
-    holes_m = [np.asarray(ring.coords, dtype=np.float64) for ring in polygon.interiors
-               if Polygon(ring).area >= min_area]
+
+    def rings(polygon):
+        polygon = orient(polygon, sign=1.0)
+        return (np.asarray(polygon.exterior.coords, dtype=np.float64),
+                [np.asarray(ring.coords, dtype=np.float64) for ring in polygon.interiors
+                 if Polygon(ring).area >= min_area])
+
+    outer_m, holes_m = rings(polygons[0])
+    pieces = [(outer_m, holes_m)] + [
+        rings(g) for g in polygons[1:] if g.area >= min_piece_area_m2 - 1e-12]
     cross = ndimage.generate_binary_structure(2, 1)
     full = np.ones((3, 3), dtype=bool)
     filled = ndimage.binary_fill_holes(component, structure=cross if connectivity == 8 else full)
@@ -408,7 +456,8 @@ def _edge_contours(raster: Raster, component: np.ndarray, outer_px: np.ndarray,
     holes_px = [trace_boundary(hole_labels == k, _start_pixel(hole_labels == k), first_step, 8,
                                direction=direction)
                 for k in range(1, n_holes + 1) if (hole_labels == k).sum() >= min_hole_pixels]
-    return Contours(outer_px=outer_px, holes_px=holes_px, outer_m=outer_m, holes_m=holes_m)
+    contours = Contours(outer_px=outer_px, holes_px=holes_px, outer_m=outer_m, holes_m=holes_m)
+    return contours, pieces
 
 
 def trace_outer_contour(raster: Raster, **options) -> np.ndarray:
@@ -436,10 +485,13 @@ def subpixel_contour(geometry_xy: np.ndarray, raster: Raster, supersample: int =
                      ) -> np.ndarray:
     """A sub-pixel outer contour: marching squares at 0.5 on a floor-coverage raster.
 
-    The floor (the same triangles or points as ``raster``) is rasterised on the same origin at
+    The floor triangles of ``raster`` are rasterised on the same origin at
     ``pixel / supersample``; each pixel's coverage is the share of its fine pixels that are
     floor, and ``skimage.measure.find_contours`` runs at level 0.5 on the coverage padded with
-    an empty border. The longest closed ring is kept.
+    an empty border. The longest closed ring is kept. Floor *points* (``fill="points"``) cover
+    no area, so their fine raster says nothing of coverage: for them the binary image itself
+    is the coverage (marching squares on ``raster.mask``, the outline through the midpoints
+    between floor and background pixel centres).
 
     Parameters
     ----------
@@ -458,9 +510,12 @@ def subpixel_contour(geometry_xy: np.ndarray, raster: Raster, supersample: int =
         raise ValueError(f"supersample must be an integer >= 1, got {supersample!r}")
     data = np.asarray(geometry_xy, dtype=np.float64)
     rows, cols = raster.shape
-    fine = _rasterise_on(data, raster.origin, (rows * supersample, cols * supersample),
-                         raster.pixel_size_m / supersample)
-    coverage = fine.mask.reshape(rows, supersample, cols, supersample).mean(axis=(1, 3))
+    if data.ndim == 2:      # points: the binary image is all there is
+        coverage = raster.mask.astype(np.float64)
+    else:
+        fine = _rasterise_on(data, raster.origin, (rows * supersample, cols * supersample),
+                             raster.pixel_size_m / supersample)
+        coverage = fine.mask.reshape(rows, supersample, cols, supersample).mean(axis=(1, 3))
     padded = np.pad(coverage, 1)
     contours = [c for c in find_contours(padded, 0.5) if np.allclose(c[0], c[-1])]
     if not contours:

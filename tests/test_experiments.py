@@ -49,7 +49,12 @@ def test_exp2_writes_every_section_and_figure_of_the_thesis(exp2_tiny):
     assert page.count("src='data:image/png;base64,") == len(FIGURES)
     # Table 5 row of the turn, thesis beside ours
     assert "| 4 | [-210, 0] | 28.0 | [-210.0, 0.0] | 28.0 |" in md
-    assert "| contour_error_cm (2.7, pixel contour) | 1.340 |" in md
+    assert "| contour_error_cm (2.7, mean over grid placements) | 1.340 |" in md
+    # the primary score first, and both rule sets beside the thesis's figure
+    assert md.index("| boundary_error_cm (primary") < md.index("| contour_error_cm (2.7")
+    assert "## Rule sets: floorbench's and the thesis's (2.6 - 2.7)" in md
+    assert "| floorbench's rules (default) |" in md and "| the thesis's rules (--rules" in md
+    assert "| the thesis (3.2.5 / Table 8) | - | - | - | 1.34 | - | - |" in md
 
 
 def test_exp2_metrics_carry_the_experiment_and_keep_the_cli_paths(exp2_tiny):
@@ -59,8 +64,20 @@ def test_exp2_metrics_carry_the_experiment_and_keep_the_cli_paths(exp2_tiny):
     assert len(metrics["extra"]["planes_per_frame"]) == 7
     assert metrics["rotation_error_max_deg"] == pytest.approx(
         max(abs(e) for e in metrics["rotation_error_deg"]))
-    for path in ("capture/capture.json", "map/map.json", "map/map.png"):
+    for path in ("capture/capture.json", "map/map.json", "map/map.png",
+                 "rules/thesis/map/map.json"):
         assert (exp2_tiny / path).is_file()
+    # boundary_error_cm leads metrics.json; each rule set scored by its own rules
+    assert list(metrics)[:2] == ["schema_version", "boundary_error_cm"]
+    rules = metrics["extra"]["rules"]
+    assert metrics["extra"]["rules_used"] == "floorbench"
+    assert rules["floorbench"]["boundary_error_cm"] == metrics["boundary_error_cm"]
+    assert rules["floorbench"]["contour_error_cm"] == metrics["contour_error_cm"]
+    thesis_map = json.loads((exp2_tiny / "rules/thesis/map/map.json").read_text())
+    assert thesis_map["params"]["raster"]["fill"] == "points"
+    assert thesis_map["params"]["contour"]["pixel_to_world"] == "thesis"
+    assert all(rules["thesis"][key] > 0 for key in ("contour_error_single_cm",
+                                                     "contour_error_imresize_cm"))
 
 
 def test_seeds_give_mean_and_spread_and_repeat_each_seed(exp2_tiny, tmp_path):
@@ -101,7 +118,11 @@ def test_table8_maps_every_cell_from_one_decimation_per_face_count(tmp_path):
     # the grid-phase mean: 3 x 3 placements whose (0, 0) is the thesis's own raster
     assert len(metrics["trends_pixel_contour_phase_mean"]) == 1
     assert all(c["contour_error_phase_mean_cm"] > 0 for c in cells.values())
-    assert "mean over grid phases" in md
+    assert "2.7 averaged over grid phases of the map raster too" in md
+    # every cell also mapped by the thesis's rules, and its trends checked
+    assert all(c["rules"]["thesis"]["contour_error_imresize_cm"] > 0 for c in cells.values())
+    assert len(metrics["trends_thesis_rules_imresize"]) == 1
+    assert "thesis's rules, 2.7 read literally (imresize)" in md
 
 
 def test_the_grid_phase_average_of_one_placement_is_the_thesis_error(tmp_path):

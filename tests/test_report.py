@@ -69,12 +69,17 @@ def test_numbers_are_formatted_with_their_spread():
     assert mean_std([None, None]) == "-"
 
 
-def grid(errors: dict, subpixel: dict | None = None) -> list:
+def grid(errors: dict, subpixel: dict | None = None, thesis_rules: dict | None = None) -> list:
     return [Table8Cell(f, p, {(1000, 0.05): 3.75, (1000, 0.1): 4.68, (6000, 0.05): 1.34,
                               (6000, 0.1): 3.30}[(f, p)],
                        {"contour_error_cm": e, "contour_error_exact_cm": e, "iou": 0.9,
+                        "boundary_error_cm": e / 2,
                         "contour_error_subpixel_cm": None if subpixel is None
-                        else subpixel[(f, p)]})
+                        else subpixel[(f, p)],
+                        **({} if thesis_rules is None else {"rules": {"thesis": {
+                            "contour_error_single_cm": thesis_rules[(f, p)],
+                            "contour_error_imresize_cm": thesis_rules[(f, p)] + 1.0,
+                            "contour_error_cm": thesis_rules[(f, p)] - 0.5}}})})
             for (f, p), e in errors.items()]
 
 
@@ -93,22 +98,35 @@ def test_table8_section_sets_our_errors_beside_the_thesis():
     seeds = [grid(errors, sub), grid({k: v + 0.2 for k, v in errors.items()}, sub)]
     [section] = table8_sections(seeds, "two seeds")
     md = render_markdown("t8", [section])
-    assert "| 1000 | 5 cm | 3.75 | 1.10 ± 0.14 | - | 0.50 ± 0.00 |" in md
+    # primary (half the error here), 2.7 mean, map-raster phases (not measured), sub-pixel,
+    # the thesis's rules (not measured)
+    assert "| 1000 | 5 cm | 3.75 | 0.55 ± 0.07 | 1.10 ± 0.14 | - | 0.50 ± 0.00 | - | - | - |" \
+        in md
     # 5.0 > 4.68 in one cell: three of four at or below the thesis
     assert "at or below the thesis's value in 3 of 4 cells" in md
-    assert md.count("| yes | yes |") == 3 and "| mean | yes | yes |" in md
+    # two trend tables (primary, 2.7 mean), each two seeds and the mean, all holding
+    assert md.count("| yes | yes |") == 6 and md.count("| mean | yes | yes |") == 2
     assert "averaged over grid phases" not in md  # not measured: no such table
+    assert "thesis's rules, 2.7 at one placement" not in md
 
 
-def test_table8_section_checks_the_trends_of_the_grid_phase_mean_too():
+def test_table8_section_checks_the_trends_of_each_rule_set():
     errors = {(1000, 0.05): 1.0, (1000, 0.1): 2.0, (6000, 0.05): 0.8, (6000, 0.1): 2.1}
     # the thesis's placement says 6000 faces are worse at 10 cm; over placements they are not
     phased = {(1000, 0.05): 1.2, (1000, 0.1): 2.4, (6000, 0.05): 1.1, (6000, 0.1): 2.3}
-    cells = grid(errors)
+    # by the thesis's rules, 6000 faces are better everywhere but the error shrinks at 10 cm
+    thesis = {(1000, 0.05): 3.0, (1000, 0.1): 2.9, (6000, 0.05): 2.0, (6000, 0.1): 1.9}
+    cells = grid(errors, thesis_rules=thesis)
     for cell in cells:
         cell.score["contour_error_phase_mean_cm"] = phased[(cell.faces, cell.pixel_size_m)]
     [section] = table8_sections([cells], "one seed")
     md = render_markdown("t8", [section])
-    assert "| 6000 | 10 cm | 3.30 | 2.10 | 2.30 |" in md
-    pixel, phase = md.split("averaged over grid phases")
-    assert "| 0 | yes | no |" in pixel and "| 0 | yes | yes |" in phase
+    assert "| 6000 | 10 cm | 3.30 | 1.05 | 2.10 | 2.30 | - | 1.90 | 2.90 | 1.40 | 0.900 |" in md
+    chunks = md.split("*The thesis's trends, ")
+    by_caption = {chunk.split("*")[0]: chunk for chunk in chunks[1:]}
+    assert "| 0 | yes | no |" in by_caption["2.7 mean over the truth grid's placements"]
+    assert "| 0 | yes | yes |" in by_caption["2.7 averaged over grid phases of the map raster too"]
+    for caption in ("thesis's rules, 2.7 at one placement",
+                    "thesis's rules, 2.7 read literally (imresize)",
+                    "thesis's rules, 2.7 mean over placements"):
+        assert "| 0 | no | yes |" in by_caption[caption]
