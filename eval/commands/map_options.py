@@ -1,7 +1,8 @@
 """Mapping options shared by ``map`` and ``run``: the thesis's parameters on the command line.
 
 Precedence, lowest first: the pipeline's defaults, the experiment's settings (``base``, for
-``run``), the TOML file of ``--params``, then the single-value flags (``--faces`` ...).
+``run``), the rule set of ``--rules``, the TOML file of ``--params``, then the single-value
+flags (``--faces`` ...).
 """
 
 from __future__ import annotations
@@ -29,7 +30,12 @@ def map_params_from_args(args, base: dict | None = None):
     """
     from mapping.params import PipelineParams, merge_params_dicts, read_params_toml
 
+    from mapping.params import RULE_PARAMS
+
     data = merge_params_dicts(PipelineParams().to_dict(), base or {})
+    rules = getattr(args, "rules", None)
+    if rules:
+        data = merge_params_dicts(data, RULE_PARAMS[rules])
     where = None
     params_file = getattr(args, "params", None)
     if params_file:
@@ -64,6 +70,12 @@ def add_map_options(parser: argparse.ArgumentParser) -> None:
                             "[floor], [region_growing], [merge], [common_points], [raster], "
                             "[contour], [pose], [map_planes] and top-level rotation_source / "
                             "pose_source / seed (the flags below override it; every value used is written into map.json)")
+    group.add_argument("--rules", choices=["floorbench", "thesis"],
+                       help="rule set: floorbench's (default: a pixel is floor where its centre "
+                            "is in a floor triangle, the contour along the pixels' outer edges, "
+                            "every piece scored) or the thesis's own (2.6-2.7: pixels holding "
+                            "a floor point, the traced boundary back to metres as "
+                            "x = min(x) + p j, outer contour only, the imresize metric)")
     group.add_argument("--faces", type=int, metavar="N",
                        help="decimate each frame to N faces (thesis 2.2; default 6000)")
     group.add_argument("--ransac-threshold", type=float, metavar="M",

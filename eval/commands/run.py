@@ -135,7 +135,20 @@ def _run_experiment_command(name: str, out: Path, args) -> None:
     suffix = f" (mean ± spread over {len(runs)} seeds)" if len(runs) > 1 else ""
     _print_table(f"{name}: thesis vs floorbench{suffix}",
                  ["figure", "thesis", "source", "floorbench"], key_numbers(experiment, runs))
+    _print_rules(experiment, runs)
     _print_pose_comparison(runs)
+
+
+def _print_rules(experiment, runs: list) -> None:
+    """Both rule sets' figures beside the thesis's (the report's rule-set table)."""
+    from eval.report import rules_section
+
+    section = rules_section(experiment, runs)
+    if section is not None:
+        table = section.blocks[1]
+        _print_table(section.title + " (cm)", table.headers, table.rows)
+        if len(section.blocks) > 2:
+            console.print(section.blocks[2].text, markup=False)
 
 
 def _scene_file_experiment(base, path: str):
@@ -172,7 +185,7 @@ def _parse_list(text: str, kind, option: str) -> list:
 
 def _run_table8(out: Path, args) -> None:
     from eval.atomic import write_json_atomic
-    from eval.experiments import get_experiment, run_table8, table8_trends
+    from eval.experiments import RULES_KEYS, get_experiment, run_table8, table8_trends
     from eval.report import mean_std, table8_sections, write_report
     from scenes.builtin import get_scene
     from sim.capture import write_capture
@@ -207,16 +220,34 @@ def _run_table8(out: Path, args) -> None:
         seeds_cells = [grid[index] for grid in grids]
         entry = {"faces": cell.faces, "pixel_size_m": cell.pixel_size_m,
                  "thesis_cm": cell.thesis_cm}
-        for key in ("contour_error_cm", "contour_error_phase_mean_cm",
-                    "contour_error_subpixel_cm", "contour_error_exact_cm",
-                    "contour_error_exact_subpixel_cm", "iou", "false_floor_m2"):
+        for key in ("boundary_error_cm", "hausdorff95_cm", "contour_error_cm",
+                    "contour_error_std_cm", "contour_error_single_cm",
+                    "contour_error_phase_mean_cm", "contour_error_subpixel_cm",
+                    "contour_error_exact_cm", "contour_error_exact_subpixel_cm", "iou",
+                    "false_floor_m2"):
             values = [c.score.get(key) for c in seeds_cells]
             entry[key] = (None if any(v is None for v in values)
                           else sum(values) / len(values))
             entry[f"{key}_per_seed"] = values
+        for rules in ("floorbench", "thesis"):
+            per_key = {}
+            for key in RULES_KEYS:
+                values = [c.rules_value(rules, key) for c in seeds_cells]
+                if all(v is not None for v in values):
+                    per_key[key] = sum(values) / len(values)
+                    per_key[f"{key}_per_seed"] = values
+            if per_key:
+                entry.setdefault("rules", {})[rules] = per_key
         cells.append(entry)
     write_json_atomic(out / "metrics.json", {
         "schema_version": 1, "kind": "floorbench-table8", "seeds": seeds, "cells": cells,
+        "trends_boundary_error": [table8_trends(grid, "boundary_error_cm") for grid in grids],
+        "trends_thesis_rules_single": [table8_trends(grid, "contour_error_single_cm", "thesis")
+                                       for grid in grids],
+        "trends_thesis_rules_imresize": [
+            table8_trends(grid, "contour_error_imresize_cm", "thesis") for grid in grids],
+        "trends_thesis_rules_mean": [table8_trends(grid, "contour_error_cm", "thesis")
+                                     for grid in grids],
         "trends_pixel_contour": [table8_trends(grid) for grid in grids],
         "trends_subpixel_contour": [table8_trends(grid, "contour_error_subpixel_cm")
                                     for grid in grids],
@@ -234,12 +265,17 @@ def _run_table8(out: Path, args) -> None:
         seeds_cells = [grid[index] for grid in grids]
         rows.append([cell.faces, f"{100 * cell.pixel_size_m:g} cm",
                      "-" if cell.thesis_cm is None else f"{cell.thesis_cm:.2f}",
+                     mean_std([c.boundary_error_cm for c in seeds_cells], 2),
                      mean_std([c.contour_error_cm for c in seeds_cells], 2),
                      mean_std([c.contour_error_phase_mean_cm for c in seeds_cells], 2),
-                     mean_std([c.contour_error_subpixel_cm for c in seeds_cells], 2)])
-    _print_table("Table 8: contour error (cm), thesis vs floorbench",
-                 ["faces", "pixel", "thesis", "floorbench (pixel contour)",
-                  "pixel contour, grid-phase mean", "floorbench (sub-pixel)"], rows)
+                     mean_std([c.rules_value("thesis", "contour_error_single_cm")
+                               for c in seeds_cells], 2),
+                     mean_std([c.rules_value("thesis", "contour_error_imresize_cm")
+                               for c in seeds_cells], 2)])
+    _print_table("Table 8: errors (cm), thesis vs floorbench",
+                 ["faces", "pixel", "thesis", "boundary_error_cm (primary)",
+                  "2.7 mean over placements", "2.7, map raster phases too",
+                  "thesis's rules: 2.7 one placement", "thesis's rules: imresize"], rows)
 
 
 def _run_table9(out: Path, args) -> None:

@@ -60,10 +60,19 @@ def run(args) -> int:
                          "write the metrics elsewhere")
     manifest = read_manifest(capture, simulated=True)
     check_map_of_capture(capture, map_dir, read_map(map_dir), manifest)
-    score = score_capture_map(capture, map_dir)
+    score = score_capture_map(capture, map_dir, gt_phases=getattr(args, "gt_phases", 4),
+                              rules=getattr(args, "rules", "floorbench"))
     write_json_atomic(out, score.to_dict())
-    console.print(f"contour_error_cm {score.contour_error_cm:.2f}  iou {score.iou:.3f}  "
-                  f"-> {out}")
+    console.print(f"boundary_error_cm {score.boundary_error_cm:.2f}  hausdorff95_cm "
+                  f"{score.hausdorff95_cm:.2f}  iou {score.iou:.3f}  contour_error_cm (2.7, "
+                  f"mean of {score.contour_error_phases}x{score.contour_error_phases} grid "
+                  f"placements) {score.contour_error_cm:.2f} ± {score.contour_error_std_cm:.2f}"
+                  f"  -> {out}")
+    if score.thesis_rules is not None:
+        t = score.thesis_rules
+        console.print(f"thesis rules (outer contour): imresize "
+                      f"{t['contour_error_imresize_cm']:.2f}  single placement "
+                      f"{t['contour_error_single_cm']:.2f}  mean {t['contour_error_cm']:.2f}")
     return 0
 
 
@@ -99,6 +108,12 @@ def add_parser(sub) -> None:
                    help="frame of --map: world (the capture's world, as a TUM export's "
                         "groundtruth.txt) or first-pose (origin at the first sensor on the "
                         "floor, x along its heading, y to its left); default world")
+    p.add_argument("--gt-phases", type=int, default=4, metavar="K",
+                   help="the thesis metric (2.7) is the mean over K x K placements of its 3 cm "
+                        "grid, in the map's frame (default 4; 1: the single placement)")
+    p.add_argument("--rules", choices=["floorbench", "thesis"], default="floorbench",
+                   help="thesis: also score the outer contour by the thesis's own 2.7 (the "
+                        "literal imresize metric), for a map made with --rules thesis")
     p.add_argument("--out", help="metrics file (default MAP/metrics.json); replaces only an "
                                  "earlier metrics file unless --force")
     add_force_option(p)
