@@ -45,7 +45,7 @@ __all__ = ["CAPTURE_FOLDER", "MAP_FOLDER", "RUN_FOLDER", "REAL_TUM_FOLDER", "SWE
 
 _RUN_PATTERNS = ("metrics.json", "report.md", "report.html", "figures/*", "capture/*", "map/*",
                  "pose_comparison/*", "true_odometry_capture/*", "seeds/*", "table8/*",
-                 "exp1/*", "exp2/*")
+                 "exp1/*", "exp2/*", "rules/*", "faces_*")
 #: ``floorbench run exp1|exp2|table8|table9``: metrics.json is always written.
 RUN_FOLDER = OutputKind("run folder", "metrics.json", _RUN_PATTERNS)
 #: ``floorbench run real-tum``.
