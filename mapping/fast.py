@@ -648,6 +648,42 @@ def fast_params_from(params) -> FastParams:
                       pixel_size_m=params.raster.pixel_size_m)
 
 
+_FREED_MEMORY_KEPT = False
+
+
+def _keep_freed_memory() -> bool:
+    """Ask glibc to keep freed arrays for reuse instead of handing them back to the OS.
+
+    A capture allocates arrays of the same sizes frame after frame (a 640x480 PLY is a 9 MB
+    buffer, its 300k vertices several 3-7 MB copies). glibc serves blocks above its mmap
+    threshold (128 KB in a new process, raised only as such blocks are freed) with fresh
+    mappings and trims the top of its heap beyond the trim threshold, so in a new
+    ``floorbench map`` process most frames fault their arrays in again page by page: 2,000-
+    10,000 minor page faults a frame, measured 33-57 ms of CPU per frame against 27 ms with
+    the thresholds raised (the benchmark's process, warmed by the capture it had just made,
+    never paid them). Raising both once (mmap threshold to glibc's 32 MB maximum, trim
+    threshold to 256 MB) lets every later frame reuse the memory; peak memory is unchanged.
+
+    Returns
+    -------
+    bool
+        Whether the thresholds were set (False off glibc); later calls do nothing.
+    """
+    global _FREED_MEMORY_KEPT
+    if _FREED_MEMORY_KEPT:
+        return True
+    try:
+        import ctypes
+
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3       # glibc's <malloc.h>
+    _FREED_MEMORY_KEPT = bool(mallopt(m_mmap_threshold, 32 << 20)
+                              and mallopt(m_trim_threshold, 256 << 20))
+    return _FREED_MEMORY_KEPT
+
+
 def map_capture_fast(capture_dir, params=None, progress=None):
     """Map a capture folder in fast mode: the same outputs as :func:`mapping.map_capture`.
 
@@ -688,6 +724,7 @@ def map_capture_fast(capture_dir, params=None, progress=None):
 
     from mapping.fingerprints import with_fingerprint
 
+    _keep_freed_memory()     # frames of one size: no page faults for the same arrays again
     params = PipelineParams() if params is None else params
     # what map.json records is what ran: this mode, with the odometry's rotation (a
     # rotation_source="planes" is refused here, by PipelineParams, with one clear line)
