@@ -83,8 +83,12 @@ def _run_map_file(args) -> int:
 
     if args.map is not None:
         raise ValueError("give either a map folder (MAP) or --map FILE, not both")
-    score = score_floor_map(args.capture, args.map_file, map_frame=args.map_frame)
+    from eval.outputs import check_output_file, is_json_with
+
     out = Path(args.out) if args.out else Path(args.map_file).with_suffix(".metrics.json")
+    out = check_output_file(out, inputs=[args.capture, args.map_file], force=args.force,
+                            is_previous=is_json_with("iou"))
+    score = score_floor_map(args.capture, args.map_file, map_frame=args.map_frame)
     write_json_atomic(out, score.to_dict())
     console.print(f"boundary_error_cm {score.boundary_error_cm:.2f}  "
                   f"hausdorff95_cm {score.hausdorff95_cm:.2f}  iou {score.iou:.3f}  "
