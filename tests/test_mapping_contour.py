@@ -207,3 +207,49 @@ def test_edges_contour_is_the_outline_of_the_floor_pixels():
     # the centre conversion of the same region lies half a pixel inside
     centre = trace_contours(raster, pixel_to_world="centre").outer_m
     assert centre[:, 0].min() == pytest.approx(10.75)
+
+
+def test_every_region_above_the_minimum_area_is_a_piece_with_its_holes():
+    from mapping.contour import Raster
+
+    mask = np.zeros((8, 12), dtype=bool)
+    mask[1:6, 1:6] = True          # 25 pixels with a one-pixel hole (24 floor pixels)
+    mask[3, 3] = False
+    mask[1:4, 8:11] = True         # 9 pixels
+    mask[7, 11] = True             # a lone pixel
+    raster = Raster(mask, (0.0, 8.0), 1.0)
+    for pixel_to_world in ("edges", "centre", "thesis"):
+        contours = trace_contours(raster, pixel_to_world=pixel_to_world, min_piece_area_m2=2.0)
+        assert len(contours.pieces_m) == 2, pixel_to_world
+        first, second = contours.pieces_m
+        np.testing.assert_array_equal(first[0], contours.outer_m)   # the largest first
+        assert len(first[1]) == 1 and second[1] == []
+    edges = trace_contours(raster, pixel_to_world="edges", min_piece_area_m2=2.0).pieces_m
+    assert [signed_area(outer[:-1]) for outer, _ in edges] == pytest.approx([25.0, 9.0])
+    assert signed_area(edges[0][1][0][:-1]) == pytest.approx(-1.0)
+    # the lone pixel is a piece too when the minimum allows it
+    assert len(trace_contours(raster, pixel_to_world="edges").pieces_m) == 3
+    with pytest.raises(ValueError, match="min_piece_area_m2"):
+        trace_contours(raster, min_piece_area_m2=-1.0)
+
+
+def test_parts_joined_at_a_corner_are_two_pieces_of_their_pixel_squares():
+    from mapping.contour import Raster
+
+    # one 8-connected region, two 2 x 2 blocks touching at a corner: their squares' union is
+    # two polygons, and both are kept
+    mask = np.zeros((4, 4), dtype=bool)
+    mask[0:2, 0:2] = mask[2:4, 2:4] = True
+    contours = trace_contours(Raster(mask, (0.0, 4.0), 1.0), pixel_to_world="edges")
+    assert sorted(signed_area(outer[:-1]) for outer, _ in contours.pieces_m) == [4.0, 4.0]
+
+
+def test_the_subpixel_contour_of_floor_points_is_the_binary_image_outline():
+    # points cover no area: the binary image is the coverage, and marching squares at 0.5
+    # between the floor pixels' centres and the empty border's is the pixels' outer edge
+    points = np.random.default_rng(0).uniform([-3.0, -0.5], [-1.0, 0.5], size=(20000, 2))
+    raster = rasterise(points, 0.05)
+    assert raster.mask.all() and raster.shape == (20, 40)
+    ring = subpixel_contour(points, raster)
+    # the 2 x 1 m outline less the four corners marching squares cuts (1/8 pixel each)
+    assert signed_area(ring) == pytest.approx(800 * 0.05 ** 2 - 4 * 0.05 ** 2 / 8, abs=1e-9)

@@ -214,3 +214,96 @@ def test_summarise_scores_gives_mean_and_sample_spread():
     assert summarise_scores(scores[:1])["a"]["std"] == 0.0
     with pytest.raises(ValueError, match="at least one"):
         summarise_scores([])
+
+
+# ----------------------------------------------------------------------------- issue 16
+
+
+def test_exact_error_is_a_mean_over_length_whatever_the_vertices():
+    # the 2.2 m square of OFFSET_MEAN_CM with its bottom side cut into 1000 segments: a mean
+    # over samples at the vertices would weigh that side more; the mean over length does not
+    truth = Polygon(square(1.0))
+    bottom = np.column_stack([np.linspace(-1.1, 1.1, 1001)[:-1], np.full(1000, -1.1)])
+    ring = np.vstack([bottom, [[1.1, -1.1], [1.1, 1.1], [-1.1, 1.1]]])
+    for contour in (square(1.1), ring):
+        exact = contour_error_exact_cm(contour, truth)
+        assert exact["map_to_gt_cm"] == pytest.approx(OFFSET_MEAN_CM, abs=1e-4)
+
+
+def test_boundary_error_is_the_mean_over_both_boundaries_and_every_ring():
+    from eval.metrics import boundary_distances, boundary_error_cm
+
+    # the 2.2 m and 2 m squares: 8.8 m at OFFSET_MEAN_CM, 8 m at 10 cm
+    d = boundary_distances(Polygon(square(1.1)), Polygon(square(1.0)))
+    assert d["boundary_error_cm"] == pytest.approx((8.8 * OFFSET_MEAN_CM + 8 * 10.0) / 16.8,
+                                                   abs=1e-4)
+    assert d["map_length_m"] == pytest.approx(8.8) and d["truth_length_m"] == pytest.approx(8)
+    # the 2.2 m square's corners are the farthest points, sqrt(2) x 0.1 m off; the nearest
+    # sample of the midpoint rule lies 0.5 mm from a corner
+    assert d["hausdorff_cm"] == pytest.approx(100 * math.sqrt(2) * 0.1, abs=0.05)
+    assert d["hausdorff_cm"] <= 100 * math.sqrt(2) * 0.1
+    # a pillar in the truth that the map has too costs nothing; one it misses costs its ring
+    pillar = square(0.2)[::-1]
+    with_hole = Polygon(square(1.0), holes=[pillar])
+    assert boundary_error_cm(with_hole, with_hole) == pytest.approx(0.0, abs=1e-12)
+    assert boundary_error_cm(Polygon(square(1.0)), with_hole) > 5.0
+    with pytest.raises(ValueError, match="spacing_m"):
+        boundary_error_cm(square(1.0), with_hole, spacing_m=0.0)
+    with pytest.raises(ValueError, match="truth is an empty geometry"):
+        boundary_error_cm(square(1.0), Polygon())
+
+
+def test_the_single_placement_is_quantised_and_the_mean_over_placements_is_not():
+    # issue 16's measurement: a perfect 5.1 x 5.0 m map scores 0 aligned with the grid and
+    # 0.748 cm at every shift from 0.1 to 15 mm at the single placement
+    truth = box(0, 0, 5.1, 5.0)
+    assert contour_error_cm(truth, truth, phases=1) == 0.0
+    for shift in (0.0001, 0.005, 0.015):
+        moved = box(shift, 0, 5.1 + shift, 5.0)
+        assert contour_error_cm(moved, truth, phases=1) == pytest.approx(0.748, abs=0.001)
+    # over 4 x 4 placements: the shift of one 5 m wall pair (10 of 20.2 m) crosses a grid line
+    # in as many placements as it is quarters of a pixel long
+    from eval.metrics import contour_error_phases
+
+    tiny = contour_error_phases(box(0.0001, 0, 5.1001, 5.0), truth)
+    assert tiny["mean_cm"] == 0.0 and tiny["phases"] == 4
+    half = contour_error_phases(box(0.015, 0, 5.115, 5.0), truth)
+    assert half["mean_cm"] == pytest.approx(0.743, abs=0.001) and half["std_cm"] > 0
+
+
+def test_the_literal_imresize_metric_compares_images_of_one_size():
+    from eval.metrics import contour_error_imresize_cm
+
+    # a 0.3 m square is a 10 x 10 true image at 3 cm; a 10 x 10 output image whose contour is
+    # its outer ring matches it pixel for pixel, one whose contour is a ring one pixel inside
+    # lies 1 pixel (3 cm) from it everywhere
+    truth = box(0, 0, 0.3, 0.3)
+    ring = np.zeros((10, 10), dtype=bool)
+    ring[[0, -1], :] = ring[:, [0, -1]] = True
+    assert contour_error_imresize_cm(ring, truth) == pytest.approx(0.0)
+    inner = np.zeros((10, 10), dtype=bool)
+    inner[[1, -2], 1:-1] = inner[1:-1, [1, -2]] = True
+    assert contour_error_imresize_cm(inner, truth) == pytest.approx(3.0)
+    # a 5 x 5 output image is stretched onto the true image (nearest neighbour): its ring
+    # becomes two pixels thick, the true ring (36 pixels) and the one inside it (28 pixels,
+    # 1 pixel off): 28 / 64 pixel
+    small = np.zeros((5, 5), dtype=bool)
+    small[[0, -1], :] = small[:, [0, -1]] = True
+    assert contour_error_imresize_cm(small, truth) == pytest.approx(3.0 * 28 / 64)
+    with pytest.raises(ValueError, match="contour_mask"):
+        contour_error_imresize_cm(np.zeros((3, 3), dtype=bool), truth)
+
+
+def test_score_map_puts_the_primary_score_first_and_counts_every_piece():
+    truth = box(0, 0, 2, 1).union(box(3, 0, 4, 1))
+    pieces = [(np.asarray(g.exterior.coords), []) for g in truth.geoms]
+    score = score_map(pieces[0][0], truth, truth, truth, used_rotation_deg=[0],
+                      true_yaw_deg=[0], timings_s={}, contour_pieces=pieces)
+    d = score.to_dict()
+    assert list(d)[:3] == ["schema_version", "boundary_error_cm", "hausdorff95_cm"]
+    assert d["n_pieces"] == 2 and d["boundary_error_cm"] == pytest.approx(0.0, abs=1e-12)
+    assert d["contour_error_phases"] == 4 and d["contour_error_single_cm"] == 0.0
+    # the largest piece alone leaves the 1 m room unscored on the map's side only
+    alone = score_map(pieces[0][0], truth, truth, truth, used_rotation_deg=[0],
+                      true_yaw_deg=[0], timings_s={})
+    assert alone.n_pieces == 1 and alone.gt_to_map_error_cm > 30.0
