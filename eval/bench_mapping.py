@@ -13,6 +13,13 @@ What it measures, on 640x480 ``grid`` frames of the classroom with ``kinect`` no
 - a capture of 1, 10, 50 and 200 frames in fast mode (the seven frames listed again and again,
   each pass shifted by 0.7 m so the map keeps growing), with the peak memory of the 200-frame
   run measured in a child process;
+- the user's path: whole ``floorbench map CAPTURE --mode fast --out DIR`` processes on the
+  same capture (``--user-runs`` of them, started one after the other): the process's wall and
+  CPU time, the per-frame median and the first frame from its own map.json timings, and the
+  time outside the frames (interpreter start, imports, outputs). The per-stage figures above
+  come from one warm process; a new process used to pay 2,000-10,000 minor page faults a frame
+  (glibc handing the freed arrays back to the OS; see ``mapping.fast._keep_freed_memory``),
+  which this row exposes;
 - the same job built from Open3D calls (``read_triangle_mesh``, ``simplify_quadric_decimation``
   to 6000, ``segment_plane`` looped, ``cluster_connected_triangles``) frame by frame beside the
   fast mode, as a ratio per frame pair, when Open3D is installed (``pip install open3d``).
@@ -106,6 +113,37 @@ def _fast_frames(capture: Path, passes: int, seed: int) -> dict:
             for key, value in zip(stages, (t1 - t0, t2 - t1, t3 - t2, t3 - t0)):
                 stages[key].append(value)
     return {k: _stats(v) for k, v in stages.items()}
+
+
+def _user_path(capture: Path, tmp: Path, runs: int) -> dict:
+    """Whole ``floorbench map CAPTURE --mode fast`` processes (the user's path), one by one."""
+    import resource
+
+    rows = []
+    for k in range(runs):
+        out = tmp / f"user_map_{k}"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "eval.cli", "map", str(capture), "--mode", "fast",
+                        "--out", str(out)], check=True, capture_output=True,
+                       env={**os.environ, **ONE_CORE_ENV},
+                       cwd=Path(__file__).resolve().parent.parent)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        timings = json.loads((out / "map.json").read_text())["timings_s"]
+        per_frame = [sum(frame.values()) for frame in timings["per_frame"]]
+        rows.append({"process_wall_s": wall,
+                     "process_cpu_s": (after.ru_utime + after.ru_stime)
+                     - (before.ru_utime + before.ru_stime),
+                     "minor_page_faults": after.ru_minflt - before.ru_minflt,
+                     "frame_median_s": statistics.median(per_frame),
+                     "first_frame_s": per_frame[0],
+                     "read_median_s": statistics.median(f["read"] for f in timings["per_frame"]),
+                     "frames_s": sum(per_frame), "contour_s": timings["total"]["contour"],
+                     "outside_frames_s": wall - timings["total"]["all"]})
+    return {"runs": rows, "n_frames": len(per_frame),
+            "frame_median_s": _stats([r["frame_median_s"] for r in rows]),
+            "process_wall_s": _stats([r["process_wall_s"] for r in rows])}
 
 
 def _faithful_frames(capture: Path, passes: int) -> dict:
@@ -220,7 +258,7 @@ def _capture_scaling(source: Path, tmp: Path) -> dict:
             "peak_memory_mb_200": _peak_memory_child(tmp / f"repeat_{CAPTURE_SIZES[-1]}")}
 
 
-def bench_mapping(repeats: int = 3, seed: int = 0) -> dict:
+def bench_mapping(repeats: int = 3, seed: int = 0, user_runs: int = 3) -> dict:
     """Every measurement of the suite; JSON-ready."""
     from kinect_model.spec import KinectSpec
 
@@ -232,6 +270,7 @@ def bench_mapping(repeats: int = 3, seed: int = 0) -> dict:
             "what": "640x480 grid frames of the classroom, kinect noise (7 frames x 3 passes)",
             "one_core_env": ONE_CORE_ENV,
             "fast": _fast_frames(capture, repeats, seed),
+            "user_path": _user_path(capture, tmp, user_runs),
             "faithful": _faithful_frames(capture, repeats),
             "faces": _face_scaling(tmp, repeats, seed),
             "capture_scaling": _capture_scaling(capture, tmp),
@@ -284,6 +323,7 @@ def mapping_markdown(result: dict, info: dict) -> str:
         f"Goals: fast median < 33 ms per frame ({verdict('fast_median_ms')}); faithful median "
         f"< 1.5 s ({verdict('faithful_median_s')}).",
         "",
+        *_user_path_lines(result),
         "One frame against its size (the same pose at four resolutions):",
         "",
         "| resolution | faces | fast ms | faithful ms |",
@@ -324,13 +364,37 @@ def mapping_markdown(result: dict, info: dict) -> str:
     return "\n".join(lines)
 
 
+def _user_path_lines(result: dict) -> list[str]:
+    user = result.get("user_path")
+    if not user:
+        return []
+    lines = [
+        f"The user's path: `floorbench map CAPTURE --mode fast` on the same capture, "
+        f"{len(user['runs'])} whole processes one after the other (per-frame figures from each "
+        "run's map.json; \"outside frames\" is interpreter start, imports and writing the "
+        "outputs):",
+        "",
+        "| run | frame median ms | first frame ms | read median ms | process wall s | "
+        "process CPU s | outside frames s | minor page faults |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for k, r in enumerate(user["runs"]):
+        lines.append(f"| {k} | {1000 * r['frame_median_s']:.1f} | {1000 * r['first_frame_s']:.1f} "
+                     f"| {1000 * r['read_median_s']:.1f} | {r['process_wall_s']:.2f} | "
+                     f"{r['process_cpu_s']:.2f} | {r['outside_frames_s']:.2f} | "
+                     f"{r['minor_page_faults']} |")
+    return lines + [""]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", required=True, help="where to write the result")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--user-runs", type=int, default=3,
+                        help="whole `floorbench map --mode fast` processes to time (default 3)")
     args = parser.parse_args(argv)
-    result = bench_mapping(args.repeats, args.seed)
+    result = bench_mapping(args.repeats, args.seed, args.user_runs)
     Path(args.json).write_text(json.dumps(result, indent=2))
     return 0
 
