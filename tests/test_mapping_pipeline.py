@@ -229,3 +229,35 @@ def test_plane_rotation_is_previous_plus_estimated_not_the_drifting_odometry(tmp
     odometry = map_capture(capture, PipelineParams(rotation_source="odometry"))
     assert [f.rotation_deg for f in odometry.frames] == list(TURN_ODOMETRY_DEG)
     assert [f.rotation_from for f in odometry.frames] == ["odometry"] * 3
+
+
+def test_ransac_consensus_is_the_points_within_the_threshold():
+    """Thesis 2.3.1: a point is in a plane's consensus set when it lies within the distance
+    threshold (1.5 cm in experiment 2). A slab 2.8 cm above the floor is a plane of its own, not
+    part of the floor's consensus (it would be at twice the threshold)."""
+    from mapping.params import RansacParams
+    from mapping.ransac import find_planes
+
+    xs, zs = np.meshgrid(np.linspace(-1.0, 1.0, 30), np.linspace(-3.0, -1.0, 30))
+    floor = np.column_stack([xs.ravel(), np.full(xs.size, -0.6), zs.ravel()])
+    box = (np.abs(floor[:, 0]) < 0.35) & (np.abs(floor[:, 2] + 2.0) < 0.35)
+    floor = floor[~box]                                   # the slab stands on the floor here
+    xs, zs = np.meshgrid(np.linspace(-0.3, 0.3, 20), np.linspace(-2.3, -1.7, 20))
+    slab = np.column_stack([xs.ravel(), np.full(xs.size, -0.572), zs.ravel()])
+    planes = find_planes(np.concatenate([floor, slab]),
+                         RansacParams(distance_threshold_m=0.015, min_consensus_fraction=0.12),
+                         np.random.default_rng(0))
+    assert len(floor) == 900 - 100
+    assert [len(p.inliers) for p in planes] == [800, 400]
+    assert sorted(planes[0].inliers.tolist()) == list(range(800))
+    assert planes[0].abcd == pytest.approx([0.0, 1.0, 0.0, 0.6], abs=1e-9)
+
+
+def test_each_frame_is_decimated_to_the_wanted_face_count(capture):
+    """Thesis 2.2: every frame is reduced to about ``target_faces`` triangles (not far below:
+    half the faces would lose the floor's detail)."""
+    result = map_capture(capture, PipelineParams(decimation=DecimationParams(target_faces=1500)))
+    for frame in result.frames:
+        assert frame.n_faces > 1500
+        assert 0.9 * 1500 <= frame.n_faces_decimated <= 1500, frame.n_faces_decimated
+        assert frame.fingerprint["decimate"] == {"faces": frame.n_faces_decimated}

@@ -1,11 +1,16 @@
 """Mutation check of issue 17: does a broken pipeline stage fail the tests *and* the smoke suite?
 
-Each mutation below is applied, one at a time, to a temporary copy of the source tree; the
-tests that pin its stage and ``floorbench regress --suite smoke`` then run in that copy
-(``PYTHONPATH`` pointing at it, so the copy's code is what runs). The table printed at the end
-has, per mutation, the tests that failed and regress's verdict with the stages it named.
+The source tree is copied once to a temporary folder and the smoke baseline is rewritten there
+from the unmutated code (``regress --suite smoke --update`` in the copy), so that every mutant is
+judged against the baseline of exactly the code it mutates (not the committed smoke.json, which
+other changes of the tree may have moved). Then each mutation below is applied, one at a time,
+to a fresh copy of that tree; the tests that pin its stage and ``floorbench regress --suite
+smoke`` run in it (``PYTHONPATH`` pointing at it, so the copy's code is what runs). The table
+printed at the end has, per mutation, the tests that failed and regress's verdict with the
+stages it named; a mutant counts as caught when at least one test fails and regress exits 1
+naming a stage.
 
-Run from the repository root (not collected by pytest; about 10-15 minutes on 2 cores)::
+Run from the repository root (not collected by pytest; about 15 minutes on 2 cores)::
 
     nice -n 10 python tests/mutants/run_mutants.py [--workers 2] [--only NAME ...]
 
@@ -83,9 +88,9 @@ _IGNORE = shutil.ignore_patterns(".git", "__pycache__", "*.pyc", ".pytest_cache"
                                  "floorbench-out", "*.egg-info")
 
 
-def _copy_tree(into: Path) -> Path:
+def _copy_tree(into: Path, source: Path = ROOT) -> Path:
     tree = into / "tree"
-    shutil.copytree(ROOT, tree, ignore=_IGNORE)
+    shutil.copytree(source, tree, ignore=_IGNORE)
     return tree
 
 
@@ -113,10 +118,10 @@ def _failing_tests(tree: Path, tests: tuple[str, ...]) -> list[str]:
     return [f.split("::", 1)[-1] for f in failed + errors]
 
 
-def _regress(tree: Path, workers: int) -> tuple[int, str]:
+def _regress(tree: Path, workers: int, *extra: str) -> tuple[int, str]:
     out = subprocess.run([sys.executable, "-m", "eval.cli", "regress", "--suite", "smoke",
-                          "--workers", str(workers), "--quiet"], cwd=tree, env=_env(tree),
-                         capture_output=True, text=True)
+                          "--workers", str(workers), "--quiet", *extra], cwd=tree,
+                         env=_env(tree), capture_output=True, text=True)
     lines = [line for line in (out.stderr + out.stdout).splitlines()
              if line.startswith("regress smoke:")]
     return out.returncode, lines[-1] if lines else (out.stderr.strip().splitlines() or ["?"])[-1]
@@ -137,13 +142,25 @@ def main(argv: list[str] | None = None) -> int:
     chosen = [m for m in MUTATIONS
               if not args.only or any(o.lower() in m.name.lower() for o in args.only)]
     rows = []
+    pristine_folder = tempfile.TemporaryDirectory(prefix="floorbench-mutants-")
+    pristine = _copy_tree(Path(pristine_folder.name))
+    _check_copy_is_used(pristine)
+    started = time.perf_counter()
+    code, verdict = _regress(pristine, args.workers, "--update")
+    if code != 0:
+        raise SystemExit(f"the unmutated copy's baseline could not be written: {verdict}")
+    code, verdict = _regress(pristine, args.workers)
+    print(f"[{time.perf_counter() - started:5.0f} s] unmutated: exit {code}: {verdict}",
+          flush=True)
+    if code != 0:
+        raise SystemExit("the unmutated copy fails its own baseline (not deterministic?)")
     for mutation in chosen:
         if mutation.name in EQUIVALENT:
             rows.append((mutation.name, "-", f"equivalent: {EQUIVALENT[mutation.name]}", "-"))
             continue
         started = time.perf_counter()
         with tempfile.TemporaryDirectory(prefix="floorbench-mutant-") as folder:
-            tree = _copy_tree(Path(folder))
+            tree = _copy_tree(Path(folder), pristine)
             _apply(tree, mutation)
             _check_copy_is_used(tree)
             failing = _failing_tests(tree, mutation.tests)
@@ -153,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((mutation.name, ", ".join(failing) or "none",
                      f"exit {code}: {verdict}", caught))
         print(f"[{time.perf_counter() - started:5.0f} s] {mutation.name}: {caught}", flush=True)
+    pristine_folder.cleanup()
     print()
     print("| mutation | failing tests | regress --suite smoke | verdict |")
     print("|---|---|---|---|")
