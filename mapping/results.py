@@ -164,6 +164,11 @@ class FrameResult:
         ``"relative_camera": {"rotation", "translation_m"}``: this frame's camera pose in the
         previous used frame's camera frame (Kinect axes, ``p_prev = R p + t``) as the map used
         it, with the vertical from the two floor heights.``}``
+    fingerprint : dict or None
+        What each stage produced for this frame, for ``floorbench regress``
+        (:func:`mapping.fingerprints.frame_fingerprint`: faces after decimation, the planes'
+        normals and sizes, the floor plane, the region's size, the rotation used and its
+        source, the triangles removed as common points); set by the pipeline.
     """
 
     file: str
