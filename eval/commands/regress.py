@@ -37,6 +37,18 @@ def _table(title: str, verdicts) -> Table:
     return table
 
 
+def _stage_table(verdicts) -> Table:
+    """The pipeline stages whose fingerprints moved (mapping/fingerprints.py), case by case."""
+    table = Table(title="stages changed (per-stage fingerprints against the baseline's)")
+    table.add_column("case")
+    table.add_column("stage", no_wrap=True)
+    table.add_column("what moved (first differences)")
+    for v in verdicts:
+        style = _STYLE[v.status]
+        table.add_row(v.case, f"[{style}]{v.metric[len('stage '):]}[/{style}]", v.note)
+    return table
+
+
 def _case_table(title: str, baseline: dict, verdicts) -> Table:
     """One row per case: the headline metrics now (baseline) and how many checks passed."""
     headline = [m for m in ("boundary_error_cm", "iou") if m in baseline["tolerances"]]
@@ -52,8 +64,13 @@ def _case_table(title: str, baseline: dict, verdicts) -> Table:
         if any(v.status == "failed" for v in mine):
             verdict = "[bold red]failed[/bold red]"
         elif any(v.status in ("worse", "changed") for v in mine):
-            worse = ", ".join(v.metric for v in mine if v.status in ("worse", "changed"))
-            verdict = f"[bold red]worse: {worse}[/bold red]"
+            worse = [v.metric for v in mine if v.status in ("worse", "changed")
+                     and not v.metric.startswith("stage ")]
+            stages = [v.metric[len("stage "):] for v in mine
+                      if v.status in ("worse", "changed") and v.metric.startswith("stage ")]
+            parts = ([f"worse: {', '.join(worse)}"] if worse else []) + \
+                ([f"stages changed: {', '.join(stages)}"] if stages else [])
+            verdict = f"[bold red]{'; '.join(parts)}[/bold red]"
         elif any(v.status == "better" for v in mine):
             verdict = "[green]better[/green]"
         else:
@@ -142,9 +159,13 @@ def run(args) -> int:
     elapsed = time.perf_counter() - started
     console.print(_case_table(f"regress {baseline_path.stem}: {len(cells)} cases against "
                               f"{baseline_path.name}", baseline, verdicts))
-    shown = verdicts if args.all else [v for v in verdicts if v.status != "ok"]
+    shown = [v for v in verdicts if (args.all or v.status != "ok")
+             and not v.metric.startswith("stage ")]
     if shown:
         console.print(_table("metrics" if args.all else "metrics not ok", shown))
+    stages = [v for v in verdicts if v.metric.startswith("stage ")]
+    if stages:
+        console.print(_stage_table(stages))
     drifted = [case["name"] for case, cell in zip(baseline["cases"], cells)
                if case.get("canonical") not in (None, cell)]
     if drifted:
