@@ -61,7 +61,10 @@ def test_committed_smoke_baseline_is_complete():
     noise model, the classroom (desks and a turn) in both modes; each case with fingerprints."""
     baseline = load_baseline(BASELINE_DIR / "smoke.json")
     names = [c["name"] for c in baseline["cases"]]
-    assert names[:5] == ["exp2", "exp2-kinect", "exp1", "exp1-kinect", "exp2-kinect-fast"]
+    assert names == ["exp2", "exp2-kinect", "exp1", "exp1-kinect", "exp2-kinect-fast",
+                     "exp1-thesis-rules"]
+    thesis = baseline["cases"][-1]["canonical"]["pipeline"]
+    assert (thesis["raster"]["fill"], thesis["contour"]["pixel_to_world"]) == ("points", "thesis")
     assert "contour_error_cm" not in baseline["tolerances"]      # single-placement: no gate
     assert baseline["tolerances"]["boundary_error_cm"] == Tolerance("lower", 0.1, 0.25)
     assert baseline["tolerances"]["false_floor_m2"] == Tolerance("lower", 0.01, 0.25)
@@ -72,7 +75,7 @@ def test_committed_smoke_baseline_is_complete():
         assert canonical["sensor"]["width"] == 320 and canonical["sensor"]["height"] == 240
         fast = canonical["pipeline"]["mode"] == "fast"
         assert canonical["pipeline"]["rotation_source"] == ("odometry" if fast else "planes")
-        assert 0.9 < case["metrics"]["iou"] <= 1.0
+        assert 0.8 < case["metrics"]["iou"] <= 1.0            # the thesis rules: 0.85
         assert 0.0 < case["metrics"]["boundary_error_cm"] < 10.0
         frames = case["fingerprints"]["frames"]
         assert len(frames) == (3 if canonical["scene"].startswith("corner") else 7)
