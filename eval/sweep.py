@@ -835,8 +835,9 @@ class _ProcessBackend:
         return as_completed(futures)
 
     def cancel(self, futures) -> list:
-        """Cancel what has not started; return the futures still running (to be waited for)."""
-        return [f for f in futures if not f.cancel() and not f.done()]
+        """Cancel what has not started; return the rest, running or finished but not yet
+        collected (to be waited for and recorded)."""
+        return [f for f in futures if not f.cancel()]
 
     def wait(self, futures):
         from concurrent.futures import wait
@@ -878,9 +879,9 @@ class _DaskBackend:
             running_keys = {key for keys in self.client.processing().values() for key in keys}
         except (OSError, TimeoutError):
             running_keys = set()
-        running = [f for f in futures if not f.done() and f.key in running_keys]
+        keep = [f for f in futures if f.done() or f.key in running_keys]
         self.client.cancel([f for f in futures if not f.done() and f.key not in running_keys])
-        return running
+        return keep
 
     def wait(self, futures):
         from distributed import wait
