@@ -15,8 +15,9 @@ height: the pixel's solid angle ``1 / (fx fy L^3)``, ``L`` the length of its dep
 
 is the IoU of the rendered floor's footprint and the polygon, measured in square metres of floor.
 The proof is two-sided: truth that no pixel can see (outside the image, nearer or farther than
-the depth range) counts as a miss, so the polygon's area beyond what its in-range pixels cover,
-``max(0, polygon.area - a(in polygon))``, is added to the union.
+the depth range) counts as a miss: the polygon's area outside the view frustum and depth range
+(``view_footprint``, computed independently of the rendering) is added to the union. Inside
+the image the pixel centres decide both masks.
 Both masks are decided at the same pixel centres, so the raster's quantisation (the far range
 limit runs along a pixel row) is the same in both and cannot bias the score: what is left is
 genuine disagreement, wherever it is wider than the pixel spacing (1-5 cm). Separately, every
@@ -42,7 +43,7 @@ import shapely
 
 from kinect_model.spec import KinectSpec
 from scenes.builtin import get_scene, list_scenes
-from scenes.ground_truth import observed_floor
+from scenes.ground_truth import observed_floor, view_footprint
 from scenes.io import load_scene_file
 from scenes.model import Pose, Scene
 from sim.render import DepthRenderer
@@ -98,8 +99,8 @@ def compare_floor(hit: np.ndarray, pose: Pose, polygon) -> dict:
     -------
     dict
         ``iou``; ``precision`` and ``recall`` (area shares of the hits in the polygon and of
-        the polygon's pixels hit); ``unseen_truth_m2`` (the polygon's area beyond its
-        in-range pixels', a miss); ``floor_area_m2`` (the area of the hits); ``n_floor`` (floor
+        the polygon's pixels hit); ``unseen_truth_m2`` (the polygon's area outside the view
+        and range, a miss); ``floor_area_m2`` (the area of the hits); ``n_floor`` (floor
         hits); ``n_outside`` (hits outside the polygon); ``worst_excess_m`` (largest distance
         of an outside hit beyond its pixel's footprint; negative or -inf when all are within).
     """
@@ -117,7 +118,7 @@ def compare_floor(hit: np.ndarray, pose: Pose, polygon) -> dict:
     shapely.prepare(polygon)
     inside = shapely.contains_xy(polygon, xy[:, 0], xy[:, 1])
     floor = hit[down]
-    unseen = max(0.0, float(polygon.area) - float(area[inside].sum()))
+    unseen = float(polygon.difference(view_footprint(pose, SPEC)).area)
     common, union = area[floor & inside].sum(), area[floor | inside].sum() + unseen
     iou = 1.0 if union == 0 else common / union
     outside = floor & ~inside
@@ -190,6 +191,12 @@ def test_library_scenes_agree_with_the_ground_truth(path):
     # furniture (tables, chairs, desks, shelves off the floor), thresholds, pillars, a door in
     # an interior wall and doors in the outline (the scene ends beyond them)
     assert len(_check_scene(str(path))) >= 10
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(4))
+def test_furnished_apartments_agree_with_the_ground_truth(seed):
+    _check_scene(f"apartment:{seed}", "all" if ALL_FRAMES else "some")
 
 
 def test_furniture_and_outline_doors_agree_and_a_wrong_truth_is_caught():
