@@ -45,12 +45,13 @@ def record_frontier_path(resolution, steps: int, *, scene: str = "office",
     return path
 
 
-def bench_env(resolutions=((80, 60), (160, 120)), steps: int = 300, *, scene: str = "office",
-              configs=CONFIGS) -> dict:
+def bench_env(resolutions=((80, 60), (160, 120), (320, 240), (640, 480)), steps: int = 300, *,
+              scene: str = "office", configs=CONFIGS) -> dict:
     """Every row of the suite: per resolution the frontier path, then each configuration.
 
-    The configurations of one resolution are interleaved over ``repeats`` = 1 run each, one
-    right after the other, so their ratios are measured under the same load.
+    The configurations of one resolution run one right after the other, so their ratios are
+    measured under the same load. Above 160x120 only ``default`` runs (the others cost
+    minutes there and show nothing new).
     """
     from sim.render_gl import gl_available
 
@@ -59,7 +60,7 @@ def bench_env(resolutions=((80, 60), (160, 120)), steps: int = 300, *, scene: st
     for width, height in resolutions:
         resolution = (int(width), int(height))
         path = record_frontier_path(resolution, steps, scene=scene)
-        for config in configs:
+        for config in (configs if width * height <= 160 * 120 else ("default",)):
             kwargs = {"resolution": resolution}
             this_path, cls = path, MappedFloorNavEnv
             if config == "iou":
@@ -150,8 +151,9 @@ def _resolutions(text: str):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="Steps per second of the mapped-floor "
                                      "environment on the frontier agent's path.")
-    parser.add_argument("--resolutions", default="80x60,160x120",
-                        help="comma-separated WxH (default 80x60,160x120)")
+    parser.add_argument("--resolutions", default="80x60,160x120,320x240,640x480",
+                        help="comma-separated WxH (default 80x60,160x120,320x240,640x480; "
+                             "above 160x120 only the default configuration)")
     parser.add_argument("--steps", type=int, default=300, help="steps per row (default 300)")
     parser.add_argument("--scene", default="office")
     parser.add_argument("--configs", default=",".join(CONFIGS),

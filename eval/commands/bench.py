@@ -10,10 +10,10 @@ Suites:
   else noted as skipped); the median over ``--repeats`` runs, the stages, and the PLY's size.
   Goal: median < 100 ms on a 2-core machine, PLY < 30 MB. The ``fusion`` mesh of the same frame
   is timed once beside it.
-- ``env``: steps per second of ``MappedFloorNav-v1`` on the frontier agent's path at 80x60 and
-  160x120, the defaults beside ``iou_every_step``, ``renderer="gl"`` and the old jammed loop,
-  with collisions, frames with floor and valid pixels per row (see :mod:`eval.bench_env`);
-  one core.
+- ``env``: steps per second of ``MappedFloorNav-v1`` on the frontier agent's path from 80x60
+  to 640x480; at 80x60 and 160x120 the defaults beside ``iou_every_step``, ``renderer="gl"``
+  and the old jammed loop; collisions, frames with floor and valid pixels per row (see
+  :mod:`eval.bench_env`); one core.
 
 Each suite owns one section of BENCHMARKS.md (between ``<!-- bench:NAME -->`` markers), so
 suites can be re-run one at a time without losing the others' results.
