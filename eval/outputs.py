@@ -38,7 +38,7 @@ from kinect_model.atomic import (
 )
 
 __all__ = ["CAPTURE_FOLDER", "MAP_FOLDER", "RUN_FOLDER", "REAL_TUM_FOLDER", "SWEEP_FOLDER",
-           "REGRESS_FOLDER", "OutputError", "add_force_option", "building_dir",
+           "REGRESS_FOLDER", "IN_RANGE_DIR_PREFIX", "OutputError", "add_force_option", "building_dir",
            "building_run_dir", "check_output_dir", "check_output_file", "is_json_with",
            "is_png", "clean_stale_temporaries", "clean_stale_cell_dirs", "CELL_DIR_PREFIX",
            "terminate_as_interrupt"]
@@ -62,7 +62,10 @@ REGRESS_FOLDER = OutputKind("regress folder", "results.jsonl",
 
 #: Sweep cells work in ``$TMPDIR/floorbench-cell-HASH-PID-XXXX``.
 CELL_DIR_PREFIX = "floorbench-cell-"
-_CELL_DIR = re.compile(rf"^{CELL_DIR_PREFIX}[0-9a-f]{{16}}-(?:(?P<pid>\d+)-)?")
+#: ``map`` drops points beyond the declared range in ``$TMPDIR/floorbench-in-range-PID-XXXX``.
+IN_RANGE_DIR_PREFIX = "floorbench-in-range-"
+_CELL_DIR = re.compile(rf"^(?:{CELL_DIR_PREFIX}[0-9a-f]{{16}}|{IN_RANGE_DIR_PREFIX[:-1]})-"
+                       r"(?:(?P<pid>\d+)-)?")
 
 
 def __getattr__(name: str):
@@ -124,7 +127,7 @@ def _relocate_text(folder: Path, old: str, new: str) -> None:
 
 
 def clean_stale_cell_dirs(tmp_root: str | os.PathLike | None = None) -> list[Path]:
-    """Remove sweep cells' temporary folders whose worker process is gone.
+    """Remove sweep cells' (and ``map``'s in-range) temporary folders whose process is gone.
 
     A folder named with a PID is stale once that process has ended; one without (written
     before PIDs were recorded) once it is older than a day.

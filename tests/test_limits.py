@@ -217,9 +217,15 @@ def test_a_broken_map_is_refused_before_scoring(tmp_path, capsys, made, edit, me
 
 # ----------------------------------------------------------------------------- declared range
 
-def test_points_beyond_the_declared_range_are_dropped_with_a_warning(tmp_path, capsys, made, cap):
+def test_points_beyond_the_declared_range_are_dropped_with_a_warning(tmp_path, capsys, made, cap,
+                                                                   monkeypatch):
     """Frame 1 gains a copy of itself 50 m farther away (the sensor's range is 3.5 m): the map
     warns, and is the map of the capture without the copy; with --strict it is an error."""
+    import tempfile
+
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
     manifest = json.loads((cap / "capture.json").read_text())
     max_range = manifest["sensor"]["max_range_m"]
     frame = cap / "frames" / "frame_001.ply"
@@ -238,3 +244,4 @@ def test_points_beyond_the_declared_range_are_dropped_with_a_warning(tmp_path, c
     assert got["floor_area_m2"] == pytest.approx(want["floor_area_m2"], abs=1e-9)
     assert got["contour_m"] == want["contour_m"]
     assert any("beyond the declared range" in w for w in got["warnings"])
+    assert list(scratch.iterdir()) == []  # the in-range copy is gone

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import os
 from pathlib import Path
 
 from eval.commands.common import console, err_console, progress_bar
@@ -20,7 +21,8 @@ def do_map(capture: Path, out: Path, params, *, quiet: bool = False, artifacts: 
     """
     import tempfile
 
-    from eval.outputs import MAP_FOLDER, check_output_dir
+    from eval.outputs import (IN_RANGE_DIR_PREFIX, MAP_FOLDER, check_output_dir,
+                              clean_stale_cell_dirs, terminate_as_interrupt)
     from kinect_model.errors import CaptureError
     from mapping.capture_io import drop_points_beyond_range, points_beyond_range
     from mapping.fast import map_capture_fast
@@ -41,10 +43,12 @@ def do_map(capture: Path, out: Path, params, *, quiet: bool = False, artifacts: 
     extra_warnings = [f"{file}: {count} vertices beyond the declared range "
                       "(sensor.max_range_m) dropped" for file, count in beyond.items()]
     with contextlib.ExitStack() as stack:
+        stack.enter_context(terminate_as_interrupt())  # SIGTERM removes the copy too
         source = capture
         if beyond:
+            clean_stale_cell_dirs()
             source = Path(stack.enter_context(tempfile.TemporaryDirectory(
-                prefix="floorbench-in-range-"))) / "capture"
+                prefix=f"{IN_RANGE_DIR_PREFIX}{os.getpid()}-"))) / "capture"
             drop_points_beyond_range(capture, source)
         with progress_bar(f"map {capture.name}", 1, enabled=not quiet) as update:
             def on_frame(index: int, total: int) -> None:
