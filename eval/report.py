@@ -396,15 +396,15 @@ KEY_METRICS = [
 ]
 
 #: The rule sets' rows: (rules, label).
-RULES_ROWS = (("floorbench", "floorbench's rules (default)"),
-              ("thesis", "the thesis's rules (--rules thesis)"))
+RULES_ROWS = (("floorbench", "floorbench's rules"),
+              ("thesis", "thesis's rules (--rules thesis)"))
 
 #: What each rule set's row holds: (key, column header).
-RULES_COLUMNS = (("boundary_error_cm", "boundary_error_cm (primary)"),
-                 ("contour_error_cm", "2.7, mean over placements"),
-                 ("contour_error_std_cm", "2.7, spread over placements"),
-                 ("contour_error_single_cm", "2.7, one placement"),
-                 ("contour_error_imresize_cm", "2.7 read literally (imresize)"),
+RULES_COLUMNS = (("boundary_error_cm", "boundary error (primary)"),
+                 ("contour_error_cm", "2.7 mean"),
+                 ("contour_error_std_cm", "2.7 spread"),
+                 ("contour_error_single_cm", "2.7 one placement"),
+                 ("contour_error_imresize_cm", "2.7 imresize"),
                  ("iou", "iou"))
 
 RULES_EXPLAINED = (
@@ -439,7 +439,9 @@ def rules_section(experiment, runs: list) -> Section | None:
                  "-", "-", "-", fmt(thesis, 2), "-", "-"])
     blocks = [Paragraph(RULES_EXPLAINED),
               Table(["rule set"] + [header for _, header in RULES_COLUMNS], rows,
-                    caption="The same capture mapped and scored by each rule set (cm)")]
+                    caption="The same capture mapped and scored by each rule set (cm): 2.7 "
+                            "mean and spread over 4 x 4 placements of its 3 cm grid in the "
+                            "map's frame, at its one placement, and read literally")]
     if thesis is not None:
         own = [sum(c["thesis"][key] for c in comparisons) / len(comparisons)
                for key in ("contour_error_single_cm", "contour_error_imresize_cm",

@@ -53,7 +53,7 @@ def test_exp2_writes_every_section_and_figure_of_the_thesis(exp2_tiny):
     # the primary score first, and both rule sets beside the thesis's figure
     assert md.index("| boundary_error_cm (primary") < md.index("| contour_error_cm (2.7")
     assert "## Rule sets: floorbench's and the thesis's (2.6 - 2.7)" in md
-    assert "| floorbench's rules (default) |" in md and "| the thesis's rules (--rules" in md
+    assert "| floorbench's rules |" in md and "| thesis's rules (--rules thesis) |" in md
     assert "| the thesis (3.2.5 / Table 8) | - | - | - | 1.34 | - | - |" in md
 
 
