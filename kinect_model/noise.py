@@ -37,8 +37,11 @@ from kinect_model.spec import KINECT_V1, KinectSpec
 
 __all__ = ["NoiseModel", "NoNoise", "GaussianNoise", "AxialNoise", "LateralNoise",
            "DisparityQuantisation", "ProjectorShadow", "Dropout", "ComposedNoise", "KinectNoise",
+           "CorrelatedAxialNoise", "EdgeLateralNoise", "GradualDropout", "FixedPattern",
+           "RegistrationBorder", "correlated_field", "fixed_pattern_px",
            "incidence_angle", "axial_sigma", "lateral_sigma_px", "quantisation_step",
-           "noise_from_name", "noise_from_dict", "NOISE_MODELS"]
+           "noise_from_name", "noise_from_dict", "NOISE_MODELS", "NOISE_PRESETS",
+           "noise_preset_path", "noise_to_toml", "noise_from_toml"]
 
 _HALF_PI = math.pi / 2.0
 #: Keeps ``pi/2 - theta`` away from 0 at exactly grazing incidence (radians).
@@ -547,6 +550,394 @@ def depth_edges(depth: np.ndarray, jump_ratio: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
+# The real sensor's structure (issue 18): what white per-pixel noise cannot show
+
+
+def correlated_field(white: np.ndarray, row_length_px: float,
+                     column_length_px: float) -> np.ndarray:
+    """A unit-variance Gaussian field with exponential autocorrelation, from white noise.
+
+    A first-order recursive filter along the rows and then along the columns (separable
+    AR(1)), each stage started in its stationary state, so the field's correlation between two
+    pixels ``k`` columns apart is ``exp(-k / row_length_px)`` and ``l`` rows apart
+    ``exp(-l / column_length_px)``; the variance is 1 everywhere.
+
+    Parameters
+    ----------
+    white : (H, W) float
+        Independent standard normal draws.
+    row_length_px, column_length_px : float, pixels, >= 0
+        Correlation lengths along a row (between columns) and along a column (between rows);
+        0 leaves that direction uncorrelated.
+
+    Returns
+    -------
+    field : (H, W) float64
+    """
+    from scipy.signal import lfilter
+
+    field = np.array(white, dtype=np.float64)
+    for transpose, length in ((False, row_length_px), (True, column_length_px)):
+        if length <= 0:
+            continue
+        a = math.exp(-1.0 / length)
+        gain = math.sqrt(1.0 - a * a)
+        # filter along the last axis of a contiguous array (the fast direction)
+        work = np.ascontiguousarray(field.T) if transpose else field
+        work[:, 0] /= gain                 # the first sample already has the stationary variance
+        work = lfilter([gain], [1.0, -a], work, axis=1)
+        field = np.ascontiguousarray(work.T) if transpose else work
+    return field
+
+
+@dataclass(frozen=True)
+class CorrelatedAxialNoise(AxialNoise):
+    """Axial noise correlated over the sensor's matching window (issue 18).
+
+    The Kinect decodes depth by correlating a window of the speckle pattern, so neighbouring
+    readings share most of their error: the error is ``scale * sigma_z(z, theta) * e`` with
+    ``sigma_z`` Nguyen's fit (:class:`AxialNoise`) and ``e`` a unit-variance field,
+    ``sqrt(1 - white_share)`` times an exponentially correlated field
+    (:func:`correlated_field`) plus ``sqrt(white_share)`` times independent noise. So the
+    autocorrelation of the error at a lag of ``k`` pixels along a row is
+    ``(1 - white_share) exp(-k / row_length_px)``.
+
+    Nguyen et al. measured their fit on the sensor's quantised output, so it already holds the
+    quantisation's variance ``step^2 / 12``; with ``deduct_quantisation`` that variance is taken
+    out (``sigma^2 - step^2 / 12``, floored at 0), so a :class:`DisparityQuantisation` after this
+    model does not count it twice. Needs ``normals``.
+
+    Parameters
+    ----------
+    a_m, b_m, z0_m, c_m, angle_deg : float
+        Nguyen's fit (see :class:`AxialNoise`).
+    scale : float, >= 0
+        Multiplies ``sigma_z`` (1: the published fit).
+    row_length_px, column_length_px : float, pixels, >= 0
+        Correlation lengths along rows and columns.
+    white_share : float in [0, 1]
+        Share of the variance that is independent per pixel.
+    deduct_quantisation : bool
+    step_px : float, pixels, > 0
+        The disparity step deducted (1/8 px).
+    """
+
+    name: ClassVar[str] = "axial-correlated"
+    scale: float = 1.0
+    row_length_px: float = 4.0
+    column_length_px: float = 4.0
+    white_share: float = 0.0
+    deduct_quantisation: bool = True
+    step_px: float = 0.125
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_number("scale", self.scale)
+        _check_number("row_length_px", self.row_length_px)
+        _check_number("column_length_px", self.column_length_px)
+        _check_number("white_share", self.white_share, high=1.0)
+        _check_number("step_px", self.step_px, strict=True)
+        if not isinstance(self.deduct_quantisation, bool):
+            raise ValueError(f"deduct_quantisation must be True or False, got "
+                             f"{self.deduct_quantisation!r}")
+
+    def effective_sigma(self, z: np.ndarray, theta: np.ndarray, spec: KinectSpec) -> np.ndarray:
+        """The error's standard deviation (metres) this model adds at depth ``z`` (metres) and
+        incidence ``theta`` (radians): ``scale * sigma_z``, less the quantisation's share."""
+        sigma = self.scale * self.sigma(z, theta)
+        if self.deduct_quantisation:
+            step = quantisation_step(z, spec, step_px=self.step_px)
+            sigma = np.sqrt(np.maximum(sigma * sigma - step * step / 12.0, 0.0))
+        return sigma
+
+    def _perturb(self, depth, valid, rng, frame):
+        # one field per pixel, and a second only when a white share is asked for: the stream
+        # depends on the parameters, never on the scene
+        error = correlated_field(rng.standard_normal(depth.shape), self.row_length_px,
+                                 self.column_length_px)
+        if self.white_share > 0:
+            error *= math.sqrt(1.0 - self.white_share)
+            error += math.sqrt(self.white_share) * rng.standard_normal(depth.shape)
+        error *= self.effective_sigma(depth, frame.theta, frame.spec)
+        noisy = depth + error
+        noisy[~valid] = 0.0
+        return noisy
+
+
+@dataclass(frozen=True)
+class EdgeLateralNoise(LateralNoise):
+    """Lateral noise where it shows: only within ``reach_px`` of a depth discontinuity.
+
+    :class:`LateralNoise` moves every pixel, which on a slanted floor reads as extra depth
+    noise (the floor's depth changes from pixel to pixel); the real sensor's lateral error
+    moves the edges of surfaces. Here a pixel reads its neighbour only when a depth edge
+    (:func:`depth_edges`: a jump above ``edge_jump_ratio`` of the depth, or a missing neighbour)
+    lies within ``reach_px`` pixels. Needs ``normals``.
+
+    Parameters
+    ----------
+    sigma0_px, k_px : float, pixels
+        Nguyen's fit (see :class:`LateralNoise`).
+    reach_px : int, >= 0
+    edge_jump_ratio : float, > 0
+    """
+
+    name: ClassVar[str] = "lateral-edges"
+    reach_px: int = 2
+    edge_jump_ratio: float = 0.05
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if isinstance(self.reach_px, bool) or int(self.reach_px) != self.reach_px \
+                or self.reach_px < 0:
+            raise ValueError(f"reach_px must be an integer >= 0, got {self.reach_px!r}")
+        _check_number("edge_jump_ratio", self.edge_jump_ratio, strict=True)
+
+    def _perturb(self, depth, valid, rng, frame):
+        from scipy.ndimage import binary_dilation
+
+        height, width = depth.shape
+        draw = rng.standard_normal((2, height, width))       # as LateralNoise: every pixel
+        edge = depth_edges(depth, self.edge_jump_ratio)
+        # missing readings next to a reading are edges too (a silhouette's far side)
+        edge |= ~valid & binary_dilation(valid)
+        reach = int(self.reach_px)
+        near = binary_dilation(edge, np.ones((2 * reach + 1, 2 * reach + 1), dtype=bool)) \
+            if reach else edge
+        rows, cols = np.nonzero(near)
+        if rows.size == 0:
+            return depth
+        theta = frame.theta[rows, cols] if frame.normals is not None else np.zeros(rows.size)
+        sigma = self.sigma_px(np.where(valid[rows, cols], theta, 0.0))
+        src_rows = np.clip(rows + np.rint(sigma * draw[0, rows, cols]), 0, height - 1)
+        src_cols = np.clip(cols + np.rint(sigma * draw[1, rows, cols]), 0, width - 1)
+        out = depth.copy()
+        out[rows, cols] = depth[src_rows.astype(np.intp), src_cols.astype(np.intp)]
+        return out
+
+
+def _logistic(x: np.ndarray) -> np.ndarray:
+    from scipy.special import expit
+
+    return expit(x)
+
+
+@dataclass(frozen=True)
+class GradualDropout(Dropout):
+    """Dropout that rises smoothly with the incidence angle and the range (issue 18).
+
+    A reading is kept with probability
+    ``(1 - base_probability) (1 - L((theta - incidence50_deg) / incidence_width_deg))
+    (1 - L((z - range50_m) / range_width_m))``, ``L`` the logistic function, drawn per pixel;
+    depth edges drop as in :class:`Dropout`, and ``max_incidence_deg`` (a hard cut) is off by
+    default. Needs ``normals``.
+
+    Parameters
+    ----------
+    max_incidence_deg, edge_jump_ratio, edge_probability
+        As :class:`Dropout`.
+    incidence50_deg : float, degrees
+        Incidence at which half the readings are lost to the angle.
+    incidence_width_deg : float, degrees, > 0
+        Width of that rise (10 % to 90 % over ``4.4 * width``).
+    range50_m, range_width_m : float, metres
+        The same for the depth ``z``.
+    base_probability : float in [0, 1]
+        Readings lost anywhere (before angle and range).
+    """
+
+    name: ClassVar[str] = "dropout-gradual"
+    max_incidence_deg: float | None = None
+    incidence50_deg: float = 80.0
+    incidence_width_deg: float = 2.0
+    range50_m: float = 6.0
+    range_width_m: float = 0.8
+    base_probability: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_number("incidence50_deg", self.incidence50_deg, high=180.0)
+        _check_number("incidence_width_deg", self.incidence_width_deg, strict=True)
+        _check_number("range50_m", self.range50_m)
+        _check_number("range_width_m", self.range_width_m, strict=True)
+        _check_number("base_probability", self.base_probability, high=1.0)
+
+    def required_inputs(self) -> frozenset[str]:
+        return frozenset({"normals"})
+
+    def keep_probability(self, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Chance that a reading at depth ``z`` (metres) and incidence ``theta`` (radians)
+        survives the angle and the range (edges aside), (broadcast) float64.
+
+        ``1 - L(x) = L(-x)``: the kept share of each curve is the logistic of minus its
+        argument."""
+        theta = np.asarray(theta, dtype=np.float64)
+        z = np.asarray(z, dtype=np.float64)
+        keep = _logistic((math.radians(self.incidence50_deg) - theta)
+                         * (180.0 / math.pi / self.incidence_width_deg))
+        keep *= _logistic((self.range50_m - z) / self.range_width_m)
+        keep *= 1.0 - self.base_probability
+        return keep
+
+    def _perturb(self, depth, valid, rng, frame):
+        kept = Dropout._perturb(self, depth, valid, rng, frame)
+        draw = rng.random(depth.shape)
+        keep = draw < self.keep_probability(depth, frame.theta)
+        return np.where(keep, kept, 0.0)
+
+
+def fixed_pattern_px(pattern: "FixedPattern", spec: KinectSpec) -> np.ndarray:
+    """The disparity offset of every pixel (pixels), (H, W) float64, read-only.
+
+    ``offset_px + bowl_px * rho^2 + band_px * b(u)``: ``rho^2 = ((u - cx)^2 + (v - cy)^2) /
+    ((W/2)^2 + (H/2)^2)`` (about 1 in the corners), ``b`` a zero-mean, unit-sd profile along
+    the columns (white noise of ``default_rng(device_seed)`` smoothed by a Gaussian of
+    ``band_width_px``), the same in every row: vertical bands.
+    """
+    return _fixed_pattern(pattern, spec.width, spec.height, spec.cx, spec.cy)
+
+
+@functools.lru_cache(maxsize=8)
+def _fixed_pattern(pattern, width, height, cx, cy) -> np.ndarray:
+    from scipy.ndimage import gaussian_filter1d
+
+    u = np.arange(width, dtype=np.float64)
+    v = np.arange(height, dtype=np.float64)
+    rho2 = ((u[None, :] - cx) ** 2 + (v[:, None] - cy) ** 2) / ((width / 2) ** 2
+                                                                 + (height / 2) ** 2)
+    out = pattern.offset_px + pattern.bowl_px * rho2
+    if pattern.band_px > 0:
+        white = np.random.default_rng(pattern.device_seed).standard_normal(width)
+        bands = gaussian_filter1d(white, pattern.band_width_px, mode="wrap") \
+            if pattern.band_width_px > 0 else white
+        bands -= bands.mean()
+        bands /= bands.std()
+        out = out + pattern.band_px * bands[None, :]
+    out = np.ascontiguousarray(np.broadcast_to(out, (height, width)), dtype=np.float64)
+    out.flags.writeable = False
+    return out
+
+
+@dataclass(frozen=True)
+class FixedPattern(NoiseModel):
+    """A device's fixed distortion of the disparity: the same in every frame of a capture.
+
+    Real Kinects read a fixed, smooth error into the disparity (the projector's and the
+    camera's lens distortion and the reference pattern's calibration; Smisek et al. 2011,
+    Herrera et al. 2012): a bowl over the image and vertical bands. This model adds
+    :func:`fixed_pattern_px` to the disparity ``f b / z``; the pattern depends on the
+    parameters and ``device_seed`` only, not on ``rng``, so it stays put from frame to frame
+    (one device). Deterministic.
+
+    Parameters
+    ----------
+    offset_px : float, pixels
+        Disparity offset at the image centre (a depth-scale bias: ``dz = -z^2 dd / (f b)``).
+    bowl_px : float, pixels
+        Extra offset towards the corners (``rho^2 = 1``).
+    band_px : float, pixels, >= 0
+        Standard deviation of the vertical bands.
+    band_width_px : float, pixels, >= 0
+        Gaussian smoothing of the band profile along the row.
+    device_seed : int
+        Which device: its bands.
+    focal_px, baseline_m : float, optional
+        ``f`` and ``b``; the spec's by default.
+    """
+
+    name: ClassVar[str] = "pattern"
+    offset_px: float = 0.0
+    bowl_px: float = 0.0
+    band_px: float = 0.0
+    band_width_px: float = 6.0
+    device_seed: int = 0
+    focal_px: float | None = None
+    baseline_m: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("offset_px", "bowl_px"):
+            _check_number(name, getattr(self, name), low=-math.inf)
+        _check_number("band_px", self.band_px)
+        _check_number("band_width_px", self.band_width_px)
+        if isinstance(self.device_seed, bool) or not isinstance(self.device_seed, int) \
+                or self.device_seed < 0:
+            raise ValueError(f"device_seed must be an integer >= 0, got {self.device_seed!r}")
+        for name in ("focal_px", "baseline_m"):
+            if getattr(self, name) is not None:
+                _check_number(name, getattr(self, name), strict=True)
+
+    def fb(self, spec: KinectSpec) -> float:
+        """``f * b`` in pixel-metres."""
+        focal = spec.fx if self.focal_px is None else self.focal_px
+        baseline = spec.baseline_m if self.baseline_m is None else self.baseline_m
+        return focal * baseline
+
+    def _perturb(self, depth, valid, rng, frame):
+        fb = self.fb(frame.spec)
+        if depth.shape != (frame.spec.height, frame.spec.width):
+            raise ValueError(f"depth must have shape ({frame.spec.height}, {frame.spec.width}) "
+                             f"for noise {self.name!r}, got {depth.shape}")
+        disparity = fb / np.where(valid, depth, 1.0)
+        disparity += fixed_pattern_px(self, frame.spec)
+        ok = valid & (disparity > 0)
+        return np.where(ok, fb / np.where(ok, disparity, 1.0), 0.0)
+
+
+@dataclass(frozen=True)
+class RegistrationBorder(NoiseModel):
+    """The band along the image edges that never has a reading (depth-to-colour registration
+    and the correlation window's margin crop it). Deterministic.
+
+    Parameters
+    ----------
+    left_px, right_px, top_px, bottom_px : int, >= 0
+        Width of the always-invalid band on each side, pixels of a
+        ``reference_width x reference_height`` image; other image sizes get the same share
+        (widths scaled and rounded).
+    reference_width, reference_height : int, > 0
+        The image size the widths were measured at (640 x 480).
+    """
+
+    name: ClassVar[str] = "border"
+    left_px: int = 0
+    right_px: int = 0
+    top_px: int = 0
+    bottom_px: int = 0
+    reference_width: int = 640
+    reference_height: int = 480
+
+    def __post_init__(self) -> None:
+        for name in ("left_px", "right_px", "top_px", "bottom_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+        for name in ("reference_width", "reference_height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+
+    def mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """``True`` inside the band, (H, W) bool."""
+        height, width = shape
+        sx, sy = width / self.reference_width, height / self.reference_height
+        left, right = (int(round(v * sx)) for v in (self.left_px, self.right_px))
+        top, bottom = (int(round(v * sy)) for v in (self.top_px, self.bottom_px))
+        band = np.zeros(shape, dtype=bool)
+        band[:min(top, height)] = True
+        band[max(height - bottom, 0):] = True
+        band[:, :min(left, width)] = True
+        band[:, max(width - right, 0):] = True
+        return band
+
+    def share(self, shape: tuple[int, int]) -> float:
+        """Share of the image in the band."""
+        return float(self.mask(shape).mean())
+
+    def _perturb(self, depth, valid, rng, frame):
+        return np.where(self.mask(depth.shape), 0.0, depth)
+
+
+# --------------------------------------------------------------------------------------------
 # Composition
 
 
@@ -584,19 +975,27 @@ class ComposedNoise(NoiseModel):
 
 @dataclass(frozen=True)
 class KinectNoise(NoiseModel):
-    """The Kinect v1: shadow, lateral noise, dropout, axial noise, quantisation, in that order.
+    """The Kinect v1: shadow, lateral noise, dropout, axial noise, fixed pattern, quantisation,
+    registration border, in that order.
 
     The order follows the measurement: the projector's shadow and the decoded pattern's
-    position come first, then missing readings, then the depth error; quantisation of the
-    disparity is last. Any part can be switched off with ``None``.
+    position come first, then missing readings, then the depth error and the device's fixed
+    disparity distortion; quantisation of the disparity comes after them and the always-invalid
+    border last. Any part can be switched off with ``None``. The ``kinect`` preset
+    (``KinectNoise()``) has no pattern and no border (as before issue 18); the calibrated
+    ``kinect-v1-real`` preset (:data:`NOISE_PRESETS`) uses every part, with the issue-18
+    variants :class:`EdgeLateralNoise`, :class:`GradualDropout` and
+    :class:`CorrelatedAxialNoise`.
 
     Parameters
     ----------
     shadow : ProjectorShadow or None
-    lateral : LateralNoise or None
-    dropout : Dropout or None
-    axial : AxialNoise or None
+    lateral : LateralNoise (or EdgeLateralNoise) or None
+    dropout : Dropout (or GradualDropout) or None
+    axial : AxialNoise (or CorrelatedAxialNoise) or None
     quantisation : DisparityQuantisation or None
+    pattern : FixedPattern or None
+    border : RegistrationBorder or None
     """
 
     name: ClassVar[str] = "kinect"
@@ -605,8 +1004,13 @@ class KinectNoise(NoiseModel):
     dropout: Dropout | None = Dropout()
     axial: AxialNoise | None = AxialNoise()
     quantisation: DisparityQuantisation | None = DisparityQuantisation()
+    pattern: FixedPattern | None = None
+    border: RegistrationBorder | None = None
 
     _PARTS: ClassVar[dict] = {}  # filled below: field -> class
+    #: Parts added by issue 18; off (None) in the ``kinect`` preset and then left out of
+    #: ``to_dict`` (so the old preset's capture.json is unchanged).
+    _OPTIONAL: ClassVar[tuple[str, ...]] = ("pattern", "border")
 
     def __post_init__(self) -> None:
         for name, cls in self._PARTS.items():
@@ -630,17 +1034,23 @@ class KinectNoise(NoiseModel):
     def to_dict(self) -> dict:
         return {"name": self.name,
                 **{n: (None if getattr(self, n) is None else getattr(self, n).to_dict())
-                   for n in self._PARTS}}
+                   for n in self._PARTS
+                   if not (n in self._OPTIONAL and getattr(self, n) is None)}}
 
 
+# the order parts are applied in: the pattern acts on the decoded disparity before it is
+# quantised; the border is cut last
 KinectNoise._PARTS.update(shadow=ProjectorShadow, lateral=LateralNoise, dropout=Dropout,
-                          axial=AxialNoise, quantisation=DisparityQuantisation)
+                          axial=AxialNoise, pattern=FixedPattern,
+                          quantisation=DisparityQuantisation, border=RegistrationBorder)
 
 
 #: Registered models by name.
 NOISE_MODELS: dict[str, type[NoiseModel]] = {
     cls.name: cls for cls in (NoNoise, GaussianNoise, KinectNoise, AxialNoise, LateralNoise,
-                              DisparityQuantisation, ProjectorShadow, Dropout, ComposedNoise)}
+                              DisparityQuantisation, ProjectorShadow, Dropout, ComposedNoise,
+                              CorrelatedAxialNoise, EdgeLateralNoise, GradualDropout,
+                              FixedPattern, RegistrationBorder)}
 
 
 def noise_from_name(name: str, **params) -> NoiseModel:
@@ -649,15 +1059,21 @@ def noise_from_name(name: str, **params) -> NoiseModel:
     Parameters
     ----------
     name : {"none", "gaussian", "kinect", "axial", "lateral", "quantisation", "shadow", \
-"dropout", "composed"}
+"dropout", "composed", ...} or a preset of :data:`NOISE_PRESETS` ("kinect-v1-real")
     **params
         The model's fields, e.g. ``sigma_m=0.004`` for ``"gaussian"``, ``quantisation=None``
         for ``"kinect"``. Nested models may be given as their ``to_dict()``.
     """
+    if isinstance(name, str) and name in NOISE_PRESETS:
+        if params:
+            raise ValueError(f"noise preset {name!r} takes no parameters, got "
+                             f"{sorted(params)}")
+        return noise_from_toml(noise_preset_path(name))
     try:
         cls = NOISE_MODELS[name]
     except (KeyError, TypeError):
-        raise ValueError(f"name must be one of {sorted(NOISE_MODELS)}, got {name!r}") from None
+        raise ValueError(f"name must be one of {sorted(NOISE_MODELS)} or a preset "
+                         f"{sorted(NOISE_PRESETS)}, got {name!r}") from None
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(params) - known)
     if unknown:
@@ -675,3 +1091,108 @@ def noise_from_dict(data: dict) -> NoiseModel:
         raise ValueError(f"data must be a dict with a 'name', got {data!r:.80}")
     params = {k: v for k, v in data.items() if k != "name"}
     return noise_from_name(data["name"], **params)
+
+
+
+# --------------------------------------------------------------------------------------------
+# Presets stored as TOML files (package data, kinect_model/presets/)
+
+#: Noise presets shipped as TOML files: name -> file in ``kinect_model/presets``.
+NOISE_PRESETS: dict[str, str] = {"kinect-v1-real": "kinect-v1-real.toml"}
+
+
+def noise_preset_path(name: str):
+    """The TOML file of a noise preset (:data:`NOISE_PRESETS`), a ``pathlib.Path``."""
+    from pathlib import Path
+
+    try:
+        return Path(__file__).resolve().parent / "presets" / NOISE_PRESETS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"name must be one of {sorted(NOISE_PRESETS)}, got {name!r}") from None
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise ValueError(f"cannot write {value!r} to TOML")
+
+
+def noise_to_toml(model: NoiseModel, *, header: str = "", extra: dict | None = None) -> str:
+    """A :class:`KinectNoise` (or any model) as TOML text that :func:`noise_from_toml` reads.
+
+    Parameters
+    ----------
+    model : NoiseModel
+    header : str
+        Comment lines put first (each prefixed with ``# ``).
+    extra : dict of str -> dict, optional
+        Further tables (e.g. ``{"calibration": {...}}``: flat values, or one level of
+        sub-tables), written after ``[noise]``.
+
+    Returns
+    -------
+    text : str
+        ``[noise]`` with ``name`` and ``off`` (the parts switched off), one ``[noise.<part>]``
+        table per part that is on; parameters that are ``None`` are left out (their default).
+    """
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    data = model.to_dict()
+    parts = {k: v for k, v in data.items() if isinstance(v, dict)}
+    off = [k for k, v in data.items() if v is None and k != "name"]
+    lines += ["", "[noise]", f"name = {_toml_value(data['name'])}"]
+    for key, value in data.items():
+        if key != "name" and value is not None and not isinstance(value, dict):
+            lines.append(f"{key} = {_toml_value(value)}")
+    if isinstance(model, KinectNoise):
+        lines.append(f"off = {_toml_value(off)}")
+    for part, values in parts.items():
+        lines += ["", f"[noise.{part}]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in values.items() if v is not None]
+    for table, values in (extra or {}).items():
+        lines += ["", f"[{table}]"]
+        subs = {k: v for k, v in values.items() if isinstance(v, dict)}
+        lines += [f"{k} = {_toml_value(v)}" for k, v in values.items()
+                  if not isinstance(v, dict) and v is not None]
+        for sub, sub_values in subs.items():
+            lines += ["", f"[{table}.{sub}]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in sub_values.items() if v is not None]
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def noise_from_toml(path) -> NoiseModel:
+    """The noise model of a TOML file written by :func:`noise_to_toml` (its ``[noise]`` table).
+
+    Raises
+    ------
+    ValueError
+        Unreadable TOML, no ``[noise]`` table, or a bad parameter (the message names the file).
+    """
+    import tomllib
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable TOML noise file: {exc}") from None
+    table = data.get("noise")
+    if not isinstance(table, dict) or "name" not in table:
+        raise ValueError(f"{path}: no [noise] table with a name")
+    table = dict(table)
+    off = table.pop("off", [])
+    if not isinstance(off, list):
+        raise ValueError(f"{path}: noise.off must be a list of part names, got {off!r}")
+    for part in off:
+        table[part] = None
+    try:
+        return noise_from_dict(table)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{path}: {exc}") from None

@@ -9,7 +9,17 @@ Presets (:data:`SENSOR_PRESETS`, :func:`spec_from_preset`), all with the 57° x 
 - ``kinect-v1``: 640x480, 0.8-3.5 m, the design card (thesis 1.3.1);
 - ``kinect-v1-near``: 640x480, 0.4-3.0 m, the Kinect for Windows near mode;
 - ``kinect-v1-fusion``: 640x480, 0.35-8 m, Kinect Fusion Explorer's depth threshold (1.3.3);
-- ``320x240``, ``80x60``: the lower depth resolutions, 0.8-3.5 m.
+- ``320x240``, ``80x60``: the lower depth resolutions, 0.8-3.5 m;
+- ``kinect-v1-square``: 640x480, 0.8-3.5 m, square pixels: 57° horizontal and, with the same
+  focal length (589.4 px), 44.3° vertical (:data:`SQUARE_VFOV_DEG`). Kinect IR cameras have
+  square pixels (calibrated fx ~ fy ~ 580); 57° x 43° with a 4:3 image gives fx 589.4 and
+  fy 609.3, 3 % apart;
+- ``kinect-v1-real``: the square-pixel optics with the range real frames keep, 0.5-8 m
+  (readings beyond 3.5 m are kept, as the Kinect reports them; issue 18), for the calibrated
+  ``kinect-v1-real`` noise, whose dropout rises with the range.
+
+The default (``kinect-v1``) keeps 57° x 43°: every thesis experiment, baseline and regression
+reference was captured with it, and the thesis states the field of view, not the focal length.
 """
 
 from __future__ import annotations
@@ -20,10 +30,18 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["KinectSpec", "KINECT_V1", "TILT_LIMIT_DEG", "SENSOR_PRESETS", "spec_from_preset"]
+__all__ = ["KinectSpec", "KINECT_V1", "TILT_LIMIT_DEG", "HANDHELD_TILT_LIMIT_DEG",
+           "SQUARE_VFOV_DEG", "SENSOR_PRESETS", "spec_from_preset"]
 
 #: The motor's vertical tilt range of the Kinect for Windows (thesis Table 1).
 TILT_LIMIT_DEG = 27.0
+
+#: The tilt a hand-held or rig-mounted sensor may have (the TUM fr3 sequences look 40-50°
+#: down): anything short of straight up or down, where the heading is undefined.
+HANDHELD_TILT_LIMIT_DEG = 89.0
+
+#: Vertical field of view of a 640x480 sensor with 57° horizontally and square pixels.
+SQUARE_VFOV_DEG = math.degrees(2.0 * math.atan(240.0 / (320.0 / math.tan(math.radians(28.5)))))
 
 
 def _is_number(value) -> bool:
@@ -216,6 +234,8 @@ SENSOR_PRESETS: dict[str, KinectSpec] = {
     "kinect-v1-fusion": KinectSpec(min_range_m=0.35, max_range_m=8.0),
     "320x240": KINECT_V1.with_resolution(320, 240),
     "80x60": KINECT_V1.with_resolution(80, 60),
+    "kinect-v1-square": KinectSpec(vfov_deg=SQUARE_VFOV_DEG),
+    "kinect-v1-real": KinectSpec(vfov_deg=SQUARE_VFOV_DEG, min_range_m=0.5, max_range_m=8.0),
 }
 
 
@@ -226,7 +246,7 @@ def spec_from_preset(name: str) -> KinectSpec:
     ----------
     name : str
         One of :data:`SENSOR_PRESETS` (``kinect-v1``, ``kinect-v1-near``, ``kinect-v1-fusion``,
-        ``320x240``, ``80x60``).
+        ``320x240``, ``80x60``, ``kinect-v1-square``, ``kinect-v1-real``).
     """
     try:
         return SENSOR_PRESETS[name]

@@ -26,7 +26,8 @@ from kinect_model.spec import KINECT_V1, TILT_LIMIT_DEG, KinectSpec
 from scenes.model import Pose, Scene
 from sim.mjcf import scene_to_mjcf
 
-__all__ = ["DepthRenderer", "PROJECTOR_TOLERANCE_M", "RENDERERS", "RayCaster", "make_renderer"]
+__all__ = ["DepthRenderer", "HandheldPose", "PROJECTOR_TOLERANCE_M", "RENDERERS", "RayCaster",
+           "make_renderer"]
 
 #: The depth backends by name: ``raycast`` (the default, no OpenGL) and ``gl``
 #: (:class:`sim.render_gl.GLRenderer`, needs an EGL or OSMesa context).
@@ -302,7 +303,64 @@ def make_renderer(scene: Scene, spec: KinectSpec = KINECT_V1, *,
     raise ValueError(f"backend must be one of {RENDERERS}, got {backend!r}")
 
 
+class HandheldPose:
+    """A sensor pose with any tilt and roll (hand-held or on a rig; issue 18).
+
+    :class:`scenes.model.Pose` is the Kinect on its motor (yaw and a tilt within +-27°, no
+    roll); a hand-held sensor (the TUM sequences look 40-50° down, rolled a few degrees) has a
+    full rotation. The renderers take either.
+
+    Parameters
+    ----------
+    position : (3,) float, world metres
+        The optical centre (z above the floor, > 0).
+    rotation : (3, 3) float
+        Kinect camera frame (x right, y up, z backwards) to world, orthonormal, det +1.
+    """
+
+    def __init__(self, position, rotation) -> None:
+        position = np.asarray(position, dtype=np.float64).reshape(-1)
+        rotation = np.asarray(rotation, dtype=np.float64)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise ValueError(f"position must be 3 finite numbers, got {position!r}")
+        if (rotation.shape != (3, 3) or not np.all(np.isfinite(rotation))
+                or not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6)
+                or np.linalg.det(rotation) < 0):
+            raise ValueError("rotation must be a 3x3 rotation matrix (orthonormal, det +1)")
+        self._position = position
+        self._rotation = rotation
+
+    @classmethod
+    def from_optical(cls, t, rotation_optical) -> "HandheldPose":
+        """From a camera-to-world pose of the optical frame (x right, y down, z forward)."""
+        return cls(t, np.asarray(rotation_optical, dtype=np.float64) @ np.diag([1.0, -1.0, -1.0]))
+
+    @property
+    def position(self) -> np.ndarray:
+        """Optical centre, (3,) float64, world metres (a copy)."""
+        return self._position.copy()
+
+    @property
+    def height_m(self) -> float:
+        return float(self._position[2])
+
+    def camera_to_world(self) -> np.ndarray:
+        """Kinect camera frame to world, (3, 3) float64 (a copy)."""
+        return self._rotation.copy()
+
+    @property
+    def tilt_deg(self) -> float:
+        """Elevation of the optical axis, degrees (negative: looking down)."""
+        forward = -self._rotation[:, 2]
+        return math.degrees(math.asin(float(np.clip(forward[2], -1.0, 1.0))))
+
+
 def _check_pose(pose: Pose) -> None:
+    if isinstance(pose, HandheldPose):          # checked when made; any tilt and roll
+        if pose.height_m <= 0:
+            raise ValueError(f"pose.height_m must be > 0 (above the floor), got "
+                             f"{pose.height_m!r}")
+        return
     values = {"x": pose.x, "y": pose.y, "yaw_deg": pose.yaw_deg, "height_m": pose.height_m,
               "tilt_deg": pose.tilt_deg}
     for name, value in values.items():

@@ -19,7 +19,9 @@ def test_presets():
     assert (low.width, low.height, tiny.width, tiny.height) == (320, 240, 80, 60)
     assert low.fx == pytest.approx(KINECT_V1.fx / 2) and tiny.hfov_deg == 57.0
     assert sorted(SENSOR_PRESETS) == ["320x240", "80x60", "kinect-v1", "kinect-v1-fusion",
-                                      "kinect-v1-near"]
+                                      "kinect-v1-near", "kinect-v1-real", "kinect-v1-square"]
+    square = spec_from_preset("kinect-v1-square")
+    assert square.hfov_deg == 57.0 and square.fx == pytest.approx(square.fy)
     with pytest.raises(ValueError, match=r"name must be one of \['320x240'"):
         spec_from_preset("kinect-v2")
 

@@ -8,7 +8,10 @@ __all__ = ["parse_resolution", "noise_from_args", "spec_from_args", "mesh_from_a
            "encoding_from_args", "odometry_noise_from_args", "renderer_from_args",
            "add_sensor_options", "add_renderer_option"]
 
-_PRESETS = ("kinect-v1", "kinect-v1-near", "kinect-v1-fusion", "320x240", "80x60")
+_PRESETS = ("kinect-v1", "kinect-v1-near", "kinect-v1-fusion", "320x240", "80x60",
+            "kinect-v1-square", "kinect-v1-real")
+#: --noise choices: the models and the TOML presets (kinect_model.noise.NOISE_PRESETS).
+_NOISES = ("none", "gaussian", "kinect", "kinect-v1-real")
 _ENCODINGS = ("binary_little_endian", "binary_big_endian", "ascii")
 _RENDERERS = ("raycast", "gl")       # sim.render.RENDERERS (not imported: mujoco loads slowly)
 
@@ -101,13 +104,18 @@ def add_sensor_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--sensor", choices=_PRESETS, default="kinect-v1", metavar="PRESET",
                        help="sensor preset: kinect-v1 (640x480, 0.8-3.5 m; default), "
                             "kinect-v1-near (0.4-3.0 m), kinect-v1-fusion (0.35-8 m, Kinect "
-                            "Fusion Explorer), 320x240, 80x60")
+                            "Fusion Explorer), 320x240, 80x60, kinect-v1-square (square "
+                            "pixels: 57 x 44.3 deg), kinect-v1-real (square, 0.5-8 m: the "
+                            "readings beyond 3.5 m kept)")
     group.add_argument("--resolution", type=parse_resolution, default=None, metavar="WxH",
                        help="depth image size, overriding the preset's (default 640x480)")
-    group.add_argument("--noise", choices=["none", "gaussian", "kinect"], default="none",
+    group.add_argument("--noise", choices=_NOISES, default="none",
                        help="depth noise model (default none); kinect = projector shadow, "
                             "lateral and axial noise (Nguyen 2012), dropout, 1/8 px disparity "
-                            "quantisation")
+                            "quantisation; kinect-v1-real = the same calibrated on real TUM "
+                            "frames (floorbench calibrate), with correlated axial noise, a "
+                            "fixed disparity pattern, gradual dropout and the registration "
+                            "border")
     group.add_argument("--noise-sigma", type=float, default=0.002, metavar="M",
                        help="sigma of the gaussian noise, metres (default 0.002)")
     group.add_argument("--mesh", choices=["grid", "fusion"], default="grid",

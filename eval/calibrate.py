@@ -1,0 +1,862 @@
+"""How hard a depth sensor is: the statistics of issue 18, measured on depth frames, and the
+calibration of a noise preset to them (``floorbench calibrate``).
+
+The statistics (:func:`measure_statistics`) are measured the same way on real and on simulated
+frames, on one *reference plane* per frame:
+
+* With camera-to-world poses and a known world up (TUM: motion capture, ``+z``), the reference
+  plane is the floor: the readings whose world height is within :data:`FLOOR_BAND_M` of the
+  world's floor (``z = 0``), fitted by the project's RANSAC (:func:`mapping.ransac.
+  fit_plane_ransac`, its least-squares refit on the consensus set). Without them (NYU, 7-Scenes
+  estimated poses) it is the frame's largest plane, fitted the same way.
+* *Plane pixels*: readings within :data:`GATE_M` of the frame's plane (perpendicular distance,
+  signed: the *residual*) whose local surface (a 5 x 5 window's points) faces the plane's way
+  (normals within :data:`NORMAL_GATE_DEG`) and that hold a reading in their whole window: not an
+  object's side standing on the floor, a crease or an edge. *Expected-plane pixels*: pixels whose ray meets the plane in front of
+  the sensor, outside the registration border, that have no reading or a plane reading (a reading
+  more than ``GATE_M`` in front of the plane is an occluder and not counted).
+
+Measured (keys of the returned dict):
+
+``autocorrelation_rows`` / ``autocorrelation_columns``
+    Pearson correlation of the high-passed residuals (less their mean over a 33 x 33 window,
+    :data:`HIGH_PASS_PX`, so the smooth fixed pattern measured below does not swamp the
+    matching window's correlation; each divided by the sd of its 0.5-m range bin) of two plane
+    pixels ``k`` = 1, 2, 4, 8 pixels apart along a row / a column, frames pooled.
+``pattern_sd_px``
+    The fixed pattern: the disparity residual ``f b / z - f b / z_plane`` averaged over all frames
+    in 16 x 16 pixel blocks (blocks with >= 64 samples; both windows scale with the image width
+    from 640); the sd of the block means, pixels of
+    disparity (``* 8``: Kinect raw units).
+``normal_error_deg`` / ``height_error_cm``
+    With poses: the angle of the fitted floor's normal to the world up, and the plane's distance
+    from the sensor minus the pose's height (median, max / mean, worst).
+``within_1p5cm_2p5_3p5``
+    Share of the plane pixels at depth 2.5-3.5 m within 1.5 cm of their frame's plane.
+``sd_mm``
+    sd of the residual per depth band (1.8-2.5, 2.5-3.5 m and 0.5-m bins).
+``invalid_by_incidence`` / ``invalid_by_range``
+    Share of the expected-plane pixels without a reading, by incidence angle and by depth.
+``border_share``
+    The always-invalid band along the edges: per side, the columns (rows) from the edge in which
+    fewer than 2 % of the pixels ever hold a reading in any frame; the share of the image.
+``quantisation_mm_at_2m``
+    Median gap between consecutive distinct depth values within 1.95-2.05 m.
+``edge_invalid``
+    Share without a reading among the pixels near a depth edge (in a 5 x 5 window the readings
+    span more than 10 % of the nearest).
+
+:func:`calibrate_noise` fits a :class:`kinect_model.noise.KinectNoise` with every issue-18 part to
+these statistics by simulation: each frame's plane is rendered (analytically) at the frame's real
+pose through the model, the statistics measured again, and the parameters updated by the ratios
+of real to simulated statistics; the registration border and the dropout's logistic curves are
+fitted directly (maximum likelihood for the dropout).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["RealFrames", "load_frames", "measure_statistics", "plane_replica_frames",
+           "calibrate_noise", "fit_dropout", "LAGS", "INCIDENCE_BINS_DEG", "RANGE_BINS_M",
+           "SD_BANDS_M", "FLOOR_BAND_M", "GATE_M", "LAYOUTS", "summary_row_values"]
+
+#: Lags of the autocorrelation, pixels.
+LAGS = (1, 2, 4, 8)
+#: Incidence bins of the dropout statistic, degrees.
+INCIDENCE_BINS_DEG = ((0.0, 60.0), (60.0, 70.0), (70.0, 75.0), (75.0, 80.0), (80.0, 90.0))
+#: Depth bins of the dropout statistic, metres.
+RANGE_BINS_M = ((0.5, 2.5), (2.5, 3.5), (3.5, 4.5), (4.5, 6.0))
+#: Depth bands of the residual's sd, metres.
+SD_BANDS_M = ((1.8, 2.5), (2.5, 3.5))
+#: Readings this close to the world floor (metres) are the floor candidates of a posed frame.
+FLOOR_BAND_M = 0.12
+#: Readings within this of the frame's plane (metres) are plane pixels...
+GATE_M = 0.15
+#: ... when their local surface's normal is within this of the plane's (degrees).
+NORMAL_GATE_DEG = 25.0
+#: Window of the local mean taken out of the residual before its autocorrelation, pixels.
+HIGH_PASS_PX = 33
+#: Block size of the fixed pattern, pixels.
+PATTERN_BLOCK_PX = 16
+#: The baseline assumed for the disparity of real frames (Kinect v1), metres.
+BASELINE_M = 0.075
+
+_OPTICAL_TO_KINECT = np.diag([1.0, -1.0, -1.0])
+_SD_BINS = tuple((0.5 * k, 0.5 * k + 0.5) for k in range(1, 12))
+
+#: Folder layouts :func:`load_frames` knows: defaults per layout.
+LAYOUTS = {
+    "tum": {"depth_scale": 5000.0, "intrinsics": (535.4, 539.2, 320.1, 247.6), "world_up": "+z"},
+    "nyu": {"depth_scale": 1000.0, "intrinsics": (518.0, 519.0, 325.5, 253.5), "world_up": None},
+    "7scenes": {"depth_scale": 1000.0, "intrinsics": (585.0, 585.0, 320.0, 240.0),
+                "world_up": None},
+}
+
+
+@dataclass(frozen=True)
+class RealFrames:
+    """Depth frames with their camera and (optionally) poses.
+
+    Attributes
+    ----------
+    depths : tuple of (H, W) float64, metres, 0 = no reading
+    spec : KinectSpec
+        The camera (explicit intrinsics for real frames).
+    poses : tuple of ((3, 3) float64, (3,) float64) or None
+        Camera-to-world of the optical frame (x right, y down, z forward) per frame.
+    world_up : (3,) float64 or None
+        The world's up axis; with it the reference plane is the floor at world height 0.
+    names : tuple of str
+    source : str
+    """
+
+    depths: tuple
+    spec: object
+    poses: tuple | None
+    world_up: np.ndarray | None
+    names: tuple
+    source: str = ""
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+def _detect_layout(folder: Path) -> str:
+    if (folder / "groundtruth_keyframes.txt").is_file() or (folder / "groundtruth.txt").is_file():
+        return "tum"
+    if (folder / "pose.txt").is_file():
+        return "nyu"
+    if any(folder.glob("frame-*.depth.png")):
+        return "7scenes"
+    if (folder / "depth").is_dir():
+        return "tum"
+    from kinect_model.errors import CaptureError
+
+    raise CaptureError(f"{folder}: not a TUM (depth/ + groundtruth_keyframes.txt), NYU (depth/ + "
+                       "pose.txt) or 7-Scenes (frame-*.depth.png) folder")
+
+
+def _read_7scenes_pose(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    from kinect_model.importer import DepthImportError
+
+    try:
+        matrix = np.array([float(v) for v in path.read_text().split()]).reshape(4, 4)
+    except ValueError:
+        raise DepthImportError(f"{path}: expected a 4x4 camera-to-world matrix") from None
+    return matrix[:3, :3], matrix[:3, 3]
+
+
+def load_frames(real_dir: str | Path, *, layout: str | None = None,
+                depth_scale: float | None = None, intrinsics: tuple | None = None,
+                world_up: str | None = "layout", pgm_byte_order: str = "big",
+                min_range_m: float = 0.35, max_range_m: float = 8.0,
+                max_frames: int | None = None) -> RealFrames:
+    """Read a folder of real depth frames (TUM, NYU or 7-Scenes layout) with its poses.
+
+    Parameters
+    ----------
+    real_dir : path
+    layout : {"tum", "nyu", "7scenes"}, optional
+        Detected from the folder's files by default.
+    depth_scale, intrinsics : optional
+        ``import-depth``'s options; the layout's (:data:`LAYOUTS`) by default.
+    world_up : {"+x", ..., "-z"}, None or "layout"
+        The pose world's up axis; ``"layout"`` takes the layout's (TUM ``+z``, else unknown).
+    pgm_byte_order : {"big", "little"}
+    min_range_m, max_range_m : float, metres
+        Readings outside are dropped (``import-depth``'s defaults, 0.35-8 m).
+    max_frames : int, optional
+        Only the first frames.
+
+    Returns
+    -------
+    RealFrames
+    """
+    from kinect_model.importer import (WORLD_UP_AXES, DepthImportError, list_depth_images,
+                                       quaternion_to_matrix, read_depth_image, read_poses)
+    from kinect_model.spec import KinectSpec
+
+    folder = Path(real_dir)
+    if not folder.is_dir():
+        raise DepthImportError(f"{folder}: no such folder of depth frames")
+    layout = _detect_layout(folder) if layout is None else layout
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {sorted(LAYOUTS)}, got {layout!r}")
+    defaults = LAYOUTS[layout]
+    scale = defaults["depth_scale"] if depth_scale is None else depth_scale
+    fx, fy, cx, cy = defaults["intrinsics"] if intrinsics is None else intrinsics
+    up_name = defaults["world_up"] if world_up == "layout" else world_up
+    if up_name is not None and up_name not in WORLD_UP_AXES:
+        raise ValueError(f"world_up must be one of {sorted(WORLD_UP_AXES)}, None or 'layout', "
+                         f"got {up_name!r}")
+    if layout == "7scenes":
+        images = sorted(folder.glob("frame-*.depth.png"))
+        poses = [_read_7scenes_pose(p.with_name(p.name.replace(".depth.png", ".pose.txt")))
+                 for p in images]
+    else:
+        images = list_depth_images(folder / "depth")
+        images = sorted(images, key=lambda p: (int(re.sub(r"\D", "", p.stem) or 0), p.name))
+        pose_file = next((folder / n for n in ("groundtruth_keyframes.txt", "pose.txt")
+                          if (folder / n).is_file()), None)
+        poses = None
+        if pose_file is not None:
+            poses = [(quaternion_to_matrix(q), t) for t, q in read_poses(pose_file)]
+            if len(poses) < len(images):
+                raise DepthImportError(f"{pose_file}: {len(poses)} poses for {len(images)} depth "
+                                       "images (line k must belong to image k)")
+            poses = poses[:len(images)]
+    if max_frames is not None:
+        images = images[:max_frames]
+        poses = None if poses is None else poses[:max_frames]
+    depths = []
+    spec = None
+    for image in images:
+        depth = read_depth_image(image, depth_scale=scale, pgm_byte_order=pgm_byte_order)
+        if layout == "7scenes":
+            depth[depth >= 65.535 * 1000.0 / scale] = 0.0       # 65535 = no reading
+        depth[(depth < min_range_m) | (depth > max_range_m)] = 0.0
+        if spec is None:
+            spec = KinectSpec.from_intrinsics(depth.shape[1], depth.shape[0], fx, fy, cx, cy,
+                                              min_range_m=min_range_m, max_range_m=max_range_m)
+        elif depth.shape != (spec.height, spec.width):
+            raise DepthImportError(f"{image}: image is {depth.shape[1]}x{depth.shape[0]}, the "
+                                   f"first was {spec.width}x{spec.height}")
+        depths.append(depth)
+    up = None if up_name is None or poses is None else np.asarray(WORLD_UP_AXES[up_name], float)
+    return RealFrames(tuple(depths), spec, None if poses is None else tuple(poses), up,
+                      tuple(str(p.name) for p in images), str(folder))
+
+
+# --------------------------------------------------------------------------------------------
+# Geometry of one frame
+
+
+def _optical_rays(spec) -> np.ndarray:
+    """Depth-1 rays of the optical frame (x right, y down, z forward), (H, W, 3)."""
+    rays = spec.pixel_rays() @ _OPTICAL_TO_KINECT        # Kinect -> optical: flip y and z
+    return rays
+
+
+def _fit_reference_plane(depth: np.ndarray, rays: np.ndarray, pose, up, rng) -> np.ndarray | None:
+    """``[A, B, C, D]`` of the frame's reference plane in the optical frame (normal towards the
+    sensor), or None."""
+    from mapping.params import RansacParams
+    from mapping.ransac import fit_plane_ransac
+
+    valid = (depth > 0) & (depth < 4.0)
+    points = depth[valid][:, None] * rays[valid]
+    if pose is not None and up is not None:
+        rotation, t = pose
+        height = points @ (rotation.T @ up) + float(t @ up)
+        points = points[np.abs(height) < FLOOR_BAND_M]
+    if len(points) < 500:
+        return None
+    sample = points[rng.choice(len(points), min(len(points), 3000), replace=False)]
+    plane = fit_plane_ransac(sample, RansacParams(distance_threshold_m=0.03,
+                                                  min_consensus_fraction=0.2,
+                                                  max_iterations=100, max_refits=3), rng)
+    if plane is None:
+        return None
+    # the least-squares refit on every candidate of the consensus (RANSAC saw a sample)
+    from mapping.ransac import fit_plane_lstsq
+
+    inliers = points[np.abs(points @ plane.abcd[:3] + plane.abcd[3]) < 0.03]
+    return fit_plane_lstsq(inliers) if len(inliers) >= 3 else plane.abcd
+
+
+def _plane_depth(abcd: np.ndarray, rays: np.ndarray) -> np.ndarray:
+    """Depth (optical z) where each pixel's ray meets the plane; 0 behind the sensor."""
+    denominator = rays @ abcd[:3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = -abcd[3] / denominator
+    return np.where(np.isfinite(z) & (z > 0), z, 0.0)
+
+
+def _incidence_deg(abcd: np.ndarray, rays: np.ndarray) -> np.ndarray:
+    cos = np.abs(rays @ abcd[:3]) / np.linalg.norm(rays, axis=-1)
+    return np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+
+
+def _border_widths(ever_valid: np.ndarray, share: float = 0.02) -> dict:
+    """Per side, the rows/columns from the edge with fewer than ``share`` ever-valid pixels."""
+    columns = ever_valid.mean(axis=0)
+    rows = ever_valid.mean(axis=1)
+
+    def leading(profile):
+        good = np.flatnonzero(profile >= share)
+        return int(good[0]) if len(good) else len(profile)
+
+    return {"left_px": leading(columns), "right_px": leading(columns[::-1]),
+            "top_px": leading(rows), "bottom_px": leading(rows[::-1])}
+
+
+def _border_mask(shape, widths: dict) -> np.ndarray:
+    from kinect_model.noise import RegistrationBorder
+
+    return RegistrationBorder(**widths, reference_height=shape[0],
+                              reference_width=shape[1]).mask(shape)
+
+
+def _facing_plane(depth: np.ndarray, rays: np.ndarray, normal: np.ndarray,
+                  max_angle_deg: float = NORMAL_GATE_DEG) -> np.ndarray:
+    """Readings whose local surface (the points of a 5 x 5 window, averaged) has a normal
+    within ``max_angle_deg`` of ``normal``: the plane's own pixels, not a crease or an object
+    side standing on it."""
+    from scipy.ndimage import uniform_filter
+
+    valid = depth > 0
+    weight = uniform_filter(valid.astype(np.float64), size=5)
+    points = np.empty(rays.shape)
+    for i in range(3):
+        points[..., i] = uniform_filter(np.where(valid, depth * rays[..., i], 0.0), size=5)
+    points /= np.maximum(weight, 1e-9)[..., None]
+    du = np.zeros(rays.shape)
+    dv = np.zeros(rays.shape)
+    du[:, 1:-1] = points[:, 2:] - points[:, :-2]
+    dv[1:-1] = points[2:] - points[:-2]
+    local = np.cross(du, dv)
+    length = np.linalg.norm(local, axis=-1)
+    cos = np.abs(local @ normal) / np.maximum(length, 1e-12)
+    return valid & (weight > 0.99) & (length > 0) & (cos > math.cos(math.radians(max_angle_deg)))
+
+
+def _high_pass(residual: np.ndarray, window: int = 33) -> np.ndarray:
+    """The residual less its local mean over ``window`` pixels (NaN stays NaN): the
+    short-range error the matching window correlates, without the smooth pattern."""
+    from scipy.ndimage import uniform_filter
+
+    present = np.isfinite(residual)
+    weight = uniform_filter(present.astype(np.float64), size=window)
+    total = uniform_filter(np.where(present, residual, 0.0), size=window)
+    return np.where(present, residual - total / np.maximum(weight, 1e-9), np.nan)
+
+
+def _edge_zone(depth: np.ndarray) -> np.ndarray:
+    """Pixels whose 5 x 5 window holds readings more than 10 % apart."""
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    valid = depth > 0
+    high = maximum_filter(np.where(valid, depth, 0.0), size=5)
+    low = minimum_filter(np.where(valid, depth, np.inf), size=5)
+    return np.isfinite(low) & (high > 1.1 * low)
+
+
+# --------------------------------------------------------------------------------------------
+# The statistics
+
+
+def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
+                       border: dict | None = None) -> dict:
+    """The issue-18 statistics of a set of depth frames (see the module docstring).
+
+    Parameters
+    ----------
+    frames : RealFrames
+    rng : Generator, int or None
+        RANSAC's random stream.
+    planes : list of (4,) float or None, optional
+        The reference planes (optical frame), to measure on given planes (``None`` entries are
+        fitted); fitted for every frame by default.
+    border : dict, optional
+        The registration border's widths (``left_px`` ...); measured from the frames by default.
+
+    Returns
+    -------
+    dict
+        The statistics (JSON-ready floats and lists), plus ``"planes"`` (the reference planes,
+        lists), ``"curves"`` (sd vs depth, dropout vs incidence, autocorrelation vs lag up to
+        8 px) and ``"pattern_blocks_px"`` (the block-mean image, NaN where too few samples).
+    """
+    rng = np.random.default_rng(rng)
+    spec = frames.spec
+    shape = (spec.height, spec.width)
+    rays = _optical_rays(spec)
+    fb = spec.fx * BASELINE_M
+    ever_valid = np.zeros(shape, dtype=bool)
+    for depth in frames.depths:
+        ever_valid |= depth > 0
+    widths = _border_widths(ever_valid) if border is None else dict(border)
+    inner = ~_border_mask(shape, widths)
+
+    scale = spec.width / 640.0               # the windows are set for 640x480; others scale
+    block = max(2, int(round(PATTERN_BLOCK_PX * scale)))
+    window = max(3, 2 * int(round(HIGH_PASS_PX * scale / 2)) + 1)
+    by, bx = -(-shape[0] // block), -(-shape[1] // block)
+    pattern_sum = np.zeros((by, bx))
+    pattern_n = np.zeros((by, bx))
+    block_index = ((np.arange(shape[0]) // block)[:, None] * bx
+                   + (np.arange(shape[1]) // block)[None, :])
+    residuals, depths_kept, inc_all, z_all, invalid_all = [], [], [], [], []
+    highpass = []
+    normal_errors, height_errors, fitted = [], [], []
+    edge_total = edge_invalid = 0
+    levels = []
+    max_lag = 8
+    for k, depth in enumerate(frames.depths):
+        pose = None if frames.poses is None else frames.poses[k]
+        abcd = None if planes is None or planes[k] is None else np.asarray(planes[k], float)
+        if abcd is None:
+            abcd = _fit_reference_plane(depth, rays, pose, frames.world_up, rng)
+        fitted.append(None if abcd is None else [float(v) for v in abcd])
+        valid = depth > 0
+        zone = _edge_zone(depth) & inner
+        edge_total += int(zone.sum())
+        edge_invalid += int((zone & ~valid).sum())
+        near2 = depth[(depth > 1.95) & (depth < 2.05)]
+        if near2.size:
+            levels.append(np.unique(np.round(near2, 7)))
+        if abcd is None:
+            continue
+        signed = np.where(valid, (depth[..., None] * rays) @ abcd[:3] + abcd[3], np.nan)
+        on_plane = (valid & (np.abs(signed) < GATE_M) & inner
+                    & _facing_plane(depth, rays, abcd[:3]))
+        residual = np.where(on_plane, signed, np.nan)
+        z_plane = _plane_depth(abcd, rays)
+        incidence = _incidence_deg(abcd, rays)
+        near_plane = valid & (np.abs(signed) < GATE_M)
+        expected = (z_plane > 0.5) & (z_plane < 8.0) & inner & (~valid | near_plane)
+        inc_all.append(incidence[expected])
+        z_all.append(z_plane[expected])
+        invalid_all.append(~valid[expected])
+        residuals.append(residual)
+        highpass.append(_high_pass(residual, window))
+        depths_kept.append(np.where(on_plane, depth, np.nan))
+        disparity = np.where(on_plane & (z_plane > 0),
+                             fb / np.where(valid, depth, 1.0) - fb / np.where(z_plane > 0,
+                                                                              z_plane, 1.0),
+                             np.nan)
+        ok = np.isfinite(disparity)
+        np.add.at(pattern_sum.reshape(-1), block_index[ok], disparity[ok])
+        np.add.at(pattern_n.reshape(-1), block_index[ok], 1.0)
+        if pose is not None and frames.world_up is not None:
+            rotation, t = pose
+            normal_world = rotation @ abcd[:3]
+            up = frames.world_up
+            normal_errors.append(math.degrees(math.acos(min(1.0, abs(float(normal_world @ up))))))
+            height_errors.append(100.0 * (abcd[3] - float(t @ up)))
+
+    out: dict = {"n_frames": len(frames.depths), "n_frames_with_plane":
+                 sum(p is not None for p in fitted), "planes": fitted, "border": widths,
+                 "border_share": float(1.0 - inner.mean())}
+    out["edge_invalid"] = edge_invalid / edge_total if edge_total else None
+    gaps = [np.diff(v) for v in levels if len(v) > 1]
+    gaps = np.concatenate(gaps) if gaps else np.zeros(0)
+    gaps = gaps[gaps > 1e-4]
+    out["quantisation_mm_at_2m"] = float(1000 * np.median(gaps)) if gaps.size else None
+    if not residuals:
+        return out
+    residual = np.stack(residuals)
+    depth_on = np.stack(depths_kept)
+    # residual sd per depth bin, and the standardised residual for the autocorrelation
+    fine = np.stack(highpass)
+    sd_curve = []
+    standard = np.full(residual.shape, np.nan)
+    for low, high in _SD_BINS:
+        sel = (depth_on >= low) & (depth_on < high)
+        n = int(sel.sum())
+        sd = float(np.nanstd(residual[sel])) if n >= 200 else None
+        sd_curve.append({"low_m": low, "high_m": high, "n": n,
+                         "sd_mm": None if sd is None else 1000 * sd})
+        fine_sd = float(np.nanstd(fine[sel])) if n >= 200 else 0.0
+        if fine_sd > 0:
+            standard[sel] = fine[sel] / fine_sd
+    auto = {}
+    present = np.isfinite(standard)
+    zeroed = np.where(present, standard, 0.0).astype(np.float32)
+    squared = zeroed * zeroed
+    mask = present.astype(np.float32)
+    for axis, key in ((2, "rows"), (1, "columns")):
+        values = []
+        for lag in range(1, max_lag + 1):
+            head = [slice(None)] * 3
+            tail = [slice(None)] * 3
+            head[axis], tail[axis] = slice(None, -lag), slice(lag, None)
+            head, tail = tuple(head), tuple(tail)
+            both = mask[head] * mask[tail]
+            n = float(both.sum(dtype=np.float64))
+            if n < 100:
+                values.append(None)
+                continue
+            # Pearson over the pairs where both residuals exist (each standardised already)
+            a_sum = float((zeroed[head] * both).sum(dtype=np.float64))
+            b_sum = float((zeroed[tail] * both).sum(dtype=np.float64))
+            ab = float((zeroed[head] * zeroed[tail]).sum(dtype=np.float64))
+            aa = float((squared[head] * both).sum(dtype=np.float64))
+            bb = float((squared[tail] * both).sum(dtype=np.float64))
+            cov = ab / n - (a_sum / n) * (b_sum / n)
+            var = (aa / n - (a_sum / n) ** 2) * (bb / n - (b_sum / n) ** 2)
+            values.append(float(cov / math.sqrt(var)) if var > 0 else None)
+        auto[key] = values
+    out["autocorrelation_rows"] = [auto["rows"][lag - 1] for lag in LAGS]
+    out["autocorrelation_columns"] = [auto["columns"][lag - 1] for lag in LAGS]
+    out["sd_mm"] = {}
+    for low, high in SD_BANDS_M:
+        sel = (depth_on >= low) & (depth_on < high)
+        out["sd_mm"][f"{low:g}-{high:g}"] = (1000 * float(np.nanstd(residual[sel]))
+                                            if sel.sum() >= 200 else None)
+    sel = (depth_on >= 2.5) & (depth_on < 3.5)
+    out["within_1p5cm_2p5_3p5"] = (float(np.mean(np.abs(residual[sel]) < 0.015))
+                                  if sel.sum() >= 200 else None)
+    inc = np.concatenate(inc_all)
+    zz = np.concatenate(z_all)
+    bad = np.concatenate(invalid_all)
+
+    def shares(values, bins):
+        result = []
+        for low, high in bins:
+            sel = (values >= low) & (values < high)
+            result.append({"low": low, "high": high, "n": int(sel.sum()),
+                           "invalid": float(bad[sel].mean()) if sel.sum() >= 200 else None})
+        return result
+
+    out["invalid_by_incidence"] = shares(inc, INCIDENCE_BINS_DEG)
+    out["invalid_by_range"] = shares(zz, RANGE_BINS_M)
+    means = np.where(pattern_n >= max(8, block * block // 4), pattern_sum / np.maximum(pattern_n, 1), np.nan)
+    out["pattern_sd_px"] = float(np.nanstd(means)) if np.isfinite(means).sum() > 4 else None
+    out["pattern_blocks_px"] = [[None if not math.isfinite(v) else float(v) for v in row]
+                                for row in means]
+    if normal_errors:
+        out["normal_error_deg"] = {"median": float(np.median(normal_errors)),
+                                   "max": float(np.max(normal_errors))}
+        out["height_error_cm"] = {"mean": float(np.mean(height_errors)),
+                                  "worst": float(np.max(np.abs(height_errors))),
+                                  "per_frame": [float(v) for v in height_errors]}
+    out["curves"] = {
+        "sd_vs_depth": sd_curve,
+        "autocorrelation_rows": auto["rows"], "autocorrelation_columns": auto["columns"],
+        "invalid_vs_incidence": shares(inc, tuple((a, a + 2.5) for a in np.arange(40, 90, 2.5))),
+        "invalid_vs_range": shares(zz, tuple((a, a + 0.5) for a in np.arange(0.5, 8.0, 0.5))),
+    }
+    # the dropout samples, kept (subsampled) for the maximum-likelihood fit
+    take = rng.choice(len(inc), min(len(inc), 200000), replace=False)
+    out["_dropout_samples"] = (inc[take], zz[take], bad[take])
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Simulated frames of the same planes
+
+
+def plane_replica_frames(frames: RealFrames, planes: list, noise, *, seed: int = 0,
+                         spec=None) -> RealFrames:
+    """Each frame's plane seen through ``noise`` from the frame's own pose: the replica of a
+    frame is its reference plane alone (no occluders, the projector sees all of it).
+
+    Parameters
+    ----------
+    frames : RealFrames
+        Poses and camera; the depths are not used.
+    planes : list of (4,) float or None
+        Per frame, ``[A, B, C, D]`` in the optical frame (None: an empty frame).
+    noise : NoiseModel
+    seed : int
+        Frame ``k`` draws from ``default_rng([seed, k])`` (as ``write_capture``).
+    spec : KinectSpec, optional
+        The simulated sensor (``frames.spec`` by default).
+
+    Returns
+    -------
+    RealFrames
+        Same poses and world up, the simulated depths (float64).
+    """
+    spec = frames.spec if spec is None else spec
+    rays = _optical_rays(spec)
+    lit = np.ones((spec.height, spec.width), dtype=bool)
+    depths = []
+    for k, abcd in enumerate(planes):
+        if abcd is None:
+            depths.append(np.zeros((spec.height, spec.width)))
+            continue
+        abcd = np.asarray(abcd, dtype=np.float64)
+        ideal = _plane_depth(abcd, rays)
+        ideal[(ideal < spec.min_range_m) | (ideal > spec.max_range_m)] = 0.0
+        normal_kinect = _OPTICAL_TO_KINECT @ abcd[:3]
+        normals = np.where((ideal > 0)[..., None], normal_kinect, 0.0)
+        noisy = noise.apply(ideal, np.random.default_rng([seed, k]), spec=spec,
+                            normals=normals, projector_visible=lit & (ideal > 0))
+        depths.append(np.asarray(noisy, dtype=np.float64))
+    return replace(frames, depths=tuple(depths))
+
+
+# --------------------------------------------------------------------------------------------
+# Calibration
+
+
+def fit_dropout(samples: tuple, *, start: tuple = (78.0, 2.0, 5.0, 0.8, 0.02)) -> dict:
+    """The gradual dropout's parameters by maximum likelihood.
+
+    Parameters
+    ----------
+    samples : (incidence_deg (n,), depth_m (n,), invalid (n,) bool)
+    start : (incidence50, width, range50, range_width, base)
+
+    Returns
+    -------
+    dict
+        ``incidence50_deg``, ``incidence_width_deg``, ``range50_m``, ``range_width_m``,
+        ``base_probability`` (:class:`kinect_model.noise.GradualDropout`'s fields).
+    """
+    from scipy.optimize import minimize
+    from scipy.special import expit
+
+    inc, z, bad = (np.asarray(a) for a in samples)
+    bad = bad.astype(np.float64)
+
+    def unpack(x):
+        return (x[0], math.exp(x[1]), x[2], math.exp(x[3]), float(expit(x[4])))
+
+    def nll(x):
+        i50, iw, r50, rw, base = unpack(x)
+        keep = (1 - expit((inc - i50) / iw)) * (1 - expit((z - r50) / rw)) * (1 - base)
+        keep = np.clip(keep, 1e-9, 1 - 1e-9)
+        return -float(np.sum(bad * np.log1p(-keep) + (1 - bad) * np.log(keep)))
+
+    x0 = np.array([start[0], math.log(start[1]), start[2], math.log(start[3]),
+                   math.log(start[4] / (1 - start[4]))])
+    result = minimize(nll, x0, method="Nelder-Mead",
+                      options={"maxiter": 2000, "xatol": 1e-4, "fatol": 1e-3})
+    i50, iw, r50, rw, base = unpack(result.x)
+    return {"incidence50_deg": float(np.clip(i50, 0.0, 180.0)),
+            "incidence_width_deg": float(iw), "range50_m": float(max(r50, 0.0)),
+            "range_width_m": float(rw), "base_probability": float(base)}
+
+
+def _fit_pattern(blocks: np.ndarray, spec) -> dict:
+    """Bowl and band amplitude of a block-mean disparity image (pixels)."""
+    by, bx = blocks.shape
+    block = max(2, int(round(PATTERN_BLOCK_PX * spec.width / 640.0)))
+    v = (np.arange(by) + 0.5) * block - 0.5
+    u = (np.arange(bx) + 0.5) * block - 0.5
+    uu, vv = np.meshgrid(u, v)
+    rho2 = ((uu - spec.cx) ** 2 + (vv - spec.cy) ** 2) / ((spec.width / 2) ** 2
+                                                          + (spec.height / 2) ** 2)
+    ok = np.isfinite(blocks)
+    design = np.column_stack([np.ones(ok.sum()), uu[ok], vv[ok], rho2[ok]])
+    coef, *_ = np.linalg.lstsq(design, blocks[ok], rcond=None)
+    rest = np.where(ok, blocks - (np.column_stack([np.ones(uu.size), uu.ravel(), vv.ravel(),
+                                                   rho2.ravel()]) @ coef).reshape(by, bx),
+                    np.nan)
+    finite = np.isfinite(rest)
+    count = finite.sum(axis=0)
+    columns = np.where(finite, rest, 0.0).sum(axis=0)[count > 0] / count[count > 0]
+    return {"bowl_px": float(coef[3]), "band_px": float(np.std(columns)) if columns.size else 0.0}
+
+
+def _ratio(real, sim) -> float | None:
+    if real is None or sim is None or not math.isfinite(real) or not math.isfinite(sim) \
+            or sim <= 0 or real <= 0:
+        return None
+    return real / sim
+
+
+def _length_update(real: list, sim: list, length: float) -> float:
+    """New correlation length from the lag-1/2/4 autocorrelations: ``rho ~ exp(-k / L)``."""
+    factors = []
+    for r, s in zip(real[:3], sim[:3]):
+        if r is None or s is None or not (0.02 < r < 0.98) or not (0.02 < s < 0.98):
+            continue
+        factors.append(math.log(s) / math.log(r))
+    if not factors:
+        return length
+    # half a step in log space: the residual's correlation also comes from the quantisation
+    # and the pattern, so the full step overshoots
+    return float(np.clip(length * math.sqrt(float(np.median(factors))), 0.3, 40.0))
+
+
+def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
+                    start=None, progress=None) -> tuple[object, dict, dict]:
+    """Fit a full issue-18 :class:`kinect_model.noise.KinectNoise` to real frames.
+
+    Parameters
+    ----------
+    frames : RealFrames
+    iterations : int, >= 1
+        Rounds of simulate-measure-update.
+    seed : int
+    start : KinectNoise, optional
+        The first guess (:func:`default_start` by default).
+    progress : callable(done, total), optional
+
+    Returns
+    -------
+    noise : KinectNoise
+    real : dict
+        The statistics of the real frames (:func:`measure_statistics`).
+    sim : dict
+        The statistics of the calibrated model on the frames' planes.
+    """
+    from kinect_model.noise import FixedPattern, GradualDropout, RegistrationBorder
+
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    real = measure_statistics(frames, rng=seed)
+    if real.get("autocorrelation_rows") is None:
+        from kinect_model.errors import NoFloorFound
+
+        raise NoFloorFound(f"{frames.source}: no reference plane found in any frame")
+    planes = _replica_planes(frames, real["planes"])
+    noise = default_start() if start is None else start
+    border = RegistrationBorder(**real["border"], reference_width=frames.spec.width,
+                                reference_height=frames.spec.height)
+    dropout = GradualDropout(**fit_dropout(real["_dropout_samples"]))
+    fitted = _fit_pattern(np.array(real["pattern_blocks_px"], dtype=float), frames.spec)
+    noise = replace(noise, border=border, dropout=dropout,
+                    pattern=replace(noise.pattern, bowl_px=fitted["bowl_px"],
+                                    band_px=max(fitted["band_px"], 0.0)))
+    sim, history = None, []
+    for it in range(iterations):
+        sim = measure_statistics(plane_replica_frames(frames, planes, noise, seed=seed),
+                                 rng=seed, border=real["border"])
+        noise = _update(noise, real, sim, history)
+        if progress is not None:
+            progress(it + 1, iterations + 1)
+    sim = measure_statistics(plane_replica_frames(frames, planes, noise, seed=seed), rng=seed,
+                             border=real["border"])
+    if progress is not None:
+        progress(iterations + 1, iterations + 1)
+    return noise, real, sim
+
+
+def _replica_planes(frames: RealFrames, fitted: list) -> list:
+    """The plane each simulated frame sees: the world floor (height 0) for posed frames with a
+    known up, else the real frame's fitted plane."""
+    if frames.poses is None or frames.world_up is None:
+        return fitted
+    planes = []
+    for (rotation, t), abcd in zip(frames.poses, fitted):
+        normal = rotation.T @ frames.world_up          # world up in the optical frame
+        planes.append([*normal, float(t @ frames.world_up)] if abcd is not None else None)
+    return planes
+
+
+def default_start():
+    """The first guess of the calibration: Nguyen's fit with correlated error, edge-only
+    lateral noise, gradual dropout, a zero pattern, no border."""
+    from kinect_model.noise import (CorrelatedAxialNoise, EdgeLateralNoise, FixedPattern,
+                                    GradualDropout, KinectNoise, RegistrationBorder)
+
+    return KinectNoise(lateral=EdgeLateralNoise(), dropout=GradualDropout(),
+                       axial=CorrelatedAxialNoise(), pattern=FixedPattern(),
+                       border=RegistrationBorder())
+
+
+def _update(noise, real: dict, sim: dict, history: list):
+    """One step of the simulate-measure-update loop; ``history`` collects (offset, height
+    error) pairs for the offset's secant step."""
+    from kinect_model.noise import GradualDropout
+
+    axial = noise.axial
+    # the sd the model should have at each depth bin: today's times real / simulated; then
+    # scale * (a + b (z - z0)^2) fitted to it by non-negative least squares (a and b free)
+    z_mid, target = [], []
+    for r, m in zip(real["curves"]["sd_vs_depth"], sim["curves"]["sd_vs_depth"]):
+        ratio = _ratio(r["sd_mm"], m["sd_mm"])
+        if ratio is None or not (1.0 <= r["low_m"] < 4.0) or min(r["n"], m["n"]) < 2000:
+            continue
+        z = 0.5 * (r["low_m"] + r["high_m"])
+        z_mid.append(z)
+        target.append(axial.scale * (axial.a_m + axial.b_m * (z - axial.z0_m) ** 2) * ratio)
+    a_m, b_m = axial.a_m, axial.b_m
+    if len(z_mid) >= 2:
+        from scipy.optimize import nnls
+
+        design = np.column_stack([np.ones(len(z_mid)), (np.array(z_mid) - axial.z0_m) ** 2])
+        (a_new, b_new), _ = nnls(design * axial.scale, np.array(target))
+        a_m = float(np.clip(a_new, 1e-4, 0.05))
+        b_m = float(np.clip(b_new, 1e-5, 0.05))
+    rows = _length_update(real["autocorrelation_rows"], sim["autocorrelation_rows"],
+                          axial.row_length_px)
+    columns = _length_update(real["autocorrelation_columns"], sim["autocorrelation_columns"],
+                             axial.column_length_px)
+    axial = replace(axial, a_m=a_m, b_m=b_m, row_length_px=rows, column_length_px=columns)
+    pattern = noise.pattern
+    r_pattern = _ratio(real.get("pattern_sd_px"), sim.get("pattern_sd_px"))
+    if r_pattern:
+        r_pattern = float(np.clip(r_pattern, 0.5, 2.0))
+        pattern = replace(pattern, bowl_px=pattern.bowl_px * r_pattern,
+                          band_px=pattern.band_px * r_pattern)
+    if "height_error_cm" in real and "height_error_cm" in sim:
+        error = (sim["height_error_cm"]["mean"] - real["height_error_cm"]["mean"]) / 100.0
+        history.append((pattern.offset_px, sim["height_error_cm"]["mean"]))
+        if len(history) >= 2 and abs(history[-1][0] - history[-2][0]) > 1e-6:
+            (x0, y0), (x1, y1) = history[-2], history[-1]
+            slope = (y1 - y0) / (x1 - x0)                  # cm per pixel of offset
+        else:
+            # a disparity offset dd moves a plane at distance D seen at depth z by
+            # -D z dd / (f b): about -7 cm per pixel at 1.2 m and 2.5 m
+            slope = -100.0 * 1.2 * 2.5 / (580.0 * BASELINE_M)
+        if slope < 0:
+            pattern = replace(pattern, offset_px=float(pattern.offset_px
+                                                       - 100.0 * error / slope))
+    dropout = noise.dropout
+    if isinstance(dropout, GradualDropout):
+        dropout = replace(dropout, **_dropout_shift(dropout, real, sim))
+    return replace(noise, axial=axial, pattern=pattern, dropout=dropout)
+
+
+def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
+    """Move the logistic curves' 50 % points so the shares without a reading in the steepest
+    bins (incidence 75-80 deg, depth 3.5-4.5 m) match: a Newton step on the share."""
+    out = {}
+    for key, index, centre, field, width in (
+            ("invalid_by_incidence", 3, 77.5, "incidence50_deg", dropout.incidence_width_deg),
+            ("invalid_by_range", 2, 4.0, "range50_m", dropout.range_width_m)):
+        r, m = (real.get(key) or [None] * 5)[index], (sim.get(key) or [None] * 5)[index]
+        if r is None or m is None or r["invalid"] is None or m["invalid"] is None:
+            continue
+        p = 1.0 / (1.0 + math.exp(-(centre - getattr(dropout, field)) / width))
+        slope = max(p * (1 - p) / width, 0.02 / width)       # d share / d centre, at most
+        step = (m["invalid"] - r["invalid"]) / slope
+        out[field] = float(getattr(dropout, field) + np.clip(step, -3 * width, 3 * width))
+    return out
+
+
+def summary_row_values(stats: dict) -> dict:
+    """The table's values of one statistics dict, as display strings."""
+    def f(value, fmt):
+        return "-" if value is None else fmt.format(value)
+
+    def lags(values):
+        return " / ".join(f(v, "{:.2f}") for v in values) if values else "-"
+
+    def pct(entry):
+        return f(None if entry is None or entry["invalid"] is None else 100 * entry["invalid"],
+                 "{:.1f}")
+
+    rows = {
+        "autocorrelation along rows, lag 1/2/4/8 px": lags(stats.get("autocorrelation_rows")),
+        "autocorrelation along columns, lag 1/2/4/8 px":
+            lags(stats.get("autocorrelation_columns")),
+        "fixed pattern: sd of 16-px block means of disparity (1/8 px)":
+            f(None if stats.get("pattern_sd_px") is None else 8 * stats["pattern_sd_px"],
+              "{:.2f}"),
+    }
+    if "normal_error_deg" in stats:
+        n, h = stats["normal_error_deg"], stats["height_error_cm"]
+        rows["floor normal error vs pose, median (max), deg"] = (
+            f"{n['median']:.2f} ({n['max']:.2f})")
+        rows["floor height error, mean (worst), cm"] = f"{h['mean']:.2f} ({h['worst']:.2f})"
+    rows["plane within 1.5 cm of its frame's plane, 2.5-3.5 m, %"] = f(
+        None if stats.get("within_1p5cm_2p5_3p5") is None
+        else 100 * stats["within_1p5cm_2p5_3p5"], "{:.0f}")
+    sd = stats.get("sd_mm", {})
+    rows["sd of plane residual, 1.8-2.5 / 2.5-3.5 m, mm"] = (
+        f"{f(sd.get('1.8-2.5'), '{:.1f}')} / {f(sd.get('2.5-3.5'), '{:.1f}')}")
+    inc = stats.get("invalid_by_incidence") or [None] * 5
+    rows["invalid at incidence 70-75 / 75-80 / > 80 deg, %"] = " / ".join(
+        pct(e) for e in inc[2:5])
+    rng_ = stats.get("invalid_by_range") or [None] * 4
+    rows["invalid at 3.5-4.5 / 4.5-6 m, %"] = " / ".join(pct(e) for e in rng_[2:4])
+    rows["always-invalid registration border, % of image"] = f(
+        100 * stats["border_share"], "{:.1f}")
+    rows["quantisation at 2 m, mm"] = f(stats.get("quantisation_mm_at_2m"), "{:.1f}")
+    rows["invalid near depth edges, %"] = f(
+        None if stats.get("edge_invalid") is None else 100 * stats["edge_invalid"], "{:.0f}")
+    return rows

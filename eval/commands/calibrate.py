@@ -1,0 +1,144 @@
+"""``floorbench calibrate``: fit the issue-18 noise model to real depth frames, write a preset."""
+
+from __future__ import annotations
+
+import datetime
+from pathlib import Path
+
+from eval.commands.common import console, progress_bar
+
+#: What the preset file's header says about how it was made.
+_HEADER = """Kinect v1 noise preset calibrated on real depth frames by `floorbench calibrate`.
+Source: {source} ({n} frames{every}; layout {layout}), seed {seed}, {iterations} rounds.
+Made by: floorbench calibrate {command}
+The statistics (eval/calibrate.py) were measured on the real frames with the project's
+plane fitting (mapping.ransac), then the model was fitted by simulating each frame's
+reference plane at the frame's real pose and updating the parameters from the ratio of real
+to simulated statistics; border and dropout were fitted directly. [calibration] lists the
+real and the calibrated statistics."""
+
+
+def _load_options(args) -> dict:
+    return {"layout": args.layout, "depth_scale": args.depth_scale,
+            "intrinsics": None if args.intrinsics is None else tuple(args.intrinsics),
+            "world_up": "layout" if args.world_up is None else
+            (None if args.world_up == "none" else args.world_up),
+            "pgm_byte_order": args.pgm_byte_order, "min_range_m": args.min_range,
+            "max_range_m": args.max_range, "max_frames": args.max_frames}
+
+
+def _stats_table(stats: dict) -> dict:
+    out = {"n_frames": stats["n_frames"], "border_share": stats["border_share"]}
+    for key in ("autocorrelation_rows", "autocorrelation_columns"):
+        if stats.get(key):
+            out[key] = [round(v, 4) for v in stats[key]]
+    for key in ("pattern_sd_px", "within_1p5cm_2p5_3p5", "quantisation_mm_at_2m",
+                "edge_invalid"):
+        if stats.get(key) is not None:
+            out[key] = round(stats[key], 5)
+    for band, value in (stats.get("sd_mm") or {}).items():
+        if value is not None:
+            out[f"sd_mm_{band}"] = round(value, 3)
+    if "normal_error_deg" in stats:
+        out["normal_error_deg_median"] = round(stats["normal_error_deg"]["median"], 4)
+        out["height_error_cm_mean"] = round(stats["height_error_cm"]["mean"], 4)
+    for key in ("invalid_by_incidence", "invalid_by_range"):
+        for entry in stats.get(key) or []:
+            if entry["invalid"] is not None:
+                out[f"{key}_{entry['low']:g}-{entry['high']:g}"] = round(entry["invalid"], 4)
+    return out
+
+
+def run(args) -> int:
+    from dataclasses import replace
+
+    from eval.atomic import write_json_atomic, write_text_atomic
+    from eval.calibrate import calibrate_noise, load_frames, summary_row_values
+    from kinect_model.noise import noise_to_toml
+
+    if args.every < 1:
+        raise ValueError(f"--every must be >= 1, got {args.every}")
+    frames = load_frames(args.real_dir, **_load_options(args))
+    if args.every > 1:
+        frames = replace(frames, depths=frames.depths[::args.every],
+                         names=frames.names[::args.every],
+                         poses=None if frames.poses is None else frames.poses[::args.every])
+    with progress_bar("calibrate", args.iterations + 1) as update:
+        noise, real, sim = calibrate_noise(frames, iterations=args.iterations, seed=args.seed,
+                                           progress=update)
+    out = Path(args.out)
+    header = _HEADER.format(
+        source=Path(args.real_dir).name, n=len(frames.depths),
+        every=f", every {args.every}th" if args.every > 1 else "",
+        layout=args.layout or "detected", seed=args.seed, iterations=args.iterations,
+        command=_command_line(args))
+    extra = {"calibration": {"source": str(args.real_dir), "frames": len(frames.depths),
+                             "date": datetime.date.today().isoformat(),
+                             "real": _stats_table(real), "simulated": _stats_table(sim)}}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out, noise_to_toml(noise, header=header, extra=extra))
+    if args.json:
+        write_json_atomic(Path(args.json), {
+            "real": {k: v for k, v in real.items() if not k.startswith("_")},
+            "simulated": {k: v for k, v in sim.items() if not k.startswith("_")},
+            "noise": noise.to_dict()})
+    rows_real, rows_sim = summary_row_values(real), summary_row_values(sim)
+    console.print(f"calibrated on {len(frames.depths)} frames of {args.real_dir}; wrote {out}")
+    for key, value in rows_real.items():
+        console.print(f"  {key}: real {value}, calibrated {rows_sim.get(key, '-')}")
+    return 0
+
+
+def _command_line(args) -> str:
+    """The options that made the preset (paths as given, no output paths)."""
+    parts = [str(args.real_dir)]
+    for flag, value in (("--layout", args.layout), ("--depth-scale", args.depth_scale),
+                        ("--world-up", args.world_up), ("--max-frames", args.max_frames)):
+        if value is not None:
+            parts += [flag, str(value)]
+    if args.intrinsics is not None:
+        parts += ["--intrinsics", *(f"{v:g}" for v in args.intrinsics)]
+    parts += ["--every", str(args.every), "--iterations", str(args.iterations),
+              "--seed", str(args.seed)]
+    return " ".join(parts)
+
+
+def add_common_real_options(p) -> None:
+    """The frame-reading options shared with ``realism`` (import-depth's, with the layouts'
+    defaults)."""
+    p.add_argument("real_dir", help="a TUM (depth/ + groundtruth_keyframes.txt), NYU (depth/ + "
+                                    "pose.txt) or 7-Scenes (frame-*.depth.png) folder")
+    p.add_argument("--layout", choices=["tum", "nyu", "7scenes"], default=None,
+                   help="folder layout (default: detected)")
+    p.add_argument("--depth-scale", type=float, default=None, metavar="UNITS",
+                   help="stored units per metre (default: the layout's, TUM 5000, else 1000)")
+    p.add_argument("--intrinsics", type=float, nargs=4, default=None,
+                   metavar=("FX", "FY", "CX", "CY"),
+                   help="pinhole intrinsics, pixels (default: the layout's sample camera)")
+    p.add_argument("--world-up", choices=["+x", "-x", "+y", "-y", "+z", "-z", "none"],
+                   default=None, help="the pose world's up axis (default: the layout's, TUM "
+                                      "+z; none: unknown, the largest plane is measured)")
+    p.add_argument("--pgm-byte-order", choices=["big", "little"], default="big")
+    p.add_argument("--min-range", type=float, default=0.35, metavar="M")
+    p.add_argument("--max-range", type=float, default=8.0, metavar="M")
+    p.add_argument("--max-frames", type=int, default=None, metavar="N",
+                   help="only the first N frames")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "calibrate", help="fit the Kinect noise model to real depth frames; write a preset",
+        description="Measure the statistics of issue 18 (correlated error, fixed disparity "
+                    "pattern, dropout by incidence and range, registration border, ...) on real "
+                    "depth frames and fit the full noise model to them; write a TOML noise "
+                    "preset (the shipped kinect-v1-real was made with: floorbench calibrate "
+                    "../shared/realdata/tum_fr3_cabinet --out "
+                    "kinect_model/presets/kinect-v1-real.toml).")
+    add_common_real_options(p)
+    p.add_argument("--out", required=True, help="the preset file to write (.toml)")
+    p.add_argument("--every", type=int, default=1, metavar="N",
+                   help="use every Nth frame (default 1: all)")
+    p.add_argument("--iterations", type=int, default=5, metavar="N",
+                   help="rounds of simulate-measure-update (default 5)")
+    p.add_argument("--json", default=None, help="also write the statistics as JSON here")
+    p.set_defaults(func=run)
