@@ -245,3 +245,14 @@ def test_points_beyond_the_declared_range_are_dropped_with_a_warning(tmp_path, c
     assert got["contour_m"] == want["contour_m"]
     assert any("beyond the declared range" in w for w in got["warnings"])
     assert list(scratch.iterdir()) == []  # the in-range copy is gone
+
+
+def test_a_two_vertex_face_is_named_as_such_not_as_truncated_data(tmp_path, capsys, cap):
+    header = (b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+              b"property float y\nproperty float z\nelement face 2\n"
+              b"property list uchar int vertex_indices\nend_header\n")
+    vertices = struct.pack("<9f", 0, 0, -1, 1, 0, -1, 0, 1, -1)
+    faces = struct.pack("<B2i", 2, 0, 1) + struct.pack("<B3i", 3, 0, 1, 2)
+    (cap / "frames" / "frame_002.ply").write_bytes(header + vertices + faces)
+    line = one_line(capsys, "map", cap, "--out", tmp_path / "m")
+    assert "frame_002.ply: face 0 has 2 vertex indices; a face needs at least 3" in line
