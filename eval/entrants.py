@@ -22,12 +22,13 @@ Built in:
 - ``floorbench`` and ``floorbench-fast``: this project's faithful pipeline (thesis chapter 2)
   and its fast mode; the floor polygon as GeoJSON in the first-pose frame.
 - ``open3d`` (extra ``open3d``): each frame's depth image integrated into a TSDF volume
-  (Open3D, tiled uniform volumes) at its odometry pose, the fused mesh extracted, the floor found with Open3D's RANSAC
-  plane segmentation (the lowest near-horizontal plane), its vertices rasterised into a
-  map_server grid.
+  (Open3D, tiled uniform volumes) at its odometry pose, the fused mesh extracted, the floor
+  found with Open3D's RANSAC plane segmentation (the lowest near-horizontal plane), its
+  vertices rasterised into a map_server grid (5 cm cells, one closing).
 - ``octomap`` (extra ``octomap``): each frame's points inserted into an OctoMap at its odometry
-  pose (rays clear the space they cross); the map written as ``.bt`` and read as the free
-  columns just above the floor (:func:`eval.map_import.octree_floor`).
+  pose (rays clear the space they cross); the map written as ``.bt`` and read as the columns
+  where the floor was hit or the space just above it is free
+  (:func:`eval.map_import.octree_floor`).
 
 The Open3D and OctoMap entrants get the poses a TUM export's ``odometry.txt`` holds: the 2-D
 odometry with the true height and tilt (which a robot knows from its mount), world frame.

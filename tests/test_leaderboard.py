@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shapely.geometry import mapping
 
 from eval.cli import main
 from eval.entrants import ENTRANTS, EntrantMap, get_entrant, register, run_entrant
