@@ -86,8 +86,9 @@ __all__ = ["SweepError", "Sweep", "PlotSpec", "load_sweep", "sweep_from_dict", "
 CELL_RECORD_SCHEMA = 1
 
 #: The scalar metrics every successful cell's record carries (``MapScore`` plus summaries).
-METRIC_KEYS = ("contour_error_cm", "contour_error_exact_cm", "gt_to_map_error_cm",
-               "hausdorff95_cm", "iou", "precision", "recall", "false_floor_m2",
+METRIC_KEYS = ("boundary_error_cm", "contour_error_cm", "contour_error_std_cm",
+               "contour_error_single_cm", "contour_error_exact_cm", "gt_to_map_error_cm",
+               "hausdorff95_cm", "n_pieces", "iou", "precision", "recall", "false_floor_m2",
                "mapped_area_m2", "true_area_m2", "coverage", "rotation_error_max_deg",
                "rotation_error_mean_deg", "n_frames", "n_frames_used")
 
