@@ -6,16 +6,19 @@ and scores each map file with :func:`eval.map_import.score_floor_map`, so every 
 measured the same way. A map file is anything ``floorbench score --map`` reads (ROS map_server
 YAML + PGM, GeoJSON, floor mesh PLY, OctoMap ``.bt``) in the ``world`` or ``first-pose`` frame.
 
-Adding yours (README)::
+Adding yours (README): a module, say ``my_entrant.py`` in the current folder, ::
 
     from eval.entrants import EntrantMap, register
+    from eval.export import export_tum
 
     def my_mapper(capture_dir, out_dir, *, seed):
-        ...                                  # read capture_dir (or a TUM export of it)
-        path = out_dir / "map.yaml"          # write a map_server map, a GeoJSON, ...
-        return EntrantMap(path, map_frame="world")
+        export_tum(capture_dir, out_dir / "tum")   # or read capture.json + frames/ directly
+        ...                                         # run your mapper on out_dir / "tum"
+        return EntrantMap(out_dir / "map.yaml", map_frame="world")   # map_server, GeoJSON...
 
     register("mine", my_mapper, description="my mapper")
+
+then ``floorbench leaderboard --import my_entrant --out board``.
 
 Built in:
 

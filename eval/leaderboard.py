@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import fcntl
 import html
+import importlib
 import json
 import math
 import os
@@ -51,6 +52,10 @@ def leaderboard_cells(entrants: list[str], scenes: list[str], noises: list[str],
                       seeds: list[int], *, sensor: dict | None = None) -> list[dict]:
     """Every (entrant, scene, noise, seed) cell, canonical, in that nesting order.
 
+    An entrant registered outside :mod:`eval.entrants` has its module recorded in the cell
+    (``entrant_module``), and :func:`run_entrant_cell` imports it first, so a worker process
+    (or a Dask worker) that never saw the registration finds it.
+
     Parameters
     ----------
     entrants : list of str
@@ -76,7 +81,12 @@ def leaderboard_cells(entrants: list[str], scenes: list[str], noises: list[str],
             for seed in seeds:
                 base = canonical_cell({"scene": scene, "seed": seed, "noise": {"name": noise},
                                        "sensor": dict(sensor or {})})
-                cells.extend({"entrant": name, **base} for name in entrants)
+                for name in entrants:
+                    cell = {"entrant": name, **base}
+                    module = get_entrant(name).run.__module__
+                    if module != "eval.entrants":      # a worker imports it to register it
+                        cell["entrant_module"] = module
+                    cells.append(cell)
     return cells
 
 
@@ -149,6 +159,8 @@ def run_entrant_cell(cell: dict, keep_dir: str | None = None) -> dict:
         work = root / "cells" / key
         if work.exists():
             shutil.rmtree(work)
+        if cell.get("entrant_module"):
+            importlib.import_module(cell["entrant_module"])    # registers the entrant
         reason = get_entrant(cell["entrant"]).unavailable()   # its imports, untimed
         if reason is not None:
             raise ValueError(f"entrant {cell['entrant']!r} cannot run here: {reason}")

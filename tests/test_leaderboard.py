@@ -158,3 +158,32 @@ def test_leaderboard_command_resumes_and_writes_tables(board, capsys):
     assert main(args) == 0                                      # everything already there
     assert "0 cells run, 1 skipped" in capsys.readouterr().out
     assert main(["leaderboard", "--out", str(out), "--entrants", "nobody"]) == 2
+
+
+def test_an_entrant_from_another_module_is_found_by_a_fresh_worker(board, tmp_path,
+                                                                     monkeypatch):
+    import sys
+
+    (tmp_path / "my_entrant.py").write_text(
+        "import json\n"
+        "from eval.entrants import EntrantMap, register\n"
+        "def run(capture_dir, out_dir, *, seed=0):\n"
+        "    data = json.loads((capture_dir / 'ground_truth.geojson').read_text())\n"
+        "    path = out_dir / 'floor.geojson'\n"
+        "    path.write_text(json.dumps(data['features'][1]))\n"
+        "    return EntrantMap(path)\n"
+        "register('mine', run)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import my_entrant  # noqa: F401
+
+    cell = leaderboard_cells(["mine"], ["corner"], ["none"], [0], sensor=SENSOR)[0]
+    assert cell["entrant_module"] == "my_entrant"
+    ENTRANTS.pop("mine")                      # as a worker that never imported it
+    sys.modules.pop("my_entrant")
+    try:
+        record = run_entrant_cell(cell, str(board))
+        assert record["status"] == "ok", record["error"]
+        assert record["metrics"]["iou"] == pytest.approx(1.0)
+    finally:
+        ENTRANTS.pop("mine", None)
+        sys.modules.pop("my_entrant", None)

@@ -26,6 +26,8 @@ def run(args) -> int:
     from eval.sweep import ResultsLog, execute
     from scenes.builtin import list_scenes
 
+    for module in args.imports or []:
+        _import_entrants(module)
     entrants = _names(args.entrants) if args.entrants else list_entrants()
     runnable = []
     for name in entrants:
@@ -58,6 +60,19 @@ def run(args) -> int:
     return 1 if report.lost else 0
 
 
+def _import_entrants(module: str) -> None:
+    """Import a module that registers entrants (eval.entrants.register), from the cwd too."""
+    import importlib
+    import sys
+
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())       # spawned workers inherit sys.path
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        raise ValueError(f"--import {module}: cannot import it ({exc})") from None
+
+
 def _task():
     from eval.leaderboard import run_entrant_cell
 
@@ -82,6 +97,10 @@ def add_parser(sub) -> None:
                     "with a line naming it.")
     p.add_argument("--out", required=True, help="leaderboard folder (results kept there)")
     p.add_argument("--entrants", help="comma-separated entrant names (default all)")
+    p.add_argument("--import", dest="imports", action="append", metavar="MODULE",
+                   help="import MODULE first (a module of the current folder or installed) "
+                        "whose eval.entrants.register(...) calls add your entrants; "
+                        "repeatable")
     p.add_argument("--scenes", help="comma-separated built-in scenes (default all: '*')")
     p.add_argument("--noise", default="none,kinect",
                    help="comma-separated noise models or presets (default none,kinect)")
