@@ -616,7 +616,11 @@ def table8_sections(cells_per_seed: list[list], setup: str) -> list[Section]:
         "edge sits on the floor's extreme points and where the others fall is luck; its 3 cm "
         "truth grid adds the same luck again. The 2.7 columns here are means over placements "
         "of the truth grid (and, in the map-raster column, of the map's raster grid too); "
-        "their spreads are in metrics.json. " + RULES_EXPLAINED))
+        "their spreads are in metrics.json. The map-raster column is the larger: the "
+        "thesis's own placement starts the grid at the floor's min(x) and max(y), which for "
+        "walls parallel to the map's axes puts a pixel edge on two of them, where an "
+        "arbitrary placement leaves each wall anywhere in a pixel (a quarter pixel of error "
+        "on average). " + RULES_EXPLAINED))
     if subpixel_known:
         blocks.append(Paragraph(
             f"Sub-pixel contour at or below the thesis's value in {sum(at_or_below)} of "
