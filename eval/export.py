@@ -32,18 +32,25 @@ from pathlib import Path
 
 import numpy as np
 
-from kinect_model.atomic import replace_dir
+from kinect_model.atomic import OutputKind, replace_dir
 from kinect_model.errors import CaptureError
 from kinect_model.ply import read_ply
 from kinect_model.spec import KinectSpec
 
-__all__ = ["TUM_DEPTH_SCALE", "EXPORT_FORMATS", "ExportSummary", "capture_depth",
+__all__ = ["TUM_DEPTH_SCALE", "EXPORT_FORMATS", "TUM_FOLDER", "ROSBAG_FOLDER", "ExportSummary", "capture_depth",
            "camera_poses", "matrix_to_quaternion", "frame_times", "export_tum", "export_rosbag",
            "export_capture"]
 
 #: Stored units per metre of a TUM RGB-D depth PNG.
 TUM_DEPTH_SCALE = 5000.0
 EXPORT_FORMATS = ("tum", "rosbag")
+#: What ``floorbench export --format tum`` writes (issue 15's output rule: only such a folder,
+#: an empty one or a new one is replaced without --force).
+TUM_FOLDER = OutputKind("TUM export folder", "export.json",
+                        ("export.json", "depth.txt", "groundtruth.txt", "odometry.txt",
+                         "camera.txt", "intrinsics.json", "depth/*.png"))
+#: What ``floorbench export --format rosbag`` writes.
+ROSBAG_FOLDER = OutputKind("ROS 2 bag folder", "metadata.yaml", ("metadata.yaml", "*.db3"))
 #: Kinect camera frame (x right, y up, z back) <-> optical frame (x right, y down, z forward).
 _KINECT_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
 

@@ -33,8 +33,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["LEADERBOARD_METRICS", "leaderboard_cells", "capture_key", "run_entrant_cell",
+from kinect_model.atomic import OutputKind
+
+__all__ = ["LEADERBOARD_FOLDER", "LEADERBOARD_METRICS", "leaderboard_cells", "capture_key", "run_entrant_cell",
            "summarise", "markdown_table", "html_page", "write_leaderboard", "map_figure"]
+
+#: ``floorbench leaderboard --out``: resumed in place (results.jsonl is appended to).
+LEADERBOARD_FOLDER = OutputKind("leaderboard folder", "results.jsonl",
+                                ("results.jsonl", "leaderboard.md", "leaderboard.html",
+                                 "leaderboard.json", "figures/*", "cells/*", "captures/*",
+                                 ".lock"))
 
 #: The columns of the table: (record metric, heading, format).
 LEADERBOARD_METRICS = (

@@ -180,6 +180,16 @@ def test_rosbag_32fc1_in_metres(capture, tmp_path):
 def test_export_cli_and_errors(capture, tmp_path, capsys):
     assert main(["export", str(capture), "--out", str(tmp_path / "t")]) == 0
     assert (tmp_path / "t" / "groundtruth.txt").is_file()
+    assert main(["export", str(capture), "--out", str(tmp_path / "t")]) == 0   # its own: again
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "thesis.tex").write_text("precious")
+    assert main(["export", str(capture), "--out", str(tmp_path / "mine")]) == 2
+    assert "not a TUM export folder" in capsys.readouterr().err
+    assert (tmp_path / "mine" / "thesis.tex").read_text() == "precious"
+    assert main(["export", str(capture), "--out", str(capture)]) == 2
+    assert main(["export", str(capture), "--format", "rosbag", "--out",
+                 str(tmp_path / "t")]) == 2                     # a TUM folder is not a bag
+    capsys.readouterr()
     assert main(["export", str(tmp_path / "nothing"), "--out", str(tmp_path / "u")]) == 2
     assert "capture.json: no such file" in capsys.readouterr().err
     assert main(["export", str(capture), "--out", str(tmp_path / "v"),

@@ -158,6 +158,11 @@ def test_leaderboard_command_resumes_and_writes_tables(board, capsys):
     assert main(args) == 0                                      # everything already there
     assert "0 cells run, 1 skipped" in capsys.readouterr().out
     assert main(["leaderboard", "--out", str(out), "--entrants", "nobody"]) == 2
+    foreign = out.parent / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    assert main(["leaderboard", "--out", str(foreign), "--entrants", "floorbench-fast"]) == 2
+    assert "not a leaderboard folder" in capsys.readouterr().err
 
 
 def test_an_entrant_from_another_module_is_found_by_a_fresh_worker(board, tmp_path,

@@ -5,11 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 from eval.commands.common import console
+from eval.outputs import add_force_option
 
 
 def run(args) -> int:
-    from eval.export import export_capture
+    from eval.export import ROSBAG_FOLDER, TUM_FOLDER, export_capture
+    from eval.outputs import check_output_dir
 
+    kind = TUM_FOLDER if args.format == "tum" else ROSBAG_FOLDER
+    check_output_dir(args.out, kind, inputs=[args.capture], force=args.force)
     options = {"start_s": args.start, "frame_period_s": args.frame_period}
     if args.format == "rosbag":
         options["depth_encoding"] = args.depth_encoding
@@ -38,11 +42,14 @@ def add_parser(sub) -> None:
     p.add_argument("capture", help="simulated capture folder (capture.json + frames/)")
     p.add_argument("--format", choices=["tum", "rosbag"], default="tum",
                    help="output format (default tum)")
-    p.add_argument("--out", required=True, help="folder to write (replaced whole)")
+    p.add_argument("--out", required=True,
+                   help="folder to write; replaces only an earlier export of the same format "
+                        "(or an empty folder) unless --force, never the capture")
     p.add_argument("--depth-encoding", choices=["16UC1", "32FC1"], default="16UC1",
                    help="rosbag depth image: 16UC1 millimetres or 32FC1 metres (default 16UC1)")
     p.add_argument("--start", type=float, default=1.0, metavar="S",
                    help="timestamp of frame 0, seconds (default 1)")
     p.add_argument("--frame-period", type=float, default=1.0, metavar="S",
                    help="seconds between frames (default 1)")
+    add_force_option(p)
     p.set_defaults(func=run)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from eval.commands.common import console, err_console
 from eval.commands.sweep import directory_lock, sweep_progress
+from eval.outputs import add_force_option
 
 
 def _names(text: str) -> list[str]:
@@ -42,7 +43,10 @@ def run(args) -> int:
     sensor = {"resolution": args.resolution} if args.resolution else {}
     cells = leaderboard_cells(runnable, scenes, _names(args.noise), _seeds(args.seeds),
                               sensor=sensor)
-    out = Path(args.out)
+    from eval.leaderboard import LEADERBOARD_FOLDER
+    from eval.outputs import check_output_dir
+
+    out = Path(check_output_dir(args.out, LEADERBOARD_FOLDER, force=args.force))
     with directory_lock(out):
         log = ResultsLog(out / "results.jsonl")
         with sweep_progress("leaderboard", enabled=not args.quiet) as (on_start, on_record):
@@ -95,7 +99,9 @@ def add_parser(sub) -> None:
                     "the maps side by side) and results.jsonl into --out. Resumable: finished "
                     "cells are skipped. Entrants whose extra is not installed are skipped "
                     "with a line naming it.")
-    p.add_argument("--out", required=True, help="leaderboard folder (results kept there)")
+    p.add_argument("--out", required=True,
+                   help="leaderboard folder (results kept there; an earlier leaderboard is "
+                        "resumed, any other non-empty folder refused unless --force)")
     p.add_argument("--entrants", help="comma-separated entrant names (default all)")
     p.add_argument("--import", dest="imports", action="append", metavar="MODULE",
                    help="import MODULE first (a module of the current folder or installed) "
@@ -114,4 +120,5 @@ def add_parser(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the side-by-side figures")
     p.add_argument("--note", help="a line under the title (default: the machine)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_force_option(p)
     p.set_defaults(func=run)
