@@ -110,7 +110,7 @@ def test_tum_round_trip_through_import_depth_gives_the_same_map(capture, tum, tm
     assert abs(scores[0].iou - scores[1].iou) <= 0.005
 
 
-def test_open3d_and_evo_read_the_tum_export(tum):
+def test_open3d_reads_the_tum_export(tum):
     o3d = pytest.importorskip("open3d", reason="open3d (floorbench[open3d]) not installed",
                               exc_type=ImportError)
     intrinsic = o3d.io.read_pinhole_camera_intrinsic(str(tum / "intrinsics.json"))
@@ -118,6 +118,9 @@ def test_open3d_and_evo_read_the_tum_export(tum):
     assert intrinsic.get_focal_length()[0] == pytest.approx(SPEC.fx)
     image = np.asarray(o3d.io.read_image(str(tum / "depth" / "0000000001.000000.png")))
     assert image.dtype == np.uint16 and image.shape == (120, 160)
+
+
+def test_evo_reads_the_tum_trajectories(tum):
     file_interface = pytest.importorskip("evo.tools.file_interface",
                                          reason="evo (floorbench[evo]) not installed",
                                          exc_type=ImportError)
