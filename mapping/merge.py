@@ -17,6 +17,7 @@ from mapping.ransac import Plane
 
 __all__ = [
     "WallMatch",
+    "trim_beyond_walls",
     "wall_extent",
     "wall_mask",
     "estimate_rotation_deg",
@@ -355,6 +356,80 @@ def wall_mask(points_per_plane: Sequence[np.ndarray], planes_levelled: np.ndarra
         extent, n = wall_extent(points_per_plane[k], plane, sensor_height_m, bin_m=params.bin_m,
                                 max_gap_m=params.max_gap_m, min_height_m=params.min_height_m)
         out[k] = extent >= params.min_extent_m and n >= params.min_points
+    return out
+
+
+def trim_beyond_walls(vertices_levelled: np.ndarray, floor_vertices: np.ndarray,
+                      planes_levelled: np.ndarray, eligible: np.ndarray,
+                      points_per_plane: Sequence[np.ndarray], sensor_height_m: float, params,
+                      *, max_tilt_deg: float = 15.0) -> np.ndarray:
+    """Floor vertices just behind a wall that stands on the floor there, moved onto its plane.
+
+    Depth noise puts some floor points at a wall's foot a centimetre or two behind the wall;
+    drawn into the raster they are thin strips of false floor beyond the wall (issue 19). A
+    floor vertex is moved (horizontally) onto a wall's plane when it lies behind it by less
+    than ``params.trim_depth_m`` and the wall's own inliers reach down to the floor at its
+    place along the wall (a bin of ``params.bin_m`` with inliers between
+    ``params.min_height_m`` and ``params.trim_band_m`` above the floor, or its neighbour):
+    floor seen through a door or under a pass-through, where the wall does not stand, is
+    left alone.
+
+    Parameters
+    ----------
+    vertices_levelled : (n, 3) float, metres
+    floor_vertices : (m,) int
+        Indices of the vertices of the floor's triangles (only these move).
+    planes_levelled : (p, 4) float
+        The frame's planes, normals towards the sensor.
+    eligible : (p,) bool
+        :func:`wall_mask`.
+    points_per_plane : sequence of (n_k, 3) float
+        Each plane's inliers, levelled frame.
+    sensor_height_m : float
+    params : mapping.params.WallParams
+    max_tilt_deg : float
+        A plane is vertical when its normal is within this of horizontal.
+
+    Returns
+    -------
+    (n, 3) float
+        ``vertices_levelled`` itself when nothing moves, else a copy.
+    """
+    if params.trim_depth_m <= 0.0 or len(floor_vertices) == 0:
+        return vertices_levelled
+    out = vertices_levelled
+    index = np.unique(np.asarray(floor_vertices, dtype=np.int64))
+    sin_tilt = math.sin(math.radians(max_tilt_deg))
+    for k, plane in enumerate(np.asarray(planes_levelled, dtype=np.float64).reshape(-1, 4)):
+        if k >= len(points_per_plane) or not eligible[k]:
+            continue
+        norm = float(np.linalg.norm(plane[:3]))
+        horizontal = float(np.hypot(*plane[:2]))
+        if norm == 0.0 or abs(plane[2]) / norm > sin_tilt:
+            continue
+        n = plane[:2] / horizontal
+        along = np.array([-n[1], n[0]])
+        points = np.asarray(points_per_plane[k], dtype=np.float64).reshape(-1, 3)
+        height = points[:, 2] + sensor_height_m
+        foot = points[(height >= params.min_height_m) & (height <= params.trim_band_m)]
+        if len(foot) == 0:
+            continue
+        u_foot = foot[:, :2] @ along
+        lo = float(u_foot.min())
+        occupied = np.zeros(int((u_foot.max() - lo) / params.bin_m) + 3, dtype=bool)
+        occupied[np.floor((u_foot - lo) / params.bin_m).astype(np.int64) + 1] = True
+        occupied[1:] |= occupied[:-1].copy()
+        occupied[:-1] |= occupied[1:].copy()
+        xy = out[index, :2]
+        behind = (xy @ plane[:2] + plane[3]) / horizontal          # < 0: behind the wall
+        cell = np.floor((xy @ along - lo) / params.bin_m).astype(np.int64) + 1
+        inside = (cell >= 0) & (cell < len(occupied))
+        move = (behind < 0.0) & (behind > -params.trim_depth_m) & inside
+        move[inside] &= occupied[cell[inside]]
+        if move.any():
+            if out is vertices_levelled:
+                out = vertices_levelled.copy()
+            out[index[move], :2] -= behind[move, None] * n
     return out
 
 

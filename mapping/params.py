@@ -239,6 +239,12 @@ class WallParams:
     max_normal_residual_deg : float, degrees
         The pose from planes drops the matched wall whose normal its rotation leaves further
         than this from its partner's, and estimates again (down to the odometry's step).
+    trim_depth_m : float, metres
+        Floor vertices less than this behind a wall, where the wall stands on the floor, are
+        moved onto its plane (:func:`mapping.merge.trim_beyond_walls`); 0: off.
+    trim_band_m : float, metres
+        The wall stands on the floor at a place along it where its inliers reach below this
+        height above the floor.
     """
 
     min_extent_m: float = 0.5
@@ -247,6 +253,8 @@ class WallParams:
     max_gap_m: float = 0.1
     min_height_m: float = 0.05
     max_normal_residual_deg: float = 2.0
+    trim_depth_m: float = 0.1
+    trim_band_m: float = 0.3
 
     def __post_init__(self) -> None:
         _check_range(self, "min_extent_m", 0.0, math.inf)
@@ -255,6 +263,8 @@ class WallParams:
         _check_range(self, "max_gap_m", 0.0, math.inf)
         _check_range(self, "min_height_m", 0.0, math.inf)
         _check_positive(self, "max_normal_residual_deg")
+        _check_range(self, "trim_depth_m", 0.0, math.inf)
+        _check_positive(self, "trim_band_m")
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,13 @@ from mapping.floor import (
 )
 from mapping.map_io import read_map, write_map
 from mapping.map_planes import PlaneObservation, merge_planes
-from mapping.merge import match_walls, rotation_z, transform_to_map, wall_mask
+from mapping.merge import (
+    match_walls,
+    rotation_z,
+    transform_to_map,
+    trim_beyond_walls,
+    wall_mask,
+)
 from mapping.params import PipelineParams
 from mapping.pose import (
     along_wall_offset,
@@ -253,7 +259,12 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
         # odometry's absolute heading with all its drift.
         rotation = previous_rotation_deg + (frame.rotation_deg - previous_odometry_rotation_deg)
         rotation_from = "odometry_step"
-    vertices_map = transform_to_map(levelled, translation, rotation)
+    # False floor beyond known walls (issue 19): floor vertices a noise's width behind a wall
+    # that stands on the floor there are moved onto its plane.
+    floor_levelled = trim_beyond_walls(levelled, faces[region], pose_levelled, eligible,
+                                       all_points, floor.offset, params.walls,
+                                       max_tilt_deg=params.merge.wall_max_tilt_deg)
+    vertices_map = transform_to_map(floor_levelled, translation, rotation)
     triangles_map = vertices_map[faces[region]]
     timings["merge"] = time.perf_counter() - clock
 

@@ -148,3 +148,25 @@ def test_wall_params_are_checked():
     params = PipelineParams.from_dict({"walls": {"min_extent_m": 0.8}})
     assert params.walls.min_extent_m == 0.8
     assert dataclasses.asdict(params)["walls"]["max_normal_residual_deg"] == 2.0
+
+
+def test_floor_just_behind_a_standing_wall_is_moved_onto_it_not_through_a_door():
+    from mapping.merge import trim_beyond_walls
+
+    # the wall x = 2 (normal -x, towards the sensor at the origin) stands on the floor for
+    # y in [-1, 0.2] and [1.2, 2]; a door between y = 0.2 and 1.2 (no inliers low down)
+    wall = np.vstack([_strip(-1.0, 0.2), _strip(1.2, 2.0)])
+    lintel = _strip(0.2, 1.2)
+    lintel = lintel[lintel[:, 2] + H > 0.5]
+    floor = np.array([[2.02, -0.5, -H],      # 2 cm behind the wall: moved onto it
+                      [2.02, 0.7, -H],       # 2 cm behind, in the doorway: kept
+                      [2.5, -0.5, -H],       # half a metre behind (seen over something): kept
+                      [1.9, -0.5, -H]])      # in front: kept
+    out = trim_beyond_walls(floor, np.arange(4), PLANE[None], np.array([True]),
+                            [np.vstack([wall, lintel])], H, WallParams())
+    assert out[0] == pytest.approx([2.0, -0.5, -H])
+    assert out[1:] == pytest.approx(floor[1:])
+    assert floor[0, 0] == 2.02                               # the input is not modified
+    off = trim_beyond_walls(floor, np.arange(4), PLANE[None], np.array([True]),
+                            [wall], H, WallParams(trim_depth_m=0.0))
+    assert off is floor
