@@ -61,8 +61,8 @@ def test_committed_smoke_baseline_is_complete():
     noise model, the classroom (desks and a turn) in both modes; each case with fingerprints."""
     baseline = load_baseline(BASELINE_DIR / "smoke.json")
     names = [c["name"] for c in baseline["cases"]]
-    assert names == ["exp2", "exp2-kinect", "exp1", "exp1-kinect", "exp2-kinect-fast",
-                     "exp1-thesis-rules"]
+    assert names == ["exp2", "exp2-kinect", "exp1", "exp2-kinect-fast",
+                     "exp1-kinect-thesis-rules"]
     thesis = baseline["cases"][-1]["canonical"]["pipeline"]
     assert (thesis["raster"]["fill"], thesis["contour"]["pixel_to_world"]) == ("points", "thesis")
     assert "contour_error_cm" not in baseline["tolerances"]      # single-placement: no gate
