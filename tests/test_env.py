@@ -11,6 +11,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+import shapely
 from gymnasium.utils.env_checker import check_env
 
 from kinect_model.errors import SceneError
@@ -418,3 +419,37 @@ def test_episode_iou_equals_the_per_step_iou():
     assert 0.3 < info["iou"] < 1.0
     assert lazy.episode_iou() == info["iou"]
     assert lazy.episode_iou() == info["iou"]      # asking again rasterises nothing twice
+
+
+def test_robot_fits_the_notch_of_the_l_shaped_desk():
+    """MuJoCo collides a mesh as its convex hull; the robot's world uses convex pieces."""
+    from kinect_model.spec import KINECT_V1
+    from sim.envs.robot import RobotSim, rectilinear_boxes
+    from sim.render import DepthRenderer
+
+    office = get_scene("office")
+    desk = office.obstacles[4]
+    assert desk.name == "corner-desk"
+    assert rectilinear_boxes(desk.footprint()) == [(6.3, 4.0, 7.9, 4.6), (7.3, 4.6, 7.9, 5.2)]
+    robot = RobotSim(office, KINECT_V1.with_resolution(80, 60))
+    grid = WorldGrid(office)
+    # every cell around the notch (x 6.3-7.3, y 4.6-5.2) whose centre lies on the free floor
+    # 1 cm more than the robot's radius from its edge is free in physics
+    xs, ys = grid.centres()
+    box = (xs > 5.8) & (xs < 7.3) & (ys > 4.4) & (ys < 5.4)
+    x, y = xs[box], ys[box]
+    clear = shapely.contains_xy(grid.floor, x, y) & (
+        shapely.distance(grid.floor.boundary, shapely.points(x, y)) > 0.175 + 0.01)
+    assert clear.sum() > 20
+    assert np.any((x[clear] > 6.4) & (x[clear] < 7.2) & (y[clear] > 4.7) & (y[clear] < 5.1))
+    assert all(robot.free_at(a, b) for a, b in zip(x[clear], y[clear]))
+    assert not robot.free_at(7.0, 4.3)                    # on the desk
+    # and the Kinect sees the same surfaces as in the scene's own model (the desk's mesh)
+    renderer = DepthRenderer(office, KINECT_V1.with_resolution(80, 60), workers=1)
+    for x, y, yaw in [(6.8, 4.95, 0.0), (7.0, 3.3, 90.0), (5.5, 4.8, 0.0)]:
+        robot.set_pose(x, y, math.radians(yaw))
+        pose = robot.sensor_pose()
+        ours, _, _ = robot.cast(pose)
+        theirs = renderer.render(pose)
+        np.testing.assert_array_equal(ours > 0, theirs > 0)
+        np.testing.assert_allclose(ours, theirs, atol=1e-5)

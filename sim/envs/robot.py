@@ -7,6 +7,14 @@ it makes is a collision with a wall or an obstacle). The Kinect is not a MuJoCo 
 ray cast with ``mujoco.mj_multiRay`` from the sensor's pose on the robot, excluding the robot's
 own body, with the rays of :meth:`KinectSpec.pixel_rays` (as :class:`sim.render.DepthRenderer`).
 
+MuJoCo collides a mesh geom as its convex hull, so a non-convex obstacle (the office's L-shaped
+desk) would stop the robot in its notch, where the navigation ground truth
+(:mod:`sim.envs.floor_grid`) has free floor. The robot's world therefore builds each non-convex
+polygon obstacle from convex pieces: boxes where its edges are axis-aligned in its own frame
+(cheaper to ray cast than the mesh, too: at 160x120 the L-desk's mesh was a fifth to a third
+of the office's ray cast), else its constrained Delaunay triangles as prisms. The surface the
+Kinect sees is the same.
+
 A motion is a target pose (x, y, yaw) reached by a velocity command proportional to the
 remaining error (capped at ``max_speed_m_s`` / ``max_turn_rad_s``), integrated by MuJoCo. When
 the target is reached the pose is set to the target exactly (so a discrete 0.25 m step is 0.25 m
@@ -22,10 +30,11 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+import shapely
 
 from kinect_model.spec import TILT_LIMIT_DEG, KinectSpec
-from scenes.model import Pose, Scene
-from sim.mjcf import scene_to_mjcf
+from scenes.model import PolygonObstacle, Pose, Scene
+from sim.mjcf import prism_mesh, scene_to_mjcf
 from sim.render import RayCaster
 
 __all__ = ["MotionResult", "RobotParams", "RobotSim", "robot_mjcf"]
@@ -94,6 +103,7 @@ def robot_mjcf(scene: Scene, params: RobotParams = RobotParams()) -> str:
     world = root.find("worldbody")
     if world is None:
         raise ValueError("the scene's MJCF has no <worldbody>")
+    _convex_pieces(root, world, scene)
     body = ET.SubElement(world, "body", name="robot", pos="0 0 0")
     ET.SubElement(body, "joint", name="robot_x", type="slide", axis="1 0 0", damping="0")
     ET.SubElement(body, "joint", name="robot_y", type="slide", axis="0 1 0", damping="0")
@@ -111,6 +121,71 @@ def robot_mjcf(scene: Scene, params: RobotParams = RobotParams()) -> str:
         ET.SubElement(actuators, "velocity", name=f"{joint}_vel", joint=joint,
                       kv=f"{gain:.9g}", ctrllimited="false")
     return ET.tostring(root, encoding="unicode")
+
+
+def _fmt(*values: float) -> str:
+    return " ".join(f"{float(v):.9g}" for v in values)
+
+
+def rectilinear_boxes(polygon) -> list[tuple[float, float, float, float]] | None:
+    """Axis-aligned boxes ``(x0, y0, x1, y1)`` whose union is ``polygon``, or None.
+
+    The grid of the vertices' distinct x and y cuts the polygon into cells; the cells inside
+    are merged along each row of the grid. None when an edge is not axis-aligned.
+    """
+    xy = np.asarray(polygon.exterior.coords)
+    d = np.diff(xy, axis=0)
+    if not np.all((np.abs(d[:, 0]) < 1e-9) | (np.abs(d[:, 1]) < 1e-9)):
+        return None
+    xs, ys = np.unique(np.round(xy[:, 0], 9)), np.unique(np.round(xy[:, 1], 9))
+    boxes = []
+    for y0, y1 in zip(ys[:-1], ys[1:]):
+        centres = (xs[:-1] + xs[1:]) / 2
+        inside = shapely.contains_xy(polygon, centres, np.full(len(centres), (y0 + y1) / 2))
+        k = 0
+        while k < len(inside):
+            if not inside[k]:
+                k += 1
+                continue
+            start = k
+            while k < len(inside) and inside[k]:
+                k += 1
+            boxes.append((float(xs[start]), float(y0), float(xs[k]), float(y1)))
+    return boxes
+
+
+def _convex_pieces(root: ET.Element, world: ET.Element, scene: Scene) -> None:
+    """Replace each non-convex polygon obstacle's mesh geom by convex pieces (in place)."""
+    asset = root.find("asset")
+    for i, obstacle in enumerate(scene.obstacles):
+        if not isinstance(obstacle, PolygonObstacle):
+            continue
+        footprint = obstacle.footprint()
+        if footprint.convex_hull.area - footprint.area <= 1e-9 * footprint.area:
+            continue                                     # convex: the mesh's hull is itself
+        name = f"obstacle_{i}"
+        geom = world.find(f"geom[@name='{name}']")
+        if geom is None:
+            raise ValueError(f"the scene's MJCF has no geom {name!r}")
+        rgba = geom.get("rgba")
+        world.remove(geom)
+        z0, z1 = float(obstacle.z0_m), float(obstacle.height_m)
+        boxes = rectilinear_boxes(footprint)
+        if boxes is not None:
+            for k, (x0, y0, x1, y1) in enumerate(boxes):
+                ET.SubElement(world, "geom", name=f"{name}_part{k}", type="box",
+                              pos=_fmt((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2),
+                              size=_fmt((x1 - x0) / 2, (y1 - y0) / 2, (z1 - z0) / 2),
+                              rgba=rgba)
+            continue
+        triangles = shapely.constrained_delaunay_triangles(footprint).geoms
+        for k, triangle in enumerate(triangles):
+            vertices, faces = prism_mesh(triangle, z1, z0=z0)
+            ET.SubElement(asset, "mesh", name=f"{name}_part{k}_mesh",
+                          vertex=" ".join(_fmt(*v) for v in vertices),
+                          face=" ".join(f"{a} {b} {c}" for a, b, c in faces))
+            ET.SubElement(world, "geom", name=f"{name}_part{k}", type="mesh",
+                          mesh=f"{name}_part{k}_mesh", rgba=rgba)
 
 
 @dataclass(frozen=True)
