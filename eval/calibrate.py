@@ -671,7 +671,7 @@ def _length_update(real: list, sim: list, length: float) -> float:
 
 
 def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
-                    start=None, progress=None) -> tuple[object, dict, dict]:
+                    start=None, progress=None, simulate=None) -> tuple[object, dict, dict]:
     """Fit a full issue-18 :class:`kinect_model.noise.KinectNoise` to real frames.
 
     Parameters
@@ -683,6 +683,11 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
     start : KinectNoise, optional
         The first guess (:func:`default_start` by default).
     progress : callable(done, total), optional
+    simulate : callable(noise) -> RealFrames, optional
+        The simulated frames of a model at the real poses; each frame's plane alone
+        (:func:`plane_replica_frames`) by default. A replica with the scene's objects (e.g.
+        :func:`eval.realism.render_replica` of the TUM cabinet) lets shadows and depth edges
+        come from the geometry rather than from the dropout's base rate.
 
     Returns
     -------
@@ -710,15 +715,17 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
     noise = replace(noise, border=border, dropout=dropout,
                     pattern=replace(noise.pattern, bowl_px=fitted["bowl_px"],
                                     band_px=max(fitted["band_px"], 0.0)))
+    if simulate is None:
+        def simulate(model):
+            return plane_replica_frames(frames, planes, model, seed=seed)
+
     sim, history = None, []
     for it in range(iterations):
-        sim = measure_statistics(plane_replica_frames(frames, planes, noise, seed=seed),
-                                 rng=seed, border=real["border"])
+        sim = measure_statistics(simulate(noise), rng=seed, border=real["border"])
         noise = _update(noise, real, sim, history)
         if progress is not None:
             progress(it + 1, iterations + 1)
-    sim = measure_statistics(plane_replica_frames(frames, planes, noise, seed=seed), rng=seed,
-                             border=real["border"])
+    sim = measure_statistics(simulate(noise), rng=seed, border=real["border"])
     if progress is not None:
         progress(iterations + 1, iterations + 1)
     return noise, real, sim
@@ -805,6 +812,13 @@ def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
     """Move the logistic curves' 50 % points so the shares without a reading in the steepest
     bins (incidence 75-80 deg, depth 3.5-4.5 m) match: a Newton step on the share."""
     out = {}
+    r, m = (real.get("invalid_by_incidence") or [None])[0], (sim.get("invalid_by_incidence")
+                                                              or [None])[0]
+    if r and m and r["invalid"] is not None and m["invalid"] is not None:
+        # the base rate from the frontal bin (0-60 deg), where angle and range drop nothing
+        base = dropout.base_probability + (r["invalid"] - m["invalid"]) / max(
+            1e-3, 1.0 - dropout.base_probability)
+        out["base_probability"] = float(np.clip(base, 0.0, 0.5))
     for key, index, centre, field, width in (
             ("invalid_by_incidence", 3, 77.5, "incidence50_deg", dropout.incidence_width_deg),
             ("invalid_by_range", 2, 4.0, "range50_m", dropout.range_width_m)):

@@ -105,17 +105,20 @@ def render_replica(frames: RealFrames, scene, noise, *, seed: int = 0,
 # Targets (issue 18)
 
 
-def _rel(real, sim, tolerance):
+def _rel(real, sim, tolerance, floor=0.0):
+    """Within ``tolerance`` of ``real`` (relative), or within ``floor`` (absolute: a value
+    near 0 has no useful relative tolerance)."""
     if real is None or sim is None:
         return None
-    return abs(sim - real) <= tolerance * abs(real)
+    return abs(sim - real) <= max(tolerance * abs(real), floor)
 
 
 def check_targets(real: dict, sim: dict, *, tolerance: float = 0.2) -> dict:
     """Which statistics of ``sim`` are within the issue's targets of ``real``.
 
-    Relative ``tolerance`` (0.2; 0.3 held out) for amounts, 2 points (3 held out) for shares of
-    pixels, 0.1 at every lag for the autocorrelations, 0.3 deg for the floor normal error's
+    Relative ``tolerance`` (0.2; 0.3 held out) for amounts (or absolutely 0.1 cm for the
+    height error, 0.5 mm for the sd, 0.01 px for the pattern, where the real value is near 0),
+    2 points (3 held out) for shares of pixels, 0.1 at every lag for the autocorrelations, 0.3 deg for the floor normal error's
     median. Returns ``{statistic: True / False / None (not measured)}``.
     """
     points = 0.02 if tolerance <= 0.2 else 0.03
@@ -134,17 +137,18 @@ def check_targets(real: dict, sim: dict, *, tolerance: float = 0.2) -> dict:
 
     out["autocorrelation_rows"] = lags("autocorrelation_rows")
     out["autocorrelation_columns"] = lags("autocorrelation_columns")
-    out["pattern_sd_px"] = _rel(real.get("pattern_sd_px"), sim.get("pattern_sd_px"), tolerance)
+    out["pattern_sd_px"] = _rel(real.get("pattern_sd_px"), sim.get("pattern_sd_px"), tolerance,
+                                0.01)
     if "normal_error_deg" in real and "normal_error_deg" in sim:
         out["normal_error_median"] = (abs(real["normal_error_deg"]["median"]
                                           - sim["normal_error_deg"]["median"]) <= 0.3)
         out["height_error_mean"] = _rel(real["height_error_cm"]["mean"],
-                                        sim["height_error_cm"]["mean"], tolerance)
+                                        sim["height_error_cm"]["mean"], tolerance, 0.1)
     out["within_1p5cm_2p5_3p5"] = share(real.get("within_1p5cm_2p5_3p5"),
                                         sim.get("within_1p5cm_2p5_3p5"))
     for band in ("1.8-2.5", "2.5-3.5"):
         out[f"sd_{band}"] = _rel(real.get("sd_mm", {}).get(band), sim.get("sd_mm", {}).get(band),
-                                 tolerance)
+                                 tolerance, 0.5)
     for key in ("invalid_by_incidence", "invalid_by_range"):
         for r, m in zip(real.get(key) or [], sim.get(key) or []):
             name = f"{key}_{r['low']:g}-{r['high']:g}"
@@ -226,6 +230,8 @@ def run_realism(real_dir: str | Path, out_dir: str | Path, *,
         simulated[name] = sim_frames
         say(f"measuring {name}")
         sims[name] = measure_statistics(sim_frames, rng=seed)
+        if scene is None:
+            sims[name]["edge_invalid"] = None    # a lone plane has no depth edges to compare
     summary = {
         "experiment": "realism", "real_dir": str(real_path), "n_frames": len(frames.depths),
         "replica": replica, "seed": seed, "renderer": backend if scene is not None else None,

@@ -19,6 +19,23 @@ The models of the Kinect v1 (each usable on its own, and composed by :class:`Kin
 - :class:`DisparityQuantisation`: disparity ``fx * b / z`` in steps of 1/8 pixel, so the depth
   step is ``z^2 / (8 fx b)``: 2.8 mm at 1 m, 35 mm at 3.5 m (Khoshelham & Oude Elberink 2012).
 
+What white per-pixel noise cannot show (issue 18, measured on real TUM/NYU frames by
+``floorbench calibrate``), each a part of :class:`KinectNoise` that the ``kinect`` preset leaves
+as it was:
+
+- :class:`CorrelatedAxialNoise`: Nguyen's sigma times a field correlated over the matching
+  window (exponential autocorrelation, :func:`correlated_field`), the quantisation's variance
+  taken out of the fit (it was measured on quantised data);
+- :class:`FixedPattern`: a per-device disparity offset (bowl plus vertical bands, from
+  ``device_seed``), the same in every frame;
+- :class:`GradualDropout`: readings lost with a probability rising logistically with incidence
+  and range (no hard cut);
+- :class:`RegistrationBorder`: the always-invalid band along the edges;
+- :class:`EdgeLateralNoise`: the lateral error only near depth discontinuities.
+
+The calibrated preset ``kinect-v1-real`` (:data:`NOISE_PRESETS`, a TOML file in
+``kinect_model/presets``) uses them all; ``noise_from_name("kinect-v1-real")`` loads it.
+
 ``theta`` is the incidence angle: between the surface normal and the pixel's viewing ray (at
 the image centre this is Nguyen's angle to the optical axis; elsewhere it is the angle the
 measurement physically depends on; a floor seen by a level sensor is not at 90°).

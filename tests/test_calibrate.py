@@ -156,3 +156,21 @@ def test_calibrate_refuses_a_folder_that_is_no_known_layout(tmp_path, capsys):
     assert main(["calibrate", str(tmp_path / "empty"), "--out", str(tmp_path / "x.toml")]) == 2
     err = capsys.readouterr().err
     assert "not a TUM" in err and len(err.strip().splitlines()) == 1
+
+
+def test_realism_of_ideal_frames_against_the_ideal_model_meets_every_target(tmp_path):
+    from eval.realism import run_realism
+
+    _write_tum(tmp_path / "tum", _frames(NoNoise()))
+    summary = run_realism(tmp_path / "tum", tmp_path / "out", noises=("none", "kinect"),
+                          load_options={"intrinsics": SPEC.intrinsics, "max_frames": 2})
+    assert summary["replica"] == "plane" and summary["tolerance"] == 0.3
+    ideal = summary["sim"]["none"]
+    assert abs(ideal["height_error_cm"]["mean"]) < 0.01     # the PNG's 0.2 mm steps only
+    assert summary["targets"]["none"]["height_error_mean"] is True
+    assert summary["targets"]["none"]["border_share"] is True
+    # the old model's white noise is uncorrelated: far from the ideal frames' statistics
+    assert summary["sim"]["kinect"]["within_1p5cm_2p5_3p5"] < ideal["within_1p5cm_2p5_3p5"]
+    text = (tmp_path / "out" / "realism.md").read_text()
+    assert "| statistic | real | `none` | `kinect` |" in text
+    assert (tmp_path / "out" / "realism.png").stat().st_size > 10000

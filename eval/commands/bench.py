@@ -61,7 +61,8 @@ SENSOR_STAGES = ("render_with_normals", "projector_visibility", "noise", "grid_m
                  "write_ply", "total")
 
 
-def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast", "gl")) -> dict:
+def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast", "gl"),
+                 noise_name: str = "kinect") -> dict:
     """Time the sensor path of one frame per depth backend; returns the JSON-ready result.
 
     The backends' runs are interleaved (raycast, gl, raycast, ...) so a change in the machine's
@@ -73,7 +74,7 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
 
     from kinect_model.fusion import fusion_mesh
     from kinect_model.mesh import organized_mesh
-    from kinect_model.noise import KinectNoise
+    from kinect_model.noise import noise_from_name
     from kinect_model.ply import write_ply
     from kinect_model.spec import KINECT_V1
     from scenes.builtin import get_scene
@@ -81,7 +82,7 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
 
     scene = get_scene("classroom")
     pose = scene.trajectory(None).poses[0]
-    noise = KinectNoise()
+    noise = noise_from_name(noise_name)      # "kinect", or the calibrated "kinect-v1-real"
     renderers, skipped = {}, {}
     for backend in backends:
         try:
@@ -141,7 +142,8 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
     top = per_backend[first]
     return {
         "suite": "sensor",
-        "what": "one 640x480 classroom frame, kinect noise, pose -> grid PLY on disk",
+        "what": f"one 640x480 classroom frame, {noise_name} noise, pose -> grid PLY on disk",
+        "noise": noise_name,
         "repeats": repeats,
         "backends": per_backend,
         "skipped": skipped,
@@ -282,7 +284,8 @@ def run(args) -> int:
             console.print(f"{suite}: fast {1000 * result['fast']['total']['median']:.1f} ms, "
                           f"faithful {result['faithful']['total']['median']:.2f} s per frame")
             continue
-        result = bench_sensor(args.repeats, args.seed)
+        result = bench_sensor(args.repeats, args.seed,
+                              noise_name=getattr(args, "sensor_noise", None) or "kinect")
         results[suite] = {**info, **result}
         text = _replace_section(text, suite, sensor_markdown(result, info))
         for backend, row in result["backends"].items():
@@ -305,6 +308,9 @@ def add_parser(sub) -> None:
     p.add_argument("--repeats", type=int, default=7, help="runs per measurement (default 7)")
     p.add_argument("--env-steps", type=int, default=300,
                    help="env suite: steps per row on the frontier path (default 300)")
+    p.add_argument("--sensor-noise", default="kinect", choices=["kinect", "kinect-v1-real"],
+                   help="sensor suite: the noise model (default kinect; kinect-v1-real: the "
+                        "calibrated full model of issue 18)")
     p.add_argument("--out", default="BENCHMARKS.md", help="markdown file (default BENCHMARKS.md)")
     p.add_argument("--json", default="benchmarks.json",
                    help="JSON results (default benchmarks.json)")

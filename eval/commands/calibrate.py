@@ -13,8 +13,8 @@ Source: {source} ({n} frames{every}; layout {layout}), seed {seed}, {iterations}
 Made by: floorbench calibrate {command}
 The statistics (eval/calibrate.py) were measured on the real frames with the project's
 plane fitting (mapping.ransac), then the model was fitted by simulating each frame's
-reference plane at the frame's real pose and updating the parameters from the ratio of real
-to simulated statistics; border and dropout were fitted directly. [calibration] lists the
+replica ({replica}) at the frame's real pose and updating the parameters from the ratio of
+real to simulated statistics; border and dropout were fitted directly first. [calibration] lists the
 real and the calibrated statistics."""
 
 
@@ -63,14 +63,28 @@ def run(args) -> int:
         frames = replace(frames, depths=frames.depths[::args.every],
                          names=frames.names[::args.every],
                          poses=None if frames.poses is None else frames.poses[::args.every])
+    simulate = None
+    replica = args.replica
+    if replica == "auto":
+        replica = ("tum-cabinet" if Path(args.real_dir).resolve().name == "tum_fr3_cabinet"
+                   and frames.poses is not None and frames.world_up is not None else "plane")
+    if replica == "tum-cabinet":
+        from eval.realism import render_replica, tum_cabinet_scene
+
+        scene = tum_cabinet_scene()
+
+        def simulate(model):
+            return render_replica(frames, scene, model, seed=args.seed, backend=args.renderer)
+
     with progress_bar("calibrate", args.iterations + 1) as update:
         noise, real, sim = calibrate_noise(frames, iterations=args.iterations, seed=args.seed,
-                                           progress=update)
+                                           progress=update, simulate=simulate)
     out = Path(args.out)
     header = _HEADER.format(
         source=Path(args.real_dir).name, n=len(frames.depths),
         every=f", every {args.every}th" if args.every > 1 else "",
         layout=args.layout or "detected", seed=args.seed, iterations=args.iterations,
+        replica=replica,
         command=_command_line(args))
     extra = {"calibration": {"source": str(args.real_dir), "frames": len(frames.depths),
                              "date": datetime.date.today().isoformat(),
@@ -99,7 +113,7 @@ def _command_line(args) -> str:
     if args.intrinsics is not None:
         parts += ["--intrinsics", *(f"{v:g}" for v in args.intrinsics)]
     parts += ["--every", str(args.every), "--iterations", str(args.iterations),
-              "--seed", str(args.seed)]
+              "--replica", str(args.replica), "--seed", str(args.seed)]
     return " ".join(parts)
 
 
@@ -141,4 +155,10 @@ def add_parser(sub) -> None:
     p.add_argument("--iterations", type=int, default=5, metavar="N",
                    help="rounds of simulate-measure-update (default 5)")
     p.add_argument("--json", default=None, help="also write the statistics as JSON here")
+    p.add_argument("--replica", choices=["auto", "tum-cabinet", "plane"], default="auto",
+                   help="what the model is simulated against: tum-cabinet (floor + box, "
+                        "rendered), plane (each frame's plane, analytic); default auto: "
+                        "tum-cabinet for tum_fr3_cabinet, else plane")
+    p.add_argument("--renderer", choices=["raycast", "gl"], default="raycast",
+                   help="depth backend of the tum-cabinet replica (default raycast)")
     p.set_defaults(func=run)
