@@ -7,8 +7,8 @@ its odometry, and ORs the frame's floor into its map. With ``mapped_floor_only=T
 move where its own map says there is floor: false floor then shows up as collisions, missed
 floor as refused moves.
 
-Environments (registered through Gymnasium's ``gymnasium.envs`` entry point, and by
-:func:`sim.envs.register_envs`):
+Environments (registered by :func:`sim.envs.register_envs`, which ``import sim`` runs; with no
+import, ``gymnasium.make("sim:floorbench/MappedFloorNav-v1")``):
 
 - ``floorbench/MappedFloorNav-v1`` (:class:`MappedFloorNavEnv`): reach a point goal (PointNav,
   Anderson et al. 2018) and call ``stop`` within ``success_distance_m`` of it.
@@ -27,7 +27,9 @@ v1
     ``stop`` that is not a success ends the episode as a failure and costs
     ``failed_stop_penalty`` (2.5). The exact observed floor behind ``info["iou"]`` is no
     longer computed every step (``iou_every_step=False``; :meth:`MappedFloorEnv.episode_iou`
-    gives it on demand, the same number). Optional OpenGL depth (``renderer="gl"``).
+    gives it on demand, the same number). Optional OpenGL depth (``renderer="gl"``). The
+    robot's world builds non-convex obstacles from convex pieces (MuJoCo collided the
+    office's L-desk as its convex hull; :mod:`sim.envs.robot`), so v0 ids changed there too.
 v0
     First version: Discrete(stop, forward 0.25 m, turn left 10 deg, turn right 10 deg) or a
     normalised Box (v, omega); 160x120 depth; fast mapping at 5 cm; egocentric 64x64 map crop
