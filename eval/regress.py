@@ -19,9 +19,11 @@ tolerance (``metric`` is ``"stage <name>"``, so a broken stage is named even whe
 moved), and a ``worse`` ``"stage score"`` verdict when a case's summary rotation errors are not
 those of its own per-pair errors (a maximum over signed errors). The gate on the map's quality
 is the stable primary score ``boundary_error_cm``, never the single-placement
-``contour_error_cm`` (which moves by a pixel with the grid's placement). A case keeps the parameters of its definition, not their canonical form, so that
-a parameter added to the code later takes its default instead of invalidating the baseline (the
-canonical form is kept for the record and reported when it changed).
+``contour_error_cm`` (which moves by a pixel with the grid's placement).
+
+A case keeps the parameters of its definition, not their canonical form, so that a parameter
+added to the code later takes its default instead of invalidating the baseline (the canonical
+form is kept for the record and reported when it changed).
 """
 
 from __future__ import annotations

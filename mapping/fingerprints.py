@@ -50,10 +50,10 @@ STAGE_ORDER = ("decimate", "ransac", "floor", "region_growing", "rotation", "com
 
 #: How far a fingerprint value may move (either way) before its stage counts as changed:
 #: ``("exact",)`` for counts of things and labels; ``("relative", r, m)`` for sizes (a share
-#: ``r`` of the baseline, at least ``m``: one face for counts); ``("absolute", a)`` in the value's unit; ``("angle", deg)`` for
-#: unit normals. Sizes get a little room so that a platform's last-bit float differences (a
-#: RANSAC inlier on the threshold) do not fail a check; every mutation the issue lists moves
-#: them by far more (see tests/mutants/run_mutants.py).
+#: ``r`` of the baseline, at least ``m``: one face for counts); ``("absolute", a)`` in the
+#: value's unit; ``("angle", deg)`` for unit normals. Sizes get a little room so that a
+#: platform's last-bit float differences (a RANSAC inlier on the threshold) do not fail a
+#: check; every mutation the issue lists moves them by far more (tests/mutants/run_mutants.py).
 FINGERPRINT_TOLERANCES: dict[tuple[str, str], tuple] = {
     ("decimate", "faces"): ("relative", 0.002, 1),
     ("ransac", "planes"): ("exact",),

@@ -78,6 +78,7 @@ def kinect_classroom(tmp_path_factory):
     return out, faithful, fast
 
 
+@pytest.mark.slow
 def test_fast_mode_refuses_plane_rotation_and_records_what_it_used(kinect_classroom, tmp_path):
     from mapping.map_io import write_map
 
@@ -96,6 +97,7 @@ def test_fast_mode_refuses_plane_rotation_and_records_what_it_used(kinect_classr
     assert {f["fingerprint"]["rotation"]["source"] for f in data["frames"]} == {"odometry"}
 
 
+@pytest.mark.slow
 def test_fast_mode_refuses_plane_rotation_on_the_command_line(kinect_classroom, tmp_path, capsys):
     from eval.cli import main
 
@@ -112,6 +114,7 @@ KINECT_MAP_IOU_WITH_TRUTH = 0.94
 KINECT_FAST_FAITHFUL_IOU = 0.93
 
 
+@pytest.mark.slow
 def test_fast_and_faithful_agree_under_kinect_noise_with_plane_rotation(kinect_classroom,
                                                                         tmp_path):
     """At 320x240 single frames differ more (the faithful frame is decimated to 6000 faces,

@@ -206,8 +206,9 @@ def add_parser(sub) -> None:
         epilog="Besides the metrics, every pipeline stage's fingerprint (mapping/fingerprints.py: "
                "planes, floor faces, rotations, common points, raster cells, contour pieces) is "
                "compared with the baseline's; a stage that moved fails the check by name. "
-               "Suites: smoke (every stage, fast and faithful, run by CI); full (every built-in scene "
-               "x 3 noise settings x 3 seeds, for a cluster: --scheduler tcp://HOST:8786).")
+               "Suites: smoke (every stage, fast and faithful, run by CI); full (every built-in "
+               "scene x 3 noise settings x 3 seeds, for a cluster: --scheduler "
+               "tcp://HOST:8786).")
     p.add_argument("--suite", default="smoke", help="suite name (default smoke)")
     p.add_argument("--baseline", metavar="JSON",
                    help="a baseline file instead of eval/baselines/SUITE.json (its definition "
