@@ -248,3 +248,40 @@ def test_apartments_have_three_to_six_furnished_rooms(seed):
     poses = scene.trajectory().poses
     assert len(poses) >= 3
     assert min(observed_floor(scene, p, SPEC).area for p in poses) >= 0.3
+
+
+# --------------------------------------------------------------------------------------------
+# floorbench run --scene-file
+# --------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_run_scene_file_writes_the_full_report(tmp_path):
+    from eval.cli import main
+
+    scene = tmp_path / "hall.json"
+    scene.write_text(json.dumps({
+        "name": "hall-v1", "outline": ROOM, "wall_height_m": 2.5,
+        "obstacles": [{"type": "table", "name": "t", "center": [4.5, 2.0]}],
+        "trajectories": [{"name": "a", "poses": [
+            {"x": 1.0, "y": 2.0, "yaw_deg": 0.0, "height_m": 0.64, "tilt_deg": -15.0}]}]}))
+    out = tmp_path / "out"
+    assert main(["run", "exp2", "--scene-file", str(scene), "--resolution", "160x120",
+                 "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["extra"]["experiment"] == "hall-v1" and metrics["iou"] > 0.8
+    assert (out / "report.md").read_text().count("hall-v1") >= 1
+    assert (out / "report.html").exists()
+    manifest = json.loads((out / "capture" / "capture.json").read_text())
+    assert len(manifest["frames"]) == 1
+
+
+def test_run_scene_file_mistakes_are_one_line_and_exit_2(tmp_path, capsys):
+    from eval.cli import main
+
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(_scene([{"type": "table", "center": [3, 2], "size": [1]}])))
+    assert main(["run", "exp2", "--scene-file", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: obstacles[0].size must be a list of 2 numbers" in " ".join(err.split())
+    assert main(["run", "table8", "--scene-file", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "--scene-file runs exp1's or exp2's" in " ".join(capsys.readouterr().err.split())
