@@ -711,16 +711,12 @@ class EdgeLateralNoise(LateralNoise):
         _check_number("edge_jump_ratio", self.edge_jump_ratio, strict=True)
 
     def _perturb(self, depth, valid, rng, frame):
-        from scipy.ndimage import binary_dilation
-
         height, width = depth.shape
         draw = rng.standard_normal((2, height, width))       # as LateralNoise: every pixel
         edge = depth_edges(depth, self.edge_jump_ratio)
         # missing readings next to a reading are edges too (a silhouette's far side)
-        edge |= ~valid & binary_dilation(valid)
-        reach = int(self.reach_px)
-        near = binary_dilation(edge, np.ones((2 * reach + 1, 2 * reach + 1), dtype=bool)) \
-            if reach else edge
+        edge |= ~valid & _dilate(valid, 1)
+        near = _dilate(edge, int(self.reach_px))
         rows, cols = np.nonzero(near)
         if rows.size == 0:
             return depth
@@ -731,6 +727,24 @@ class EdgeLateralNoise(LateralNoise):
         out = depth.copy()
         out[rows, cols] = depth[src_rows.astype(np.intp), src_cols.astype(np.intp)]
         return out
+
+
+def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
+    """``mask`` grown by ``reach`` pixels in a square (a (2 reach + 1)^2 binary dilation), by
+    shifted ORs along each axis (several times faster than scipy's general dilation)."""
+    out = mask.copy()
+    for axis in (0, 1):
+        grown = out.copy()
+        n = out.shape[axis]
+        for k in range(1, min(reach, n - 1) + 1):
+            if axis == 0:
+                grown[k:] |= out[:-k]
+                grown[:-k] |= out[k:]
+            else:
+                grown[:, k:] |= out[:, :-k]
+                grown[:, :-k] |= out[:, k:]
+        out = grown
+    return out
 
 
 def _logistic(x: np.ndarray) -> np.ndarray:
