@@ -147,7 +147,8 @@ def test_leaderboard_command_resumes_and_writes_tables(board, capsys):
     args = ["leaderboard", "--out", str(out), "--entrants", "floorbench-fast",
             "--scenes", "corner", "--noise", "none", "--seeds", "0",
             "--resolution", "160x120", "--workers", "1", "--quiet"]
-    assert main(args) == 0
+    # the folder holds the tests' captures and cells but no results.jsonl yet: --force once
+    assert main(args + ["--force"]) == 0
     text = capsys.readouterr().out
     assert "| none | floorbench-fast | 1 |" in text
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
