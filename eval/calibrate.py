@@ -802,9 +802,19 @@ def _update(noise, real: dict, sim: dict, history: list):
         if slope < 0:
             pattern = replace(pattern, offset_px=float(pattern.offset_px
                                                        - 100.0 * error / slope))
+    # vertical bands correlate the residual along the columns at every lag: too much
+    # correlation 8 rows apart means too strong bands
+    r8, s8 = (real.get("autocorrelation_columns") or [None] * 4)[-1], \
+        (sim.get("autocorrelation_columns") or [None] * 4)[-1]
+    if r8 is not None and s8 is not None and pattern.band_px > 0 and abs(s8 - r8) > 0.03:
+        pattern = replace(pattern, band_px=pattern.band_px * (0.7 if s8 > r8 else 1.25))
     dropout = noise.dropout
     if isinstance(dropout, GradualDropout):
         dropout = replace(dropout, **_dropout_shift(dropout, real, sim))
+        ratio = _ratio(real.get("edge_invalid"), sim.get("edge_invalid"))
+        if ratio is not None:
+            dropout = replace(dropout, edge_probability=float(np.clip(
+                dropout.edge_probability * ratio, 0.0, 1.0)))
     return replace(noise, axial=axial, pattern=pattern, dropout=dropout)
 
 
@@ -819,6 +829,15 @@ def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
         base = dropout.base_probability + (r["invalid"] - m["invalid"]) / max(
             1e-3, 1.0 - dropout.base_probability)
         out["base_probability"] = float(np.clip(base, 0.0, 0.5))
+    r70 = (real.get("invalid_by_incidence") or [None] * 5)[2]
+    if r70 and r70["invalid"] is not None and dropout.incidence50_deg > 72.5:
+        # the curve's width from the 70-75 deg bin: L((72.5 - i50) / w) = the share lost
+        # to the angle there (the base rate taken out); half a step in log space
+        q = (r70["invalid"] - dropout.base_probability) / max(1e-3, 1 - dropout.base_probability)
+        if 1e-3 < q < 0.5:
+            width = (72.5 - dropout.incidence50_deg) / math.log(q / (1 - q))
+            out["incidence_width_deg"] = float(np.clip(
+                math.sqrt(dropout.incidence_width_deg * width), 0.2, 10.0))
     for key, index, centre, field, width in (
             ("invalid_by_incidence", 3, 77.5, "incidence50_deg", dropout.incidence_width_deg),
             ("invalid_by_range", 2, 4.0, "range50_m", dropout.range_width_m)):
