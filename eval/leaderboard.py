@@ -35,8 +35,8 @@ import numpy as np
 
 from kinect_model.atomic import OutputKind
 
-__all__ = ["LEADERBOARD_FOLDER", "LEADERBOARD_METRICS", "leaderboard_cells", "capture_key", "run_entrant_cell",
-           "summarise", "markdown_table", "html_page", "write_leaderboard", "map_figure"]
+__all__ = ["LEADERBOARD_FOLDER", "LEADERBOARD_METRICS", "leaderboard_cells", "capture_key",
+           "run_entrant_cell", "summarise", "markdown_table", "html_page", "write_leaderboard", "map_figure"]
 
 #: ``floorbench leaderboard --out``: resumed in place (results.jsonl is appended to).
 LEADERBOARD_FOLDER = OutputKind("leaderboard folder", "results.jsonl",
@@ -60,9 +60,10 @@ def leaderboard_cells(entrants: list[str], scenes: list[str], noises: list[str],
                       seeds: list[int], *, sensor: dict | None = None) -> list[dict]:
     """Every (entrant, scene, noise, seed) cell, canonical, in that nesting order.
 
-    An entrant registered outside :mod:`eval.entrants` has its module recorded in the cell
-    (``entrant_module``), and :func:`run_entrant_cell` imports it first, so a worker process
-    (or a Dask worker) that never saw the registration finds it.
+    A cell also records the noise as named here (``noise_label``: a preset shares its model's
+    name). An entrant registered outside :mod:`eval.entrants` has its module recorded in the
+    cell (``entrant_module``), and :func:`run_entrant_cell` imports it first, so a worker
+    process (or a Dask worker) that never saw the registration finds it.
 
     Parameters
     ----------
@@ -90,7 +91,7 @@ def leaderboard_cells(entrants: list[str], scenes: list[str], noises: list[str],
                 base = canonical_cell({"scene": scene, "seed": seed, "noise": {"name": noise},
                                        "sensor": dict(sensor or {})})
                 for name in entrants:
-                    cell = {"entrant": name, **base}
+                    cell = {"entrant": name, "noise_label": noise, **base}
                     module = get_entrant(name).run.__module__
                     if module != "eval.entrants":      # a worker imports it to register it
                         cell["entrant_module"] = module
@@ -208,7 +209,9 @@ def run_entrant_cell(cell: dict, keep_dir: str | None = None) -> dict:
 
 
 def _noise_label(cell: dict) -> str:
-    return str(cell["noise"].get("name", "?"))
+    """The noise as the user named it (a preset such as ``kinect-v1-real`` shares its model's
+    ``name`` with the default model: ``noise_label`` keeps them apart)."""
+    return str(cell.get("noise_label") or cell["noise"].get("name", "?"))
 
 
 def summarise(records: list[dict]) -> list[dict]:

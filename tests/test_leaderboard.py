@@ -56,6 +56,13 @@ def test_cells_nest_entrants_inside_one_capture():
     assert cells[0]["sensor"]["width"] == 160 and cells[0]["scene"] == "corner-v1"
     with pytest.raises(ValueError, match="entrant must be one of"):
         leaderboard_cells(["nobody"], ["corner"], ["none"], [0])
+    # a preset keeps its own name in the tables, though its model is named "kinect" too
+    from kinect_model.noise import NOISE_PRESETS
+
+    if "kinect-v1-real" in NOISE_PRESETS:
+        pair = leaderboard_cells(["octomap"], ["corner"], ["kinect", "kinect-v1-real"], [0])
+        records = [{"params": c, "status": "failed", "metrics": {}} for c in pair]
+        assert [r["noise"] for r in summarise(records)] == ["kinect", "kinect-v1-real"]
 
 
 def test_a_perfect_entrant_scores_zero_and_floorbench_close(truth_entrant, board):
