@@ -65,7 +65,7 @@ OLD_KINECT_SHA256 = "09a4238ce0c5486ad2577ce8da9ac51b34b11cb584265b060d48fa4d044
 @pytest.mark.parametrize("row_length, column_length", [(3.0, 6.0), (8.0, 1.5)])
 def test_correlated_field_has_the_exponential_autocorrelation_it_is_given(row_length,
                                                                            column_length):
-    white = np.random.default_rng(1).standard_normal((600, 600))
+    white = np.random.default_rng(1).standard_normal((400, 400))
     field = correlated_field(white, row_length, column_length)
     assert field.var() == pytest.approx(1.0, abs=0.05)
     for lag in (1, 2, 4):
