@@ -126,10 +126,10 @@ def test_learning_curve_figure_is_written(tmp_path):
     from eval.commands.train_rl import plot_curve
 
     curve = {"scene": "office-v1", "resolution": [80, 60], "envs": 2,
-             "evaluations": [{"env_steps": 0, "success": 0.0, "spl": 0.0},
-                             {"env_steps": 1000, "success": 0.1, "spl": 0.05}],
-             "training_episodes": [{"env_steps": 10 * k, "success": k % 3 == 0}
-                                   for k in range(20)]}
+             "evaluations": [{"env_steps": 0, "success": 0.0, "spl": 0.0, "steps": 109.0},
+                             {"env_steps": 1000, "success": 0.1, "spl": 0.05, "steps": 300.0}],
+             "training_episodes": [{"env_steps": 10 * k, "success": k % 3 == 0,
+                                    "length": k + 1} for k in range(20)]}
     plot_curve(curve, tmp_path / "curve.png")
     assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -14,8 +14,8 @@ reports for the frontier and random agents. Written to ``--out``:
 - ``curve.json``: per evaluation the steps trained, wall and CPU seconds so far, success, SPL,
   mean steps, collisions and refused moves; per finished training episode its end step,
   return, length and success;
-- ``curve.png``: success and SPL on the fixed episodes, and the training episodes' success
-  (a moving mean), against environment steps;
+- ``curve.png``: success and SPL on the fixed episodes and the training episodes' success
+  (a moving mean), and below the episodes' lengths, against environment steps;
 - ``model.zip``: the final policy (``stable_baselines3.PPO.load``).
 """
 
@@ -197,24 +197,30 @@ def plot_curve(curve: dict, path: str | Path) -> None:
     import numpy as np
 
     evals = curve["evaluations"]
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig, (ax, ax_len) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True)
     x = [e["env_steps"] for e in evals]
     ax.plot(x, [e["success"] for e in evals], "o-", label="success, fixed episodes")
     ax.plot(x, [e["spl"] for e in evals], "s-", label="SPL, fixed episodes")
     train_eps = curve["training_episodes"]
+    ax_len.plot(x, [e["steps"] for e in evals], "o-", label="fixed episodes (deterministic)")
     if len(train_eps) >= 2:
         window = max(1, min(100, len(train_eps) // 5))
-        s = np.convolve([float(e["success"]) for e in train_eps], np.ones(window) / window,
-                        mode="valid")
-        ax.plot([e["env_steps"] for e in train_eps][window - 1:], s, "-", alpha=0.6,
-                label=f"success, training episodes ({window}-episode mean)")
+        kernel = np.ones(window) / window
+        at = [e["env_steps"] for e in train_eps][window - 1:]
+        ax.plot(at, np.convolve([float(e["success"]) for e in train_eps], kernel, mode="valid"),
+                "-", alpha=0.6, label=f"success, training episodes ({window}-episode mean)")
+        ax_len.plot(at, np.convolve([float(e["length"]) for e in train_eps], kernel,
+                                    mode="valid"), "-", alpha=0.6,
+                    label=f"training episodes ({window}-episode mean)")
     ax.axhline(0.5, color="grey", lw=0.8, ls="--")
-    ax.set_xlabel("environment steps")
     ax.set_ylabel("share / SPL")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(f"PPO on {curve['scene']} ({curve['resolution'][0]}x{curve['resolution'][1]}, "
                  f"{curve['envs']} envs)")
     ax.legend(loc="upper left", fontsize=8)
+    ax_len.set_xlabel("environment steps")
+    ax_len.set_ylabel("episode length, steps")
+    ax_len.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
