@@ -538,6 +538,8 @@ def remove_common_points(triangles_map: np.ndarray, previous_triangles_map: np.n
     if len(previous_triangles_map) == 0 or len(triangles_map) == 0:
         return np.ones(len(triangles_map), dtype=bool)
     _, raster = _raster_of(previous_triangles_map, params)
+    if not raster.mask.any():  # the floor before covers no pixel: nothing is common yet
+        return np.ones(len(triangles_map), dtype=bool)
     contours = trace_map_contours(raster, params)
     holes = contours.holes_m if params.common_points.polygon == "contour_with_holes" else []
     polygon = contour_polygon(contours.outer_m, holes)
