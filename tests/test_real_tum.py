@@ -57,7 +57,9 @@ def test_first_keyframes_floor_height_and_plane_pose(tmp_path):
         assert len(errors) == 4 and max(abs(e) for e in errors) < 3.0
     pairs = summary["rpe"]["per_pair"]["planes"]
     assert [p["frame"] for p in pairs] == [1, 2, 3]
-    assert all(p["rotation_from"] == "planes" for p in pairs)
+    # On pair 0-1 no matched plane has the extent and support of a wall (WallParams):
+    # it falls back to the odometry's step (2.06 deg off; the plane estimate it replaced was 2.42).
+    assert [p["rotation_from"] for p in pairs] == ["odometry", "planes", "planes"]
     assert sorted(p["rotation_error_deg"] for p in pairs)[1] < 1.5
     assert max(p["translation_error_m"] for p in pairs) < 0.03
     mapped = json.loads((tmp_path / "map_planes" / "map.json").read_text())
