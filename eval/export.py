@@ -36,6 +36,7 @@ from kinect_model.atomic import OutputKind, replace_dir
 from kinect_model.errors import CaptureError
 from kinect_model.ply import read_ply
 from kinect_model.spec import KinectSpec
+from mapping.capture_io import read_manifest
 
 __all__ = ["TUM_DEPTH_SCALE", "EXPORT_FORMATS", "TUM_FOLDER", "ROSBAG_FOLDER", "ExportSummary", "capture_depth",
            "camera_poses", "matrix_to_quaternion", "frame_times", "export_tum", "export_rosbag",
@@ -70,19 +71,8 @@ class ExportSummary:
 
 
 def _manifest(capture_dir: Path) -> dict:
-    path = capture_dir / "capture.json"
-    try:
-        manifest = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CaptureError(f"{path}: no such file (is {capture_dir} a capture folder?)") from None
-    except json.JSONDecodeError as exc:
-        raise CaptureError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
-    frames = manifest.get("frames")
-    if not isinstance(frames, list) or not frames:
-        raise CaptureError(f"{path}: field 'frames' missing or empty")
-    if not isinstance(manifest.get("sensor"), dict):
-        raise CaptureError(f"{path}: field 'sensor' missing")
-    return manifest
+    """The capture's manifest, checked against the one schema (:mod:`mapping.capture_io`)."""
+    return read_manifest(capture_dir)
 
 
 def _spec(manifest: dict, capture_dir: Path) -> KinectSpec:

@@ -194,7 +194,7 @@ def test_export_cli_and_errors(capture, tmp_path, capsys):
                  str(tmp_path / "t")]) == 2                     # a TUM folder is not a bag
     capsys.readouterr()
     assert main(["export", str(tmp_path / "nothing"), "--out", str(tmp_path / "u")]) == 2
-    assert "capture.json: no such file" in capsys.readouterr().err
+    assert "nothing: capture folder not found" in capsys.readouterr().err
     assert main(["export", str(capture), "--out", str(tmp_path / "v"),
                  "--depth-encoding", "32FC1"]) == 2
     with pytest.raises(ValueError, match="frame_period_s"):
