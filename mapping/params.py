@@ -228,9 +228,19 @@ class WallParams:
     Parameters
     ----------
     min_extent_m : float, metres
-        A vertical plane is a wall when its extent is at least this...
+        A vertical plane is a wall when its extent is at least this... Between a 0.3 m
+        pillar's face (or the 0.15-0.25 m chord a plane picks up of a round one) and the
+        0.4-0.45 m of a desk's or cabinet's front cut by the edge of the view: at 0.5 m those
+        fronts, which the thesis's exp2 capture needs to fix the pose's second translation
+        axis on frames 3-6, were dropped (boundary error 1.74 -> 3.10 cm with ``--pose icp``).
     min_points : int
         ... and at least this many of its (stored, subsampled) inliers lie in that run.
+    min_anchor_extent_m : float, metres
+        A step's wall matches are used (rotation and pose) only if one of them pairs two
+        planes at least this long; shorter faces (``min_extent_m`` up to this) only join such
+        a match, which their normals are checked against (``max_normal_residual_deg``). On the
+        first pair of TUM fr3/cabinet the cabinet's 0.45 m face alone would set the rotation
+        2.42 deg off where the odometry's step is 2.06 deg off.
     bin_m, max_gap_m : float, metres
         Bin width along the plane and the widest gap a run bridges.
     min_height_m : float, metres
@@ -247,8 +257,9 @@ class WallParams:
         height above the floor.
     """
 
-    min_extent_m: float = 0.5
+    min_extent_m: float = 0.35
     min_points: int = 30
+    min_anchor_extent_m: float = 0.5
     bin_m: float = 0.05
     max_gap_m: float = 0.1
     min_height_m: float = 0.05
@@ -259,6 +270,7 @@ class WallParams:
     def __post_init__(self) -> None:
         _check_range(self, "min_extent_m", 0.0, math.inf)
         _check_int(self, "min_points", 0)
+        _check_range(self, "min_anchor_extent_m", 0.0, math.inf)
         _check_positive(self, "bin_m")
         _check_range(self, "max_gap_m", 0.0, math.inf)
         _check_range(self, "min_height_m", 0.0, math.inf)

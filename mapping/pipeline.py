@@ -205,6 +205,8 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     # Which vertical planes may be walls (issue 19: a pillar's plane, or one cut across a
     # corridor through a pillar, is not), from the same subsampled inliers stored per frame.
     max_points = params.map_planes.max_points_per_plane
+    long_walls = dataclasses.replace(params.walls, min_extent_m=max(
+        params.walls.min_extent_m, params.walls.min_anchor_extent_m))
     eligible = wall_mask([_subsample(q, max_points) for q in all_points], pose_levelled,
                          floor.offset, params.walls)
     previous_eligible = None
@@ -213,6 +215,15 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
         previous_eligible = wall_mask(previous_result.plane_points_levelled,
                                       previous_result.pose_planes_levelled,
                                       previous_result.sensor_height_m, params.walls)
+    # A step's matches count only with one wall long enough to anchor them (a desk's front
+    # cut by the view joins a wall's match; alone it does not set the rotation).
+    anchor = wall_mask([_subsample(q, max_points) for q in all_points], pose_levelled,
+                       floor.offset, long_walls)
+    previous_anchor = None
+    if previous_eligible is not None:
+        previous_anchor = wall_mask(previous_result.plane_points_levelled,
+                                    previous_result.pose_planes_levelled,
+                                    previous_result.sensor_height_m, long_walls)
     matches = []
     if previous_planes_levelled is not None:
         prior = frame.rotation_deg - (previous_odometry_rotation_deg
@@ -228,6 +239,7 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
             eligible_a=None if previous_eligible is None
             else previous_eligible[:len(previous_planes_levelled)],
             eligible_b=eligible[:len(planes_levelled)])
+        matches = _anchored(matches, previous_anchor, anchor)
     estimated = matches[0].angle_deg if matches else None
     pose_matches = []
     if chained:
@@ -238,13 +250,16 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
             rotation_a_deg=previous_rotation_deg or 0.0,
             max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global",
             eligible_a=previous_eligible, eligible_b=eligible)
+    pose_anchored = [previous_anchor is None
+                     or bool(previous_anchor[m.plane_a] and anchor[m.plane_b])
+                     for m in pose_matches]
     rotation, rotation_from = frame.rotation_deg, "odometry"
     translation = tuple(float(v) for v in frame.translation_m)
     relative = None
     if chained:
         relative = _pose_from_planes(previous_result, floor.offset, pose_levelled,
                                      pose_matches, odometry_step, params, icp_points,
-                                     pose_ends)
+                                     pose_ends, pose_anchored)
         rotation = previous_result.rotation_deg + yaw_deg_of(relative[0].rotation)
         rotation_from = relative[1]
         translation = tuple(float(v) for v in np.asarray(previous_result.translation_m)
@@ -369,17 +384,31 @@ def _icp_points(points_per_plane: list[np.ndarray], planes: list[Plane],
     return _subsample(np.concatenate(chunks), params.pose.icp_max_points)
 
 
+def _anchored(matches, anchor_a, anchor_b):
+    """``matches`` if one of them pairs two long walls (``anchor_a[plane_a]`` and
+    ``anchor_b[plane_b]``; without ``anchor_a`` every match does), else ``[]``."""
+    if anchor_a is None or any(anchor_a[m.plane_a] and anchor_b[m.plane_b] for m in matches):
+        return matches
+    return []
+
+
 def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: np.ndarray,
                       matches, odometry_step, params: PipelineParams, icp_points: np.ndarray,
-                      ends: list | None = None):
+                      ends: list | None = None, anchored: list | None = None):
     """This frame's pose in the previous used frame's levelled frame from the floor and the
     matched walls, the matched walls' physical segment ends for the translation along parallel
     walls, the odometry's step for what they leave open; ``(RelativePose, source,
     components)`` with ``components`` the translation's directions (levelled frame of the
     previous frame) and what fixed each (``"floor"``, ``"walls"``, ``"wall_ends"`` or
-    ``"odometry"``)."""
+    ``"odometry"``); ``anchored`` per match: do both its planes have the extent of a long
+    wall (``WallParams.min_anchor_extent_m``; default all)."""
     matches, dropped = list(matches), 0
+    anchored = [True] * len(matches) if anchored is None else list(anchored)
     while True:
+        if matches and not any(anchored):
+            # only short faces left: none anchors the rotation (issue 19)
+            dropped += len(matches)
+            matches, anchored = [], []
         rows_a = [[0.0, 0.0, 1.0, previous.sensor_height_m]]
         rows_b = [[0.0, 0.0, 1.0, height_m]]
         for match in matches:
@@ -402,6 +431,7 @@ def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: n
         if misfit[worst] <= params.walls.max_normal_residual_deg:
             break
         matches.pop(worst)
+        anchored.pop(worst)
         dropped += 1
     source = "planes" if relative.rotation_axes_from_planes == 3 else "odometry"
     components = [([0.0, 0.0, 1.0], "floor")]

@@ -67,6 +67,23 @@ def test_wall_mask_keeps_walls_and_horizontal_planes_drops_pillars():
     assert wall_mask([sparse], PLANE[None], H, WallParams(max_gap_m=1.0)).tolist() == [False]
 
 
+def test_default_wall_test_keeps_a_desk_front_cut_by_the_view_and_drops_a_square_pillar():
+    # exp2 (--odometry-noise 0.05 2, frames 3-6): a desk's 0.75 m high front is seen only
+    # 0.40-0.45 m wide at the edge of the view, yet it is the plane that fixes the pose's
+    # second translation axis; at min_extent_m 0.5 it was dropped and the boundary error
+    # went 1.74 -> 3.10 cm (--pose icp). A 0.3 m square pillar's face stays out.
+    def face(u0, u1):
+        rng = np.random.default_rng(1)
+        n = 400
+        z = rng.uniform(0.05, 0.75, n) - H
+        return np.column_stack([np.full(n, 2.0), rng.uniform(u0, u1, n), z])
+    desk_front, pillar_face = face(1.35, 1.75), face(0.3, 0.6)
+    assert wall_extent(desk_front, PLANE, H)[0] == pytest.approx(0.40, abs=1e-9)
+    assert wall_extent(pillar_face, PLANE, H)[0] == pytest.approx(0.30, abs=1e-9)
+    mask = wall_mask([desk_front, pillar_face], np.array([PLANE, PLANE]), H, WallParams())
+    assert mask.tolist() == [True, False]
+
+
 def test_a_pillar_plane_nearest_the_prior_is_not_matched_when_ineligible():
     # frame a: a wall along y (normal +x) and a pillar's plane 4 deg off it; frame b, turned
     # by 10 deg, sees both. The prior (10 deg) is nearer the pillar's normal: with the pillar
