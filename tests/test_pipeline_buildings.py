@@ -187,3 +187,36 @@ def test_floor_just_behind_a_standing_wall_is_moved_onto_it_not_through_a_door()
     off = trim_beyond_walls(floor, np.arange(4), PLANE[None], np.array([True]),
                             [wall], H, WallParams(trim_depth_m=0.0))
     assert off is floor
+
+
+# --------------------------------------------------------------------------------------------
+# The thesis's experiment 2 with noisy odometry: the desk fronts fix the pose
+# --------------------------------------------------------------------------------------------
+
+#: exp2's true trajectory (thesis 3.2): three 70 cm steps, a 28 deg turn, three 70 cm steps
+#: to the left; map frame (frame 0's levelled frame), metres.
+EXP2_TRUE_XY = [(0.0, 0.0), (-0.7, 0.0), (-1.4, 0.0), (-2.1, 0.0), (-2.1, -0.7), (-2.1, -1.4),
+                (-2.1, -2.1)]
+
+
+@pytest.mark.parametrize("pose_source", ["planes", "icp"])
+def test_exp2_with_noisy_odometry_keeps_the_translation_the_desk_fronts_fix(tmp_path,
+                                                                          pose_source):
+    # Frame 3 sees the side wall and, cut by the edge of the view, 0.45 m of a desk's front
+    # parallel to it; that front fixes the translation across the wall, which the odometry
+    # (5 cm / 2 deg per step) has 6 cm off. With min_extent_m 0.5 the front was no wall: frame
+    # 3 was 11 cm off and frames 5-6 lost their second translation axis (boundary error 1.74
+    # -> 3.10 cm at 640x480 with --pose icp).
+    from scenes.builtin import get_scene
+
+    capture = tmp_path / "capture"
+    write_capture(get_scene("classroom"), capture, spec=SPEC, seed=0,
+                  odometry_noise=OdometryNoise(sigma_translation_m=0.05, sigma_rotation_deg=2.0))
+    result = map_capture(capture, PipelineParams.from_dict({"pose_source": pose_source,
+                                                            "seed": 0}))
+    frames = result.frames
+    assert len(frames) == len(EXP2_TRUE_XY)
+    errors_m = [math.dist(f.translation_m, xy) for f, xy in zip(frames, EXP2_TRUE_XY)]
+    assert max(errors_m[:4]) < 0.01
+    assert all(abs(_wrap(f.rotation_deg - 28.0)) < 0.2 for f in frames[3:])
+    assert [f.pose["planes_constrain"]["translation_axes"] for f in frames[5:]] == [2, 2]
