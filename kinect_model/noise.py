@@ -190,6 +190,21 @@ def _check_number(name: str, value, *, low: float = 0.0, high: float = math.inf,
         raise ValueError(f"{name} must be a finite number {bound}{extra}, got {value!r}")
 
 
+def _check_fb_overrides(model) -> None:
+    """Check a model's optional ``focal_px`` / ``baseline_m`` overrides (None: the spec's)."""
+    for name in ("focal_px", "baseline_m"):
+        if getattr(model, name) is not None:
+            _check_number(name, getattr(model, name), strict=True)
+
+
+def _focal_times_baseline(spec: KinectSpec, focal_px: float | None,
+                          baseline_m: float | None) -> float:
+    """``f * b`` in pixel-metres, disparity = f b / depth: the spec's unless overridden."""
+    focal = spec.fx if focal_px is None else focal_px
+    baseline = spec.baseline_m if baseline_m is None else baseline_m
+    return focal * baseline
+
+
 @dataclass(frozen=True)
 class NoiseModel:
     """Base of the depth noise models; ``name`` identifies the model in capture.json.
@@ -463,15 +478,11 @@ class DisparityQuantisation(NoiseModel):
 
     def __post_init__(self) -> None:
         _check_number("step_px", self.step_px, strict=True)
-        for name in ("focal_px", "baseline_m"):
-            if getattr(self, name) is not None:
-                _check_number(name, getattr(self, name), strict=True)
+        _check_fb_overrides(self)
 
     def fb(self, spec: KinectSpec) -> float:
         """``f * b`` in pixel-metres."""
-        focal = spec.fx if self.focal_px is None else self.focal_px
-        baseline = spec.baseline_m if self.baseline_m is None else self.baseline_m
-        return focal * baseline
+        return _focal_times_baseline(spec, self.focal_px, self.baseline_m)
 
     def _perturb(self, depth, valid, rng, frame):
         fb = self.fb(frame.spec)
@@ -893,15 +904,11 @@ class FixedPattern(NoiseModel):
         if isinstance(self.device_seed, bool) or not isinstance(self.device_seed, int) \
                 or self.device_seed < 0:
             raise ValueError(f"device_seed must be an integer >= 0, got {self.device_seed!r}")
-        for name in ("focal_px", "baseline_m"):
-            if getattr(self, name) is not None:
-                _check_number(name, getattr(self, name), strict=True)
+        _check_fb_overrides(self)
 
     def fb(self, spec: KinectSpec) -> float:
         """``f * b`` in pixel-metres."""
-        focal = spec.fx if self.focal_px is None else self.focal_px
-        baseline = spec.baseline_m if self.baseline_m is None else self.baseline_m
-        return focal * baseline
+        return _focal_times_baseline(spec, self.focal_px, self.baseline_m)
 
     def _perturb(self, depth, valid, rng, frame):
         fb = self.fb(frame.spec)

@@ -82,6 +82,17 @@ MAX_POSES = 12
 _MAX_ATTEMPTS = 40
 
 
+def _parse_seeded_name(name: str, prefix: str, version: int, what: str) -> int:
+    """The seed of ``<prefix>:<seed>`` or ``<prefix>-v<version>:<seed>``."""
+    head, sep, tail = name.partition(":")
+    if head not in (prefix, f"{prefix}-v{version}") or not sep:
+        raise SceneError(f"unknown scene {name!r}: {what} are named '{prefix}:<seed>' or "
+                         f"'{prefix}-v{version}:<seed>'")
+    if not tail.isdigit():
+        raise SceneError(f"scene {name!r}: the seed must be an integer >= 0, got {tail!r}")
+    return int(tail)
+
+
 def parse_procedural_name(name: str) -> int:
     """The seed of ``procedural:<seed>`` or ``procedural-v1:<seed>``.
 
@@ -90,13 +101,7 @@ def parse_procedural_name(name: str) -> int:
     SceneError
         Another version, or a seed that is not an integer >= 0.
     """
-    head, sep, tail = name.partition(":")
-    if head not in (PROCEDURAL_PREFIX, f"{PROCEDURAL_PREFIX}-v{PROCEDURAL_VERSION}") or not sep:
-        raise SceneError(f"unknown scene {name!r}: procedural scenes are named "
-                         f"'procedural:<seed>' or 'procedural-v{PROCEDURAL_VERSION}:<seed>'")
-    if not tail.isdigit():
-        raise SceneError(f"scene {name!r}: the seed must be an integer >= 0, got {tail!r}")
-    return int(tail)
+    return _parse_seeded_name(name, PROCEDURAL_PREFIX, PROCEDURAL_VERSION, "procedural scenes")
 
 
 def parse_apartment_name(name: str) -> int:
@@ -107,13 +112,7 @@ def parse_apartment_name(name: str) -> int:
     SceneError
         Another version, or a seed that is not an integer >= 0.
     """
-    head, sep, tail = name.partition(":")
-    if head not in (APARTMENT_PREFIX, f"{APARTMENT_PREFIX}-v{APARTMENT_VERSION}") or not sep:
-        raise SceneError(f"unknown scene {name!r}: apartments are named 'apartment:<seed>' or "
-                         f"'apartment-v{APARTMENT_VERSION}:<seed>'")
-    if not tail.isdigit():
-        raise SceneError(f"scene {name!r}: the seed must be an integer >= 0, got {tail!r}")
-    return int(tail)
+    return _parse_seeded_name(name, APARTMENT_PREFIX, APARTMENT_VERSION, "apartments")
 
 
 def apartment_scene_dict(seed: int) -> dict:
