@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 
 __all__ = ["decimate", "check_mesh"]
 
@@ -85,6 +84,10 @@ DITHER_M = 1e-4
 
 def _quadric_decimation(vertices: np.ndarray, faces: np.ndarray, target_faces: int
                         ) -> tuple[np.ndarray, np.ndarray]:
+    # Imported here: trimesh (and networkx behind it) is 0.4 s of ``import mapping``, and only
+    # the faithful pipeline's decimation needs it (fast mode and scoring do not).
+    import trimesh
+
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
     reduced = mesh.simplify_quadric_decimation(face_count=int(target_faces))
     return (np.asarray(reduced.vertices, dtype=np.float64),
