@@ -23,11 +23,9 @@ import json
 import math
 import os
 import shutil
-import socket
 import tempfile
 import time
-import traceback
-from datetime import datetime, timezone
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -150,11 +148,11 @@ def run_entrant_cell(cell: dict, keep_dir: str | None = None) -> dict:
     """
     from eval.entrants import get_entrant, run_entrant
     from eval.map_import import score_floor_map
-    from eval.sweep import CELL_RECORD_SCHEMA, _finite, _versions, cell_hash
+    from eval.sweep import (cell_hash, finish_cell_record, finite_or_none, mark_cell_failed,
+                            new_cell_record)
 
     key = cell_hash(cell)
-    record: dict[str, Any] = {"schema_version": CELL_RECORD_SCHEMA, "hash": key, "params": cell,
-                              "status": "ok", "metrics": {}, "timings_s": {}, "error": None}
+    record = new_cell_record(cell)
     timings = record["timings_s"]
     started = time.perf_counter()
     scratch = None
@@ -180,7 +178,7 @@ def run_entrant_cell(cell: dict, keep_dir: str | None = None) -> dict:
         score = score_floor_map(capture, result.path, map_frame=result.map_frame).to_dict()
         timings["score"] = time.perf_counter() - clock
         n_frames = len(json.loads((capture / "capture.json").read_text())["frames"])
-        metrics = {k: _finite(float(score[k])) for k in _SCORE_KEYS
+        metrics = {k: finite_or_none(float(score[k])) for k in _SCORE_KEYS
                    if isinstance(score.get(k), (int, float))}
         metrics["n_frames"] = n_frames
         metrics["time_per_frame_s"] = timings["map"] / n_frames
@@ -190,18 +188,11 @@ def run_entrant_cell(cell: dict, keep_dir: str | None = None) -> dict:
         if keep_dir is not None:
             (work / "metrics.json").write_text(json.dumps(score, indent=2, default=float) + "\n")
     except Exception as exc:  # the cell failed; the leaderboard goes on
-        record["status"] = "failed"
-        record["metrics"] = {}
-        record["error"] = {"type": type(exc).__name__, "message": str(exc),
-                           "traceback": traceback.format_exc(limit=8)[-4000:]}
+        mark_cell_failed(record, exc)
     finally:
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
-    timings["total"] = time.perf_counter() - started
-    record["versions"] = _versions()
-    record["worker"] = {"host": socket.gethostname(), "pid": os.getpid()}
-    record["finished_at"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    return record
+    return finish_cell_record(record, started)
 
 
 # --------------------------------------------------------------------------------------------

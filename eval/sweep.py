@@ -594,14 +594,15 @@ def source_revision() -> str:
     return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
 
 
-def _finite(value: Any) -> Any:
+def finite_or_none(value: Any) -> Any:
+    """``value``, or ``None`` for a non-finite float (JSON has no NaN or inf)."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
 
 
 def _metrics_of(score: dict, result) -> dict[str, Any]:
-    metrics = {key: _finite(score.get(key)) for key in METRIC_KEYS if key in score}
+    metrics = {key: finite_or_none(score.get(key)) for key in METRIC_KEYS if key in score}
     rotations = [float(r) for r in score.get("rotation_error_deg") or []]
     # absolute errors: a -5 deg error is as bad as +5 (the per-pair list keeps the sign)
     magnitudes = [abs(r) for r in rotations]
@@ -611,11 +612,11 @@ def _metrics_of(score: dict, result) -> dict[str, Any]:
     metrics["n_frames_used"] = sum(1 for f in result.frames if f.skipped is None)
     metrics["rotation_error_deg"] = rotations
     if "boundary_error_cm" in score:  # the stable primary score (regress gates on it)
-        metrics["boundary_error_cm"] = _finite(score["boundary_error_cm"])
+        metrics["boundary_error_cm"] = finite_or_none(score["boundary_error_cm"])
     for key, value in (score.get("extra") or {}).items():
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            metrics.setdefault(key, _finite(float(value)))
-    metrics = {key: _finite(value) for key, value in metrics.items()}
+            metrics.setdefault(key, finite_or_none(float(value)))
+    metrics = {key: finite_or_none(value) for key, value in metrics.items()}
     # what each stage produced, as map.json records it (eval/regress.py compares them)
     from mapping.fingerprints import map_fingerprint
     from mapping.map_io import map_to_dict
@@ -652,8 +653,7 @@ def run_cell(cell: dict, keep_dir: str | None = None) -> dict:
     from sim.capture import write_capture
 
     key = cell_hash(cell)
-    record: dict[str, Any] = {"schema_version": CELL_RECORD_SCHEMA, "hash": key, "params": cell,
-                              "status": "ok", "metrics": {}, "timings_s": {}, "error": None}
+    record = new_cell_record(cell)
     timings = record["timings_s"]
     started = time.perf_counter()
     work = None
@@ -683,14 +683,36 @@ def run_cell(cell: dict, keep_dir: str | None = None) -> dict:
         if keep_dir is not None:
             (work / "metrics.json").write_text(json.dumps(score, indent=2, default=float) + "\n")
     except Exception as exc:  # the cell failed; the sweep goes on
-        record["status"] = "failed"
-        record["metrics"] = {}
-        record["error"] = {"type": type(exc).__name__, "message": str(exc),
-                           "traceback": traceback.format_exc(limit=8)[-4000:]}
+        mark_cell_failed(record, exc)
     finally:
         if keep_dir is None and work is not None:
             shutil.rmtree(work, ignore_errors=True)
-    timings["total"] = time.perf_counter() - started
+    return finish_cell_record(record, started)
+
+
+def new_cell_record(cell: dict) -> dict[str, Any]:
+    """A results.jsonl record for ``cell``, status ``"ok"``, before any work.
+
+    Shared by every runner of cells (this module's :func:`run_cell`, the leaderboard's
+    entrant cells) so that their records have one shape.
+    """
+    return {"schema_version": CELL_RECORD_SCHEMA, "hash": cell_hash(cell), "params": cell,
+            "status": "ok", "metrics": {}, "timings_s": {}, "error": None}
+
+
+def mark_cell_failed(record: dict, exc: BaseException) -> None:
+    """Record ``exc`` as the cell's failure (status, no metrics, the error and its traceback);
+    call it inside the ``except`` block, where the traceback is the failure's."""
+    record["status"] = "failed"
+    record["metrics"] = {}
+    record["error"] = {"type": type(exc).__name__, "message": str(exc),
+                       "traceback": traceback.format_exc(limit=8)[-4000:]}
+
+
+def finish_cell_record(record: dict, started: float) -> dict:
+    """Stamp ``record`` with its total time since ``started`` (``time.perf_counter()``), the
+    package versions, the worker and the finishing time; return it."""
+    record["timings_s"]["total"] = time.perf_counter() - started
     record["versions"] = _versions()
     record["worker"] = {"host": socket.gethostname(), "pid": os.getpid()}
     record["finished_at"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
