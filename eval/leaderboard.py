@@ -25,7 +25,6 @@ import os
 import shutil
 import tempfile
 import time
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
