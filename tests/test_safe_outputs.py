@@ -292,3 +292,23 @@ def test_the_rule_directly(tmp_path):
     link.symlink_to(tmp_path / "data")
     with pytest.raises(OutputError, match="is the input"):  # through a symbolic link too
         check_output_dir(link, CAPTURE_FOLDER, inputs=[tmp_path / "data"], force=True)
+
+
+def test_nav_eval_out_never_overwrites_a_file_it_did_not_write(tmp_path, capsys):
+    theirs = tmp_path / "notes.json"
+    theirs.write_text('{"mine": 1}')
+    line = one_line(capsys, "nav-eval", "--agent", "random", "--episodes", "1",
+                    "--max-steps", "2", "--resolution", "80x60", "--out", theirs)
+    assert "notes.json" in line and "--force" in line
+    assert theirs.read_text() == '{"mine": 1}'
+    ours = tmp_path / "nav.json"
+    for _ in range(2):  # its own earlier output is replaced without --force
+        code, err = run_cli(capsys, "nav-eval", "--agent", "random", "--episodes", "1",
+                            "--max-steps", "2", "--resolution", "80x60", "--out", ours)
+        assert code == 0, err
+    written = json.loads(ours.read_text())
+    assert written["agent"] == "random" and len(written["episodes"]) == 1
+    code, err = run_cli(capsys, "nav-eval", "--agent", "random", "--episodes", "1",
+                        "--max-steps", "2", "--resolution", "80x60", "--out", theirs, "--force")
+    assert code == 0, err
+    assert json.loads(theirs.read_text())["agent"] == "random"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 from eval.commands.common import console, fmt, progress_bar
+from eval.outputs import add_force_option
 
 
 def evaluate(agent_name: str, *, scene: str = "office", episodes: int = 20, task: str = "nav",
@@ -91,7 +92,11 @@ def evaluate(agent_name: str, *, scene: str = "office", episodes: int = 20, task
 
 def run(args) -> int:
     from eval.atomic import write_json_atomic
+    from eval.outputs import check_output_file, is_json_with
 
+    if args.out:  # checked before the episodes run, so a refusal costs nothing
+        check_output_file(args.out, force=args.force,
+                          is_previous=is_json_with("agent", "episodes", "summary"))
     env_kwargs = {"mapped_floor_only": not args.anywhere, "noise": args.noise}
     if args.resolution:
         try:
@@ -121,7 +126,7 @@ def run(args) -> int:
 def add_parser(sub) -> None:
     p = sub.add_parser("nav-eval", help="run a baseline agent in the mapped-floor environments",
                        description="Run the random or frontier agent over a scene's fixed "
-                                   "episodes in floorbench/MappedFloorNav-v0 (or Explore-v0) "
+                                   "episodes in floorbench/MappedFloorNav-v1 (or Explore-v1) "
                                    "and print success, SPL, coverage and collisions (means over "
                                    "the episodes).")
     p.add_argument("--agent", choices=["frontier", "random"], default="frontier")
@@ -134,5 +139,7 @@ def add_parser(sub) -> None:
     p.add_argument("--noise", default="none", help="depth noise model (default none)")
     p.add_argument("--anywhere", action="store_true",
                    help="let the robot move off its mapped floor (mapped_floor_only=False)")
-    p.add_argument("--out", help="write the per-episode results to this JSON file")
+    p.add_argument("--out", help="write the per-episode results to this JSON file (an existing "
+                                 "file is replaced only if it is an earlier nav-eval output)")
+    add_force_option(p)
     p.set_defaults(func=run)
