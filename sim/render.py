@@ -212,7 +212,7 @@ class RayCaster:
             The geom each reading hit, ``-1`` where there is no reading.
         """
         rotation = pose.camera_to_world()
-        vec = np.ascontiguousarray(self._unit_rays @ rotation.T).reshape(-1)
+        vec = _rotate_rows(self._unit_rays, rotation).reshape(-1)
         self._multi_ray(pose.position, vec, self._geomid, self._dist,
                         self._normal if with_normals else None, self._cutoff)
         depth = self._dist / self._ray_length
@@ -223,7 +223,7 @@ class RayCaster:
         depth = np.where(valid, depth, 0.0).astype(np.float32).reshape(shape)
         if not with_normals:
             return depth, None, geomid
-        normals = self._normal.reshape(-1, 3) @ rotation   # world -> camera: R.T @ n per row
+        normals = _rotate_rows(self._normal.reshape(-1, 3), rotation.T)   # world -> camera
         normals[~valid] = 0.0
         return depth, normals.reshape(*shape, 3), geomid
 
@@ -243,7 +243,8 @@ class RayCaster:
         index = np.flatnonzero(valid)                 # a gather is faster than a mask here
         points = (depth.reshape(-1).take(index)[:, None].astype(np.float64)
                   * self._rays.take(index, axis=0))
-        offsets = points @ rotation.T + (pose.position - projector)   # projector -> point, world
+        offsets = _rotate_rows(points, rotation)                # projector -> point, world
+        offsets += pose.position - projector
         length = np.linalg.norm(offsets, axis=1)
         vec = np.ascontiguousarray(offsets / length[:, None]).reshape(-1)
         geomid = np.empty(n, dtype=np.int32)
@@ -274,6 +275,26 @@ class RayCaster:
         cast(0)
         for other in others:
             other.result()
+
+
+def _rotate_rows(vectors: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """``vectors @ rotation.T`` (each row turned by ``rotation``) without BLAS.
+
+    A tall ``(n, 3) @ (3, 3)`` product goes to the BLAS's threaded GEMM, whose threads spin and
+    fight the ray-casting threads and every other process on a small shared machine (84 ms of
+    CPU for a 640x480 frame against 6 ms here, 2-core EPYC, issue 18). ``einsum`` (no
+    ``optimize``) runs numpy's own loop in the calling thread.
+
+    Parameters
+    ----------
+    vectors : (n, 3) float64
+    rotation : (3, 3) float64
+
+    Returns
+    -------
+    rotated : (n, 3) float64, C-contiguous
+    """
+    return np.einsum("ij,kj->ik", vectors, rotation)
 
 
 def make_renderer(scene: Scene, spec: KinectSpec = KINECT_V1, *,
