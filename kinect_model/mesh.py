@@ -10,7 +10,7 @@ import numpy as np
 
 from kinect_model.spec import KinectSpec
 
-__all__ = ["depth_to_points", "organized_mesh", "face_normals"]
+__all__ = ["depth_to_points", "organized_mesh", "write_grid_ply", "face_normals"]
 
 
 def _check_depth(depth: np.ndarray, spec: KinectSpec) -> np.ndarray:
@@ -74,62 +74,220 @@ def organized_mesh(depth: np.ndarray, spec: KinectSpec, *,
     faces : (m, 3) int64
         Indices into ``vertices``, wound counter-clockwise as seen from the sensor, so that the
         normals ``(v1 - v0) x (v2 - v0)`` point towards it.
+
+    See Also
+    --------
+    write_grid_ply : the same mesh straight into a PLY file.
     """
-    if not np.isfinite(max_jump_ratio) or max_jump_ratio <= 0:
-        raise ValueError(f"max_jump_ratio must be a positive number, got {max_jump_ratio!r}")
-    depth = _check_depth(depth, spec)
-    height, width = depth.shape
-    a, b = depth[:-1, :-1], depth[:-1, 1:]
-    c, d = depth[1:, :-1], depth[1:, 1:]
-    # (H-1, W-1, 2): (a, c, b) and (b, c, d) per block
-    keep = np.empty((height - 1, width - 1, 2), dtype=bool)
-    bc_low, bc_high = np.minimum(b, c), np.maximum(b, c)
-    _spans_surface_into(bc_low, bc_high, a, max_jump_ratio, keep[..., 0])
-    _spans_surface_into(bc_low, bc_high, d, max_jump_ratio, keep[..., 1])
-
-    # a pixel is used when one of the (up to six) kept triangles around it has it as a corner
-    first, other = keep[..., 0], keep[..., 1]              # (a, c, b) and (b, c, d) per block
-    either = first | other
-    used = np.zeros((height, width), dtype=bool)
-    used[:-1, :-1] = first                                 # a
-    used[1:, :-1] |= either                                # c
-    used[:-1, 1:] |= either                                # b
-    used[1:, 1:] |= other                                  # d
-    used = used.ravel()
-    # vertex index of every used pixel (int32 while it fits: half the memory to move)
-    small = height * width < np.iinfo(np.int32).max
-    index = np.cumsum(used, dtype=np.int32 if small else np.int64)
-    index -= 1
-    grid = index.reshape(height, width)
-
-    # the kept triangles in row-major block order, (a, c, b) before (b, c, d) in each block,
-    # with the vertex indices of their corners
-    corners = np.empty((height - 1, width - 1, 2, 3), dtype=index.dtype)
-    corners[:, :, 0, 0] = grid[:-1, :-1]                   # a
-    corners[:, :, 0, 1] = grid[1:, :-1]                    # c
-    corners[:, :, 0, 2] = grid[:-1, 1:]                    # b
-    corners[:, :, 1, 0] = grid[:-1, 1:]                    # b
-    corners[:, :, 1, 1] = grid[1:, :-1]                    # c
-    corners[:, :, 1, 2] = grid[1:, 1:]                     # d
-    faces = np.compress(keep.ravel(), corners.reshape(-1, 3), axis=0).astype(np.int64,
-                                                                             copy=False)
-
-    pixels = np.flatnonzero(used)
-    vertices = depth.ravel().take(pixels)[:, None] * spec.pixel_rays().reshape(-1, 3).take(
-        pixels, axis=0)
+    grid = _GridMesh(depth, spec, max_jump_ratio)
+    vertices = np.empty((grid.n_vertices, 3), dtype=np.float64)
+    faces = np.empty((grid.n_faces, 3), dtype=np.int64)
+    grid.fill(vertices, faces)
     return vertices, faces
 
 
+def write_grid_ply(path, depth: np.ndarray, spec: KinectSpec, *, max_jump_ratio: float = 0.05,
+                   encoding: str = "binary_little_endian",
+                   comments: tuple[str, ...] | list[str] = ()) -> tuple[int, int]:
+    """Write the :func:`organized_mesh` of a depth image as a PLY file (what a capture frame is).
+
+    The file's bytes are those of ``write_ply(path, *organized_mesh(depth, spec,
+    max_jump_ratio=...), encoding=..., comments=...)``; in a binary encoding the vertex and face
+    records go straight into the file's buffer (no float64 vertex or int64 face arrays).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination file (written atomically, as :func:`kinect_model.ply.write_ply` does).
+    depth : (H, W) float, metres, 0 (or NaN) = no reading
+    spec : KinectSpec
+    max_jump_ratio : float, > 0
+    encoding : {"binary_little_endian", "binary_big_endian", "ascii"}
+    comments : sequence of str
+
+    Returns
+    -------
+    n_vertices, n_faces : int
+    """
+    from kinect_model.ply import binary_ply_buffer, write_ply, write_ply_payload
+
+    grid = _GridMesh(depth, spec, max_jump_ratio)
+    if encoding == "ascii":
+        vertices = np.empty((grid.n_vertices, 3), dtype=np.float64)
+        faces = np.empty((grid.n_faces, 3), dtype=np.int64)
+        grid.fill(vertices, faces)
+        write_ply(path, vertices, faces, encoding=encoding, comments=comments)
+        return grid.n_vertices, grid.n_faces
+    payload, vertices, faces = binary_ply_buffer(grid.n_vertices, grid.n_faces,
+                                                 encoding=encoding, comments=comments)
+    grid.fill(vertices, faces)
+    if not grid.finite_float32:
+        raise ValueError("vertices must be finite (and fit a 32-bit float)")
+    write_ply_payload(path, payload)
+    return grid.n_vertices, grid.n_faces
+
+
+#: Rows of pixel blocks per band: the grid mesh is built band by band so that a band's
+#: temporaries stay in the CPU cache (64 rows of a 640-pixel image: 330 KB per float64 array).
+#: On the 2-core EPYC of issue 18 the jump test runs 4x faster so than on whole images.
+_BAND_ROWS = 64
+
+
+class _GridMesh:
+    """Which triangles and pixels of a depth image's grid mesh are kept (see
+    :func:`organized_mesh`), and :meth:`fill` to write its vertices and faces, band by band.
+
+    Attributes
+    ----------
+    n_vertices, n_faces : int
+    finite_float32 : bool
+        After :meth:`fill` into float32: whether every vertex coordinate was finite there.
+    """
+
+    def __init__(self, depth: np.ndarray, spec: KinectSpec, max_jump_ratio: float) -> None:
+        if not np.isfinite(max_jump_ratio) or max_jump_ratio <= 0:
+            raise ValueError(f"max_jump_ratio must be a positive number, got "
+                             f"{max_jump_ratio!r}")
+        self.depth = _check_depth_any_float(depth, spec)
+        self.spec = spec
+        height, width = self.depth.shape
+        self.keep = _kept_triangles(self.depth, float(max_jump_ratio))
+        keep = self.keep
+        # a pixel is used when one of the (up to six) kept triangles around it has it as a
+        # corner
+        first, other = keep[..., 0], keep[..., 1]          # (a, c, b) and (b, c, d) per block
+        either = first | other
+        used = np.zeros((height, width), dtype=bool)
+        used[:-1, :-1] = first                             # a
+        used[1:, :-1] |= either                            # c
+        used[:-1, 1:] |= either                            # b
+        used[1:, 1:] |= other                              # d
+        self.used = used
+        # vertex index of every used pixel (int32 while it fits: half the memory to move)
+        small = height * width < np.iinfo(np.int32).max
+        index = np.cumsum(used.ravel(), dtype=np.int32 if small else np.int64)
+        index -= 1
+        self.grid = index.reshape(height, width)
+        self.n_vertices = int(index[-1]) + 1 if index.size else 0
+        self.face_counts = np.count_nonzero(keep.reshape(keep.shape[0], -1), axis=1)
+        self.n_faces = int(self.face_counts.sum())
+        self.finite_float32 = True
+
+    def fill(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        """Write the vertices ``(n_vertices, 3)`` and faces ``(n_faces, 3)`` into the given
+        arrays (any float and integer dtypes and byte orders, e.g. views of a PLY buffer)."""
+        self._fill_faces(faces)
+        self._fill_vertices(vertices)
+
+    def _fill_faces(self, faces: np.ndarray) -> None:
+        # the kept triangles in row-major block order, (a, c, b) before (b, c, d) in each
+        # block, with the vertex indices of their corners
+        grid, keep = self.grid, self.keep
+        rows, width = keep.shape[0], keep.shape[1]
+        band_rows = min(_BAND_ROWS, rows)
+        # compress straight into ``faces`` when it is a plain array of wide enough integers
+        # (not a PLY buffer's strided records, where a compressed band then copied is faster)
+        direct = (faces.dtype.kind == "i" and faces.dtype.isnative
+                  and faces.dtype.itemsize >= grid.dtype.itemsize
+                  and faces.flags.c_contiguous and faces.flags.aligned)
+        dtype = faces.dtype if direct else grid.dtype
+        corners = np.empty((band_rows, width, 2, 3), dtype=dtype)
+        kept = None if direct else np.empty((band_rows * width * 2, 3), dtype=dtype)
+        starts = np.concatenate([[0], np.cumsum(self.face_counts)])
+        for r0 in range(0, rows, band_rows):
+            r1 = min(r0 + band_rows, rows)
+            n = r1 - r0
+            c = corners[:n]
+            top, bottom = grid[r0:r1], grid[r0 + 1:r1 + 1]
+            c[:, :, 0, 0] = top[:, :-1]                    # a
+            c[:, :, 0, 1] = bottom[:, :-1]                 # c
+            c[:, :, 0, 2] = top[:, 1:]                     # b
+            c[:, :, 1, 0] = top[:, 1:]                     # b
+            c[:, :, 1, 1] = bottom[:, :-1]                 # c
+            c[:, :, 1, 2] = bottom[:, 1:]                  # d
+            lo, hi = starts[r0], starts[r1]
+            out = faces[lo:hi] if direct else kept[:hi - lo]
+            np.compress(keep[r0:r1].ravel(), c.reshape(-1, 3), axis=0, out=out)
+            if not direct:
+                faces[lo:hi] = out
+
+    def _fill_vertices(self, vertices: np.ndarray) -> None:
+        depth, used = self.depth, self.used
+        height, width = depth.shape
+        rays = self.spec.pixel_rays()
+        band_rows = min(_BAND_ROWS, height)
+        product = np.empty((band_rows * width, 3), dtype=np.float64)
+        to_float32 = vertices.dtype.kind == "f" and vertices.dtype.itemsize == 4
+        start = 0
+        for r0 in range(0, height, band_rows):
+            r1 = min(r0 + band_rows, height)
+            pixels = np.flatnonzero(used[r0:r1])
+            n = pixels.size
+            band = product[:n]
+            # float64 depth times float64 ray, then (for a PLY) rounded to float32
+            np.multiply(depth[r0:r1].ravel().take(pixels).astype(np.float64)[:, None],
+                        rays[r0:r1].reshape(-1, 3).take(pixels, axis=0), out=band)
+            if to_float32:
+                with np.errstate(over="ignore"):      # beyond float32: refused below
+                    band32 = band.astype(np.float32)
+                if not np.isfinite(band32).all():
+                    self.finite_float32 = False
+                vertices[start:start + n] = band32
+            else:
+                vertices[start:start + n] = band
+            start += n
+
+
+def _check_depth_any_float(depth: np.ndarray, spec: KinectSpec) -> np.ndarray:
+    """:func:`_check_depth` without the float64 copy when the depth is already clean: a float32
+    or float64 image with no NaN, inf or negative value is returned as it is (float32 values
+    are exact in float64, so every later float64 operation gives the same bits)."""
+    array = np.asarray(depth)
+    if array.shape == (spec.height, spec.width) and array.dtype in (np.float32, np.float64):
+        low, high = float(array.min()), float(array.max())
+        if low >= 0 and np.isfinite(high):
+            return array
+    return _check_depth(array, spec)
+
+
+def _kept_triangles(depth: np.ndarray, max_jump_ratio: float) -> np.ndarray:
+    """(H-1, W-1, 2) bool: per block ``a b / c d`` whether ``(a, c, b)`` and ``(b, c, d)``
+    are kept (three readings spread by at most ``max_jump_ratio`` times the nearest), in
+    float64, band by band."""
+    height, width = depth.shape
+    rows = height - 1
+    keep = np.empty((rows, width - 1, 2), dtype=bool)
+    band_rows = max(1, min(_BAND_ROWS, rows))
+    shape = (band_rows, width - 1)
+    bc_low, bc_high, low, high = (np.empty(shape, dtype=np.float64) for _ in range(4))
+    within = np.empty(shape, dtype=bool)
+    for r0 in range(0, rows, band_rows):
+        r1 = min(r0 + band_rows, rows)
+        n = r1 - r0
+        a, b = depth[r0:r1, :-1], depth[r0:r1, 1:]
+        c, d = depth[r0 + 1:r1 + 1, :-1], depth[r0 + 1:r1 + 1, 1:]
+        lo2, hi2 = bc_low[:n], bc_high[:n]
+        np.minimum(b, c, out=lo2)
+        np.maximum(b, c, out=hi2)
+        for k, third in ((0, a), (1, d)):
+            _spans_surface_into(lo2, hi2, third, max_jump_ratio, keep[r0:r1, :, k],
+                                low[:n], high[:n], within[:n])
+    return keep
+
+
 def _spans_surface_into(low2: np.ndarray, high2: np.ndarray, third: np.ndarray,
-                        max_jump_ratio: float, out: np.ndarray) -> None:
+                        max_jump_ratio: float, out: np.ndarray, low: np.ndarray,
+                        high: np.ndarray, within: np.ndarray) -> None:
     """Into ``out``: triangles whose three depths (a pair, given by its min and max, and
-    ``third``) are all readings and spread by at most ``max_jump_ratio`` times the nearest."""
-    low = np.minimum(low2, third)
-    high = np.maximum(high2, third)
+    ``third``) are all readings and spread by at most ``max_jump_ratio`` times the nearest
+    (float64 scratch ``low``, ``high`` and bool ``within`` of the same shape)."""
+    np.minimum(low2, third, out=low)
+    np.maximum(high2, third, out=high)
     high -= low
     np.greater(low, 0, out=out)
     low *= max_jump_ratio
-    out &= high <= low
+    np.less_equal(high, low, out=within)
+    out &= within
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -24,7 +24,8 @@ import numpy as np
 from kinect_model.atomic import write_bytes_atomic
 from kinect_model.errors import PlyFormatError
 
-__all__ = ["PlyMesh", "PlyEncoding", "read_ply", "read_ply_arrays", "write_ply"]
+__all__ = ["PlyMesh", "PlyEncoding", "binary_ply_buffer", "read_ply", "read_ply_arrays",
+           "write_ply", "write_ply_payload"]
 
 PlyEncoding = Literal["binary_little_endian", "binary_big_endian", "ascii"]
 _ENCODINGS = ("binary_little_endian", "binary_big_endian", "ascii")
@@ -123,35 +124,93 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, 
                          f"[{faces.min()}, {faces.max()}]")
     if n > np.iinfo(np.int32).max:
         raise ValueError(f"vertices: at most 2**31 - 1 vertices fit the 'int' index, got {n}")
-    for comment in comments:
-        if "\n" in comment or "\r" in comment:
-            raise ValueError(f"comments must be single lines, got {comment!r}")
-
-    lines = ["ply", f"format {encoding} 1.0"]
-    lines += [f"comment {c}" for c in comments]
-    lines += [f"element vertex {n}", "property float x", "property float y", "property float z",
-              f"element face {faces.shape[0]}", "property list uchar int vertex_indices",
-              "end_header"]
-    header = ("\n".join(lines) + "\n").encode("ascii")
+    _check_comments(comments)
 
     if encoding == "ascii":
+        header = _header_bytes(encoding, n, faces.shape[0], comments)
         # %.9g keeps every bit of a float32, so ASCII and binary files read back identically.
         body = (("%.9g %.9g %.9g\n" * n) % tuple(vertices32.astype(np.float64).ravel().tolist())
                 + ("3 %d %d %d\n" * faces.shape[0]) % tuple(faces.ravel().tolist()))
         payload = header + body.encode("ascii")
     else:
-        # one buffer: header, vertex records (3 x float32), face records (uchar 3, 3 x int32)
-        order = _BYTE_ORDER[encoding]
-        start = len(header)
-        end = start + 12 * n
-        payload = np.empty(end + 13 * faces.shape[0], dtype=np.uint8)
-        payload[:start] = np.frombuffer(header, dtype=np.uint8)
-        payload[start:end].view(order + "f4").reshape(n, 3)[...] = vertices32
-        records = payload[end:].view([("n", "u1"), ("v", order + "i4", (3,))])
-        records["n"] = 3
-        records["v"] = faces
-    # 0o644: a capture is meant to be shared
+        payload, vertex_view, face_view = binary_ply_buffer(n, faces.shape[0], encoding=encoding,
+                                                            comments=comments)
+        vertex_view[...] = vertices32
+        face_view[...] = faces
+    write_ply_payload(path, payload)
+
+
+def binary_ply_buffer(n_vertices: int, n_faces: int, *,
+                      encoding: PlyEncoding = "binary_little_endian",
+                      comments: tuple[str, ...] | list[str] = ()
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A binary PLY file in memory, header written, for a writer that fills its records in place.
+
+    The layout is :func:`write_ply`'s: the header, ``n_vertices`` records of 3 x float32, then
+    ``n_faces`` records of (uchar 3, 3 x int32), in the encoding's byte order. Filling the two
+    views and passing ``payload`` to :func:`write_ply_payload` writes the bytes
+    :func:`write_ply` writes for the same mesh, without its intermediate copies
+    (:func:`kinect_model.mesh.write_grid_ply` uses this).
+
+    Parameters
+    ----------
+    n_vertices, n_faces : int, >= 0
+    encoding : {"binary_little_endian", "binary_big_endian"}
+    comments : sequence of str
+        Extra single-line ``comment`` lines for the header.
+
+    Returns
+    -------
+    payload : (bytes,) uint8
+        The whole file; the records are uninitialised until filled.
+    vertices : (n_vertices, 3) float32 view of ``payload`` (the encoding's byte order)
+        Assigning float64 values rounds them to float32, as :func:`write_ply` does.
+    faces : (n_faces, 3) int32 view of ``payload`` (the encoding's byte order)
+        The vertex indices; each record's count byte is already 3.
+    """
+    if encoding not in _BYTE_ORDER:
+        raise ValueError(f"encoding must be one of {tuple(_BYTE_ORDER)}, got {encoding!r}")
+    n_vertices, n_faces = int(n_vertices), int(n_faces)
+    if n_vertices < 0 or n_faces < 0:
+        raise ValueError(f"counts must be >= 0, got {n_vertices} vertices, {n_faces} faces")
+    if n_vertices > np.iinfo(np.int32).max:
+        raise ValueError(f"vertices: at most 2**31 - 1 vertices fit the 'int' index, got "
+                         f"{n_vertices}")
+    _check_comments(comments)
+    header = _header_bytes(encoding, n_vertices, n_faces, comments)
+    # one buffer: header, vertex records (3 x float32), face records (uchar 3, 3 x int32)
+    order = _BYTE_ORDER[encoding]
+    start = len(header)
+    end = start + 12 * n_vertices
+    payload = np.empty(end + 13 * n_faces, dtype=np.uint8)
+    payload[:start] = np.frombuffer(header, dtype=np.uint8)
+    vertices = payload[start:end].view(order + "f4").reshape(n_vertices, 3)
+    records = payload[end:].view([("n", "u1"), ("v", order + "i4", (3,))])
+    records["n"] = 3
+    return payload, vertices, records["v"]
+
+
+def write_ply_payload(path: str | os.PathLike, payload) -> None:
+    """Write a whole PLY file's bytes (from :func:`binary_ply_buffer`) atomically, as
+    :func:`write_ply` does: through a temporary file in the same directory, flushed to disk,
+    then renamed over ``path``; mode 0o644 (a capture is meant to be shared)."""
     write_bytes_atomic(path, payload, mode=0o644)
+
+
+def _check_comments(comments) -> None:
+    for comment in comments:
+        if "\n" in comment or "\r" in comment:
+            raise ValueError(f"comments must be single lines, got {comment!r}")
+
+
+def _header_bytes(encoding: str, n_vertices: int, n_faces: int, comments) -> bytes:
+    """The header :func:`write_ply` writes (the thesis's properties), ASCII bytes."""
+    lines = ["ply", f"format {encoding} 1.0"]
+    lines += [f"comment {c}" for c in comments]
+    lines += [f"element vertex {n_vertices}", "property float x", "property float y",
+              "property float z", f"element face {n_faces}",
+              "property list uchar int vertex_indices", "end_header"]
+    return ("\n".join(lines) + "\n").encode("ascii")
 
 
 # --------------------------------------------------------------------------------------------

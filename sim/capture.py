@@ -16,7 +16,7 @@ import numpy as np
 
 from kinect_model.atomic import CAPTURE_FOLDER, building_dir, check_output_dir
 from kinect_model.fusion import FusionParams, fusion_mesh
-from kinect_model.mesh import organized_mesh
+from kinect_model.mesh import organized_mesh, write_grid_ply
 from kinect_model.noise import NoiseModel, NoNoise
 from kinect_model.ply import write_ply
 from kinect_model.spec import KinectSpec
@@ -174,12 +174,17 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         frames, n_vertices, n_faces = [], [], []
         for k, pose in enumerate(traj.poses):
             depth = depth_renderer.render_noisy(pose, noise, np.random.default_rng([seed, k]))
-            vertices, faces = frame_mesh(depth, spec, mesh=mesh, max_jump_ratio=max_jump_ratio,
-                                         fusion=fusion)
             name = f"frames/frame_{k:03d}.ply"
-            write_ply(tmp / name, vertices, faces, encoding=encoding)
-            n_vertices.append(len(vertices))
-            n_faces.append(len(faces))
+            if mesh == "grid":      # the same bytes as frame_mesh + write_ply, fewer copies
+                n_v, n_f = write_grid_ply(tmp / name, depth, spec, max_jump_ratio=max_jump_ratio,
+                                          encoding=encoding)
+            else:
+                vertices, faces = frame_mesh(depth, spec, mesh=mesh,
+                                             max_jump_ratio=max_jump_ratio, fusion=fusion)
+                write_ply(tmp / name, vertices, faces, encoding=encoding)
+                n_v, n_f = len(vertices), len(faces)
+            n_vertices.append(n_v)
+            n_faces.append(n_f)
             frames.append({
                 "file": name,
                 "odometry": odometry[k],
