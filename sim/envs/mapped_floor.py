@@ -79,10 +79,10 @@ from kinect_model.noise import NoiseModel, NoNoise, noise_from_name
 from kinect_model.spec import KINECT_V1, KinectSpec, spec_from_preset
 from mapping.fast import FastParams, map_frame_fast
 from scenes.builtin import get_scene
-from scenes.ground_truth import observed_floor
 from scenes.model import Pose, Scene
 from sim.envs.episodes import Episode, episodes_path, load_episodes, sample_episode
 from sim.envs.floor_grid import WorldGrid
+from sim.envs.observed_truth import ObservedFloorTest
 from sim.envs.robot import RobotParams, RobotSim
 
 __all__ = [
@@ -390,6 +390,7 @@ class MappedFloorEnv(gym.Env):
 
             self._gl = GLRenderer(self.scene, self.kinect_spec)
         self.grid = WorldGrid(self.scene, self.pixel_m, robot.radius_m)
+        self._truth_test = ObservedFloorTest(self.scene, self.kinect_spec)
         self._needs = self.noise.required_inputs()
         self._fixed: tuple[Episode, ...] | None = None
         self._rays = self.kinect_spec.pixel_rays().reshape(-1, 3)
@@ -704,18 +705,30 @@ class MappedFloorEnv(gym.Env):
         self._poses_rasterised = len(self._sensor_poses)
 
     def _rasterise_observed_truth(self, pose: Pose) -> None:
-        seen = observed_floor(self.scene, pose, self.kinect_spec)
-        if seen.is_empty:
+        """Mark the map cells whose centre lies in the frame's exact observed floor.
+
+        Only the cells not yet marked, on the free floor and in the footprint's bounding box
+        are tested, point by point (:class:`sim.envs.observed_truth.ObservedFloorTest`: the
+        cells of :func:`scenes.ground_truth.observed_floor` without building its polygon).
+        """
+        footprint = self._truth_test.footprint(pose)
+        if footprint.is_empty:
             return
-        x0, y0, x1, y1 = seen.bounds
+        x0, y0, x1, y1 = footprint.bounds
         corners = self._world_to_map(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]))
         lo = np.floor(corners.min(axis=0) / self.pixel_m).astype(np.int64) - self._lo
         hi = np.ceil(corners.max(axis=0) / self.pixel_m).astype(np.int64) - self._lo + 1
         lo = np.clip(lo, 0, self._shape)
         hi = np.clip(hi, 0, self._shape)
         window = (slice(lo[0], hi[0]), slice(lo[1], hi[1]))
-        inside = shapely.contains_xy(seen, self._cell_wx[window], self._cell_wy[window])
-        self._gt_observed[window] |= inside
+        observed = self._gt_observed[window]
+        todo = np.flatnonzero(self._gt_free[window] & ~observed)
+        if todo.size == 0:
+            return
+        seen = self._truth_test.seen(pose, footprint, self._cell_wx[window].reshape(-1)[todo],
+                                     self._cell_wy[window].reshape(-1)[todo])
+        rows, cols = np.unravel_index(todo[seen], observed.shape)
+        observed[rows, cols] = True
 
     # ------------------------------------------------------------------ acting
 

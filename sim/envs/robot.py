@@ -4,8 +4,10 @@ The robot is a body ``robot`` with two slide joints (world x, y) and a hinge abo
 by a velocity actuator, and one cylinder geom ``robot_base`` whose bottom stays
 ``RobotParams.clearance_m`` above the floor plane (so it never touches the floor; every contact
 it makes is a collision with a wall or an obstacle). The Kinect is not a MuJoCo camera: depth is
-ray cast with ``mujoco.mj_multiRay`` from the sensor's pose on the robot, excluding the robot's
-own body, with the rays of :meth:`KinectSpec.pixel_rays` (as :class:`sim.render.DepthRenderer`).
+ray cast from the sensor's pose on the robot, excluding the robot's own body, with the rays of
+:meth:`KinectSpec.pixel_rays` (as :class:`sim.render.DepthRenderer`): by
+:class:`sim.envs.raycast.PrimitiveRayCaster` when the world is boxes, upright cylinders and the
+floor (every built-in scene but the L-room), else by ``mujoco.mj_multiRay``; the same depth.
 
 MuJoCo collides a mesh geom as its convex hull, so a non-convex obstacle (the office's L-shaped
 desk) would stop the robot in its notch, where the navigation ground truth
@@ -35,6 +37,7 @@ import shapely
 from kinect_model.spec import TILT_LIMIT_DEG, KinectSpec
 from scenes.model import PolygonObstacle, Pose, Scene
 from sim.mjcf import prism_mesh, scene_to_mjcf
+from sim.envs.raycast import primitive_caster_for
 from sim.render import RayCaster
 
 __all__ = ["MotionResult", "RobotParams", "RobotSim", "robot_mjcf"]
@@ -233,6 +236,11 @@ class RobotSim:
         self.floor_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self._caster = RayCaster(self.model, self.data, spec, exclude_body=self.body_id)
         self.set_pose(0.0, 0.0, 0.0)
+        # the same depth, cheaper, where the world is boxes, upright cylinders and the floor
+        # (None otherwise; normals and the projector always come from mj_multiRay); reads the
+        # static geoms' poses, so after the forward pass of set_pose
+        self._primitive_caster = primitive_caster_for(self.model, self.data, spec,
+                                                      exclude_body=self.body_id)
 
     # ------------------------------------------------------------------ state
 
@@ -326,6 +334,10 @@ class RobotSim:
     def cast(self, pose: Pose, *, with_normals: bool = False):
         """Ray cast the Kinect's depth from ``pose``, the robot's own body excluded.
 
+        Without normals, a world of boxes, upright cylinders and the floor is cast by
+        :class:`sim.envs.raycast.PrimitiveRayCaster` (the same depth as ``mj_multiRay``, 2-3.5x
+        cheaper); otherwise by :class:`sim.render.RayCaster`.
+
         Returns
         -------
         depth : (H, W) float32, metres along the optical axis, 0 = no reading
@@ -333,7 +345,10 @@ class RobotSim:
         hit_floor : (H, W) bool
             Readings on the floor geom.
         """
-        depth, normals, geomid = self._caster.cast(pose, with_normals=with_normals)
+        caster = self._caster
+        if self._primitive_caster is not None and not with_normals:
+            caster = self._primitive_caster
+        depth, normals, geomid = caster.cast(pose, with_normals=with_normals)
         hit_floor = geomid == self.floor_id
         return depth, normals, hit_floor
 
