@@ -4,12 +4,16 @@ Suites:
 
 - ``mapping``: the fast and faithful modes per stage, against frame size and capture length, peak
   memory, and an Open3D peer (see :mod:`eval.bench_mapping`); one core.
-- ``sensor``: one 640x480 frame of the classroom with the full ``kinect`` noise model, from the
-  pose to the PLY file on disk (depth with normals, projector visibility, noise, ``grid`` mesh,
-  binary PLY), for each depth backend (``raycast``; ``gl`` where an OpenGL context can be made,
-  else noted as skipped); the median over ``--repeats`` runs, the stages, and the PLY's size.
-  Goal: median < 100 ms on a 2-core machine, PLY < 30 MB. The ``fusion`` mesh of the same frame
-  is timed once beside it.
+- ``sensor``: one 640x480 frame of the classroom with a noise model (``--sensor-noise``:
+  ``kinect``, or issue 18's full ``kinect-v1-real``), from the pose to the PLY file on disk, by
+  the calls a capture makes per frame (depth with normals, projector visibility, noise, then
+  :func:`kinect_model.mesh.write_grid_ply`: ``grid`` mesh and binary PLY), for each depth
+  backend (``raycast``; ``gl`` where an OpenGL context can be made, else noted as skipped); the
+  median over ``--repeats`` runs, the stages, and the PLY's size. Goals (issue 18, 2-core
+  machine): median < 150 ms ray cast, < 100 ms gl; PLY < 30 MB. Beside it the user's path:
+  whole ``floorbench capture`` processes (defaults, and ``kinect-v1-real`` on both backends;
+  ``--capture-runs`` of each, see :mod:`eval.bench_capture`), and the ``fusion`` mesh of the
+  same frame, timed once.
 - ``env``: steps per second of ``MappedFloorNav-v1`` on the frontier agent's path from 80x60
   to 640x480; at 80x60 and 160x120 the defaults beside ``iou_every_step``, ``renderer="gl"``
   and the old jammed loop; collisions, frames with floor and valid pixels per row (see
@@ -57,25 +61,30 @@ def machine_info() -> dict:
             "platform": platform.platform(), "load_average_1_5_15": load}
 
 
-SENSOR_STAGES = ("render_with_normals", "projector_visibility", "noise", "grid_mesh",
-                 "write_ply", "total")
+#: The stages of one frame, as ``write_capture`` runs them (``mesh_and_ply``:
+#: :func:`kinect_model.mesh.write_grid_ply`, the grid mesh built into the PLY buffer and written).
+SENSOR_STAGES = ("render_with_normals", "projector_visibility", "noise", "mesh_and_ply", "total")
+#: Issue 18's goals for one frame's total, seconds, per depth backend.
+SENSOR_GOALS_S = {"raycast": 0.150, "gl": 0.100}
 
 
 def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast", "gl"),
-                 noise_name: str = "kinect") -> dict:
+                 noise_name: str = "kinect", capture_runs: int = 0) -> dict:
     """Time the sensor path of one frame per depth backend; returns the JSON-ready result.
 
     The backends' runs are interleaved (raycast, gl, raycast, ...) so a change in the machine's
     load hits both alike. Every run writes a new PLY file, as a capture does. A backend that
     cannot run here (``gl`` without an OpenGL context) is recorded as skipped with the reason.
     The top-level ``median_s``, ``ply_bytes``, ... are the first backend's (raycast).
+    ``capture_runs`` > 0 also times whole ``floorbench capture`` processes
+    (:func:`eval.bench_capture.bench_capture_processes`; the gl rows skipped where gl is).
     """
     import numpy as np
 
+    from eval.bench_capture import CAPTURE_CONFIGS, bench_capture_processes
     from kinect_model.fusion import fusion_mesh
-    from kinect_model.mesh import organized_mesh
+    from kinect_model.mesh import write_grid_ply
     from kinect_model.noise import noise_from_name
-    from kinect_model.ply import write_ply
     from kinect_model.spec import KINECT_V1
     from scenes.builtin import get_scene
     from sim.render import make_renderer
@@ -107,14 +116,12 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
                 noisy = noise.apply(depth, np.random.default_rng(seed), spec=KINECT_V1,
                                     normals=normals, projector_visible=visible)
                 t3 = time.perf_counter()
-                vertices, faces = organized_mesh(noisy, KINECT_V1)
+                n_vertices, n_faces = write_grid_ply(path, noisy, KINECT_V1)
                 t4 = time.perf_counter()
-                write_ply(path, vertices, faces)
-                t5 = time.perf_counter()
                 for key, value in zip(SENSOR_STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3,
-                                                      t5 - t4, t5 - t0)):
+                                                      t4 - t0)):
                     stages[backend][key].append(value)
-                outputs[backend] = (noisy, path.stat().st_size, len(vertices), len(faces))
+                outputs[backend] = (noisy, path.stat().st_size, n_vertices, n_faces)
                 if i:
                     path.unlink()
         first = next(iter(renderers))
@@ -122,14 +129,25 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
         t0 = time.perf_counter()
         fusion_vertices, fusion_faces = fusion_mesh(noisy, KINECT_V1)
         fusion_s = time.perf_counter() - t0
-    goal_s, goal_bytes = 0.100, 30 * 10 ** 6
+        capture = None
+        if capture_runs > 0:
+            for renderer in renderers.values():     # free the GL contexts before the children
+                if hasattr(renderer, "close"):
+                    renderer.close()
+            capture = bench_capture_processes(
+                tmp, capture_runs,
+                skip=tuple(label for label, extra in CAPTURE_CONFIGS
+                           if "gl" in extra and "gl" in skipped))
+    goal_bytes = 30 * 10 ** 6
     per_backend = {}
     for backend in renderers:
         median = {k: statistics.median(v) for k, v in stages[backend].items()}
         _, ply_bytes, n_vertices, n_faces = outputs[backend]
+        goal_s = SENSOR_GOALS_S[backend]
         per_backend[backend] = {
             "median_s": median, "all_total_s": stages[backend]["total"],
             "ply_bytes": ply_bytes, "n_vertices": n_vertices, "n_faces": n_faces,
+            "goal_total_s": goal_s,
             "met": {"median_total_s": median["total"] < goal_s, "ply_bytes": ply_bytes < goal_bytes},
         }
     if len(outputs) > 1:
@@ -154,8 +172,10 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
         "n_vertices": top["n_vertices"], "n_faces": top["n_faces"],
         "fusion_mesh_s": fusion_s,
         "fusion_faces": int(len(fusion_faces)), "fusion_vertices": int(len(fusion_vertices)),
-        "goals": {"median_total_s": goal_s, "ply_bytes": goal_bytes},
+        "goals": {"median_total_s": {b: SENSOR_GOALS_S[b] for b in per_backend},
+                  "ply_bytes": goal_bytes},
         "met": top["met"],
+        "capture_processes": capture,
     }
 
 
@@ -164,6 +184,9 @@ def sensor_markdown(result: dict, info: dict) -> str:
     names = list(backends)
     ms = {b: {k: f"{1000 * v:.1f}" for k, v in backends[b]["median_s"].items()} for b in names}
     verdict = {b: "met" if backends[b]["met"]["median_total_s"] else "NOT met" for b in names}
+
+    def goal(backend: str) -> float:       # older results: one goal of 100 ms
+        return backends[backend].get("goal_total_s", 0.100)
     lines = [
         "## Sensor: one Kinect frame, pose to PLY",
         "",
@@ -176,14 +199,16 @@ def sensor_markdown(result: dict, info: dict) -> str:
         "",
         (f"{result['what']}; median of {result['repeats']} runs per depth backend "
          "(`--renderer`), the backends' runs interleaved; every run writes a new PLY file, as a "
-         "capture does."),
+         "capture does (`mesh_and_ply`: `write_grid_ply`, the grid mesh built into the PLY "
+         "buffer, written and fsynced)."),
         "",
         "| stage | " + " | ".join(f"{b} median ms" for b in names) + " |",
         "|---|" + "---|" * len(names),
         *(f"| {k} | " + " | ".join(ms[b][k] for b in names) + " |"
           for k in SENSOR_STAGES if k != "total"),
-        "| **total** (goal < 100) | " + " | ".join(
-            f"**{ms[b]['total']}** ({verdict[b]})" for b in names) + " |",
+        "| **total** | " + " | ".join(
+            f"**{ms[b]['total']}** (goal < {1000 * goal(b):.0f}: {verdict[b]})"
+            for b in names) + " |",
         "| grid PLY MB (goal < 30) | " + " | ".join(
             f"{backends[b]['ply_bytes'] / 1e6:.1f} "
             f"({'met' if backends[b]['met']['ply_bytes'] else 'NOT met'}; "
@@ -199,6 +224,10 @@ def sensor_markdown(result: dict, info: dict) -> str:
                    f"{100 * agreement['same_reading_fraction']:.3f} % of the pixels about "
                    f"whether there is a reading; where both have one the median difference is "
                    f"{1000 * agreement['median_abs_diff_m']:.3f} mm."), ""]
+    if result.get("capture_processes"):
+        from eval.bench_capture import capture_markdown
+
+        lines += capture_markdown(result["capture_processes"]) + [""]
     lines.append(
         f"The `fusion` mesh of the same frame (TSDF, Kinect Fusion Explorer's 256 voxels/m, "
         f"512x384x512): {result['fusion_mesh_s']:.2f} s, {result['fusion_faces']} faces.")
@@ -285,7 +314,8 @@ def run(args) -> int:
                           f"faithful {result['faithful']['total']['median']:.2f} s per frame")
             continue
         result = bench_sensor(args.repeats, args.seed,
-                              noise_name=getattr(args, "sensor_noise", None) or "kinect")
+                              noise_name=getattr(args, "sensor_noise", None) or "kinect",
+                              capture_runs=getattr(args, "capture_runs", 3))
         results[suite] = {**info, **result}
         text = _replace_section(text, suite, sensor_markdown(result, info))
         for backend, row in result["backends"].items():
@@ -311,6 +341,9 @@ def add_parser(sub) -> None:
     p.add_argument("--sensor-noise", default="kinect", choices=["kinect", "kinect-v1-real"],
                    help="sensor suite: the noise model (default kinect; kinect-v1-real: the "
                         "calibrated full model of issue 18)")
+    p.add_argument("--capture-runs", type=int, default=3, metavar="N",
+                   help="sensor suite: whole 'floorbench capture' processes per configuration "
+                        "(default 3; 0: none)")
     p.add_argument("--out", default="BENCHMARKS.md", help="markdown file (default BENCHMARKS.md)")
     p.add_argument("--json", default="benchmarks.json",
                    help="JSON results (default benchmarks.json)")
