@@ -174,11 +174,33 @@ class RegionGrowingParams:
         The thesis's *value* (2.4.1): the seed point is a point of the floor's consensus set
         within this distance of the consensus mean along the plane's two dominant axes (cases
         1-3); the seed triangle is one holding it.
+    noise_band : bool
+        Issue 19, not in the thesis (``--rules thesis`` turns it off): a face whose three
+        vertices lie within the Kinect's noise band of the floor plane joins the region even
+        when its normal fails the thesis's test (beyond about 2 m, under Kinect noise, the
+        normals of a third of the decimated floor faces are more than 45 degrees off while their
+        vertices stay within a centimetre or two of the plane), and the floor's other patches
+        of at least ``min_island_area_m2`` that lie in the band (the far floor split from the
+        seed's by dropout at grazing incidence) join it too. Noise-free floor faces pass the
+        thesis's test anyway, so it changes little there.
+    band_base_m, band_per_m2 : float, metres and 1/metres
+        The band at depth ``z`` (metres along the optical axis): ``band_base_m + band_per_m2 *
+        z^2``, growing with the square of the depth as the Kinect's axial noise does (Nguyen et
+        al. 2012); the defaults (3 mm + 4 mm/m^2: 7 mm at 1 m, 4 cm at 3 m) hold at least 90 %
+        of the decimated floor vertices of a ``--noise kinect`` capture at 320x240 at every
+        depth from 0.8 to 3.4 m (cluttered_office, frame 0), twice the 90th percentile beyond
+        1.5 m, and stay below a 2 cm door sill out to 1.9 m.
+    min_island_area_m2 : float, square metres
+        Smallest separate patch of in-band faces added (0: none, only the seed's region).
     """
 
     normal_threshold: float = 0.3
     max_plane_distance_m: float = 0.05
     seed_box_m: float = 0.10
+    noise_band: bool = True
+    band_base_m: float = 0.003
+    band_per_m2: float = 0.004
+    min_island_area_m2: float = 0.01
 
     def __post_init__(self) -> None:
         _check_positive(self, "normal_threshold")
@@ -186,6 +208,11 @@ class RegionGrowingParams:
             _fail(self, "normal_threshold", "in (0, 1]", self.normal_threshold)
         _check_positive(self, "max_plane_distance_m")
         _check_positive(self, "seed_box_m")
+        if not isinstance(self.noise_band, bool):
+            _fail(self, "noise_band", "a bool", self.noise_band)
+        _check_range(self, "band_base_m", 0.0, 1.0)
+        _check_range(self, "band_per_m2", 0.0, 1.0)
+        _check_range(self, "min_island_area_m2", 0.0, math.inf)
 
 
 @dataclass(frozen=True)
@@ -641,12 +668,15 @@ def merge_params_dicts(base: dict[str, Any], override: dict[str, Any]) -> dict[s
 #: traced region goes back to metres along its pixels' outer edges. ``"thesis"`` is the
 #: thesis's own rules (2.6): a pixel is floor when it holds a floor point, the traced boundary
 #: pixels go back to metres as ``x = min(x) + p j``, ``y = max(y) - p i`` (1-based), and there is
-#: no sub-pixel contour; it is scored on its outer contour only (``eval.score``).
+#: no sub-pixel contour; it is scored on its outer contour only (``eval.score``). Region growing
+#: is the thesis's normal test alone (no ``noise_band``, issue 19) under ``"thesis"``.
 RULE_PARAMS: dict[str, dict[str, Any]] = {
     "floorbench": {"raster": {"fill": "triangles"},
-                   "contour": {"pixel_to_world": "edges", "subpixel": True}},
+                   "contour": {"pixel_to_world": "edges", "subpixel": True},
+                   "region_growing": {"noise_band": True}},
     "thesis": {"raster": {"fill": "points"},
-               "contour": {"pixel_to_world": "thesis", "subpixel": False}},
+               "contour": {"pixel_to_world": "thesis", "subpixel": False},
+               "region_growing": {"noise_band": False}},
 }
 
 #: The thesis's settings per experiment (chapter 3): 6000 faces in both (3.1.1, 3.2.1);

@@ -5,13 +5,15 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from mapping.decimate import check_mesh
 from mapping.floor import face_normals
 from mapping.params import RegionGrowingParams
 from mapping.ransac import Plane
 
-__all__ = ["FaceAdjacency", "face_adjacency", "grow_region"]
+__all__ = ["FaceAdjacency", "face_adjacency", "grow_region", "noise_band_m"]
 
 
 class FaceAdjacency:
@@ -86,6 +88,36 @@ def face_adjacency(faces: np.ndarray) -> FaceAdjacency:
     return FaceAdjacency(indptr, pairs[:, 1].copy())
 
 
+def noise_band_m(vertices: np.ndarray, params: RegionGrowingParams) -> np.ndarray:
+    """The Kinect's noise band around the floor plane at each vertex (issue 19).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres, Kinect camera frame (points in front have ``z < 0``)
+    params : RegionGrowingParams
+        ``band_base_m + band_per_m2 * depth^2`` with ``depth = -z``.
+
+    Returns
+    -------
+    (n,) float64, metres
+    """
+    depth = np.maximum(-np.asarray(vertices, dtype=np.float64)[:, 2], 0.0)
+    return params.band_base_m + params.band_per_m2 * depth ** 2
+
+
+def _in_band_islands(faces: np.ndarray, neighbours: FaceAdjacency, in_band: np.ndarray,
+                     areas: np.ndarray, min_area_m2: float) -> np.ndarray:
+    """The faces of every edge-connected patch of in-band faces of at least ``min_area_m2``."""
+    rows = np.repeat(np.arange(len(faces)), np.diff(neighbours.indptr))
+    cols = neighbours.indices
+    both = in_band[rows] & in_band[cols]
+    graph = coo_matrix((np.ones(int(both.sum())), (rows[both], cols[both])),
+                       shape=(len(faces), len(faces)))
+    n_patches, patch = connected_components(graph, directed=False)
+    patch_area = np.bincount(patch[in_band], weights=areas[in_band], minlength=n_patches)
+    return in_band & (patch_area[patch] >= min_area_m2)
+
+
 def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
                 params: RegionGrowingParams = RegionGrowingParams(),
                 floor_plane: Plane | np.ndarray | None = None) -> np.ndarray:
@@ -103,12 +135,19 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
     ``params.max_plane_distance_m`` of that plane (not in the thesis; it keeps the region off
     raised surfaces reached by gentle slopes).
 
+    With ``floor_plane`` and ``params.noise_band`` (issue 19, not in the thesis), a neighbour
+    whose three vertices lie within the Kinect's noise band of the plane
+    (:func:`noise_band_m`) joins in step 4 even when its noise-dominated normal fails the test,
+    and every other edge-connected patch of such faces of at least
+    ``params.min_island_area_m2`` (floor cut off from the seed's by dropout holes) is added to
+    the region at the end.
+
     Parameters
     ----------
-    vertices : (n, 3) float, metres
+    vertices : (n, 3) float, metres, Kinect camera frame (for the noise band's depth)
     faces : (m, 3) int
     seed_face : int
-        Index into ``faces`` (see :func:`mapping.floor.choose_seed_face`).
+        Index into ``faces`` (see :func:`mapping.floor.select_seed`).
     params : RegionGrowingParams
     floor_plane : Plane or (4,) float, optional
         Normalised plane the region must stay near.
@@ -126,10 +165,15 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
     if not np.any(normals[seed_face]):
         raise ValueError(f"seed_face {seed_face} is degenerate (zero area)")
     near_plane = np.ones(len(faces), dtype=bool)
+    in_band = np.zeros(len(faces), dtype=bool)
     if floor_plane is not None:
         abcd = floor_plane.abcd if isinstance(floor_plane, Plane) else np.asarray(floor_plane)
         centroids = vertices[faces].mean(axis=1)
         near_plane = np.abs(centroids @ abcd[:3] + abcd[3]) <= params.max_plane_distance_m
+        if params.noise_band:
+            vertex_in_band = np.abs(vertices @ abcd[:3] + abcd[3]) <= noise_band_m(vertices,
+                                                                                 params)
+            in_band = vertex_in_band[faces].all(axis=1) & near_plane
     neighbours = face_adjacency(faces)
 
     seen = np.zeros(len(faces), dtype=bool)
@@ -145,9 +189,17 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
                 continue
             mean = normal_sum / np.linalg.norm(normal_sum)
             cos = float(normals[other] @ mean)
-            if 1.0 - abs(cos) < params.normal_threshold:
+            if 1.0 - abs(cos) < params.normal_threshold or in_band[other]:
                 seen[other] = True
                 queue.append(int(other))
                 # Flip to the mean's side so opposite windings do not cancel out.
                 normal_sum += normals[other] if cos >= 0 else -normals[other]
-    return np.sort(np.asarray(area, dtype=np.int64))
+    region = np.zeros(len(faces), dtype=bool)
+    region[area] = True
+    if in_band.any() and params.min_island_area_m2 > 0:
+        corners = vertices[faces]
+        areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
+                                              corners[:, 2] - corners[:, 0]), axis=1)
+        region |= _in_band_islands(faces, neighbours, in_band & ~region, areas,
+                                   params.min_island_area_m2)
+    return np.flatnonzero(region).astype(np.int64)

@@ -49,13 +49,54 @@ def test_without_the_plane_test_a_gentle_slope_is_grown_into():
     assert 100 <= len(on_floor) < len(faces)
 
 
-def test_region_is_connected_to_the_seed_only():
+def test_region_is_connected_to_the_seed_only_under_the_thesis_rule():
     a = grid_mesh([-1, -0.6, -1], [1, 0, 0], [0, 0, -1], 4, 4)
     b = grid_mesh([0.5, -0.6, -1], [1, 0, 0], [0, 0, -1], 4, 4)       # separate patch
     vertices, faces = weld_meshes(a, b)
-    region = grow_region(vertices, faces, 0, floor_plane=Plane(
-        abcd=FLOOR, inliers=np.arange(len(vertices)), centroid=np.zeros(3)))
-    np.testing.assert_array_equal(region, np.arange(32))
+    plane = Plane(abcd=FLOOR, inliers=np.arange(len(vertices)), centroid=np.zeros(3))
+    thesis = RegionGrowingParams(noise_band=False)
+    np.testing.assert_array_equal(grow_region(vertices, faces, 0, thesis, plane),
+                                  np.arange(32))
+    # Issue 19's noise band: the other 1 m^2 patch on the floor plane is floor too, but not
+    # when islands must be larger than it.
+    np.testing.assert_array_equal(grow_region(vertices, faces, 0, floor_plane=plane),
+                                  np.arange(64))
+    np.testing.assert_array_equal(
+        grow_region(vertices, faces, 0, RegionGrowingParams(min_island_area_m2=1.5), plane),
+        np.arange(32))
+
+
+def _rough_far_floor(rng):
+    """Floor 0.6 m below the sensor, 2-2.5 m ahead, 4 mm cells with +-4 mm of height jitter:
+    the normals of many faces are more than 45 deg off while every vertex is within 4 mm."""
+    vertices, faces = grid_mesh([-0.1, -0.6, -2.0], [0.2, 0, 0], [0, 0, -0.5], 50, 125)
+    vertices = vertices.copy()
+    vertices[:, 1] += rng.uniform(-0.004, 0.004, len(vertices))
+    return vertices, faces
+
+
+def test_the_noise_band_grows_over_floor_whose_normals_the_noise_turned():
+    vertices, faces = _rough_far_floor(np.random.default_rng(3))
+    normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                       vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    off = 1 - np.abs(normals[:, 1]) / np.linalg.norm(normals, axis=1)
+    assert np.mean(off >= 0.3) > 0.2                     # the thesis's test fails on many
+    thesis = grow_region(vertices, faces, 0, RegionGrowingParams(noise_band=False), FLOOR)
+    banded = grow_region(vertices, faces, 0, RegionGrowingParams(), FLOOR)
+    assert len(thesis) < 0.9 * len(faces)
+    # 2-2.5 m deep the band is 3 mm + 4 mm/m^2 * z^2 >= 19 mm: every face is in it.
+    np.testing.assert_array_equal(banded, np.arange(len(faces)))
+
+
+def test_the_noise_band_is_tight_near_the_sensor():
+    # A patch 2 cm above the floor, 1 m ahead, separate from the floor the seed is on: the
+    # band there is 7 mm, so it is no floor island; 3.5 m ahead (52 mm) it would be.
+    floor = grid_mesh([-1, -0.6, -0.5], [2, 0, 0], [0, 0, -0.3], 10, 3)
+    near = grid_mesh([-0.2, -0.58, -0.9], [0.4, 0, 0], [0, 0, -0.2], 4, 2)
+    far = grid_mesh([-0.2, -0.58, -3.4], [0.4, 0, 0], [0, 0, -0.2], 4, 2)
+    vertices, faces = weld_meshes(floor, near, far)
+    region = grow_region(vertices, faces, 0, RegionGrowingParams(), FLOOR)
+    np.testing.assert_array_equal(region, np.r_[np.arange(60), np.arange(76, 92)])
 
 
 def _floor_and_ramp(angle_deg):
