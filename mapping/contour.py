@@ -40,7 +40,6 @@ __all__ = [
     "subpixel_contour",
     "trace_boundary",
     "trace_contours",
-    "trace_outer_contour",
 ]
 
 # Extents within this fraction of a pixel of a whole number of pixels are not rounded up.
@@ -458,12 +457,6 @@ def _edge_contours(raster: Raster, component: np.ndarray, connectivity: int, fir
                 for k in range(1, n_holes + 1) if (hole_labels == k).sum() >= min_hole_pixels]
     contours = Contours(outer_px=outer_px, holes_px=holes_px, outer_m=outer_m, holes_m=holes_m)
     return contours, pieces
-
-
-def trace_outer_contour(raster: Raster, **options) -> np.ndarray:
-    """The outer contour of :func:`trace_contours`, in metres: (k, 2) float64, closed,
-    counter-clockwise. Keyword options as :func:`trace_contours`."""
-    return trace_contours(raster, **options).outer_m
 
 
 def contour_polygon(outer_m: np.ndarray, holes_m: list[np.ndarray] | None = None

@@ -23,7 +23,6 @@ __all__ = [
     "CAMERA_UP",
     "SEED_CASE_AXES",
     "Seed",
-    "choose_seed_face",
     "face_normals",
     "floor_from_tilt",
     "identify_floor",
@@ -183,12 +182,6 @@ def select_seed(vertices: np.ndarray, faces: np.ndarray, floor: Plane,
     centroids = vertices[faces[holding]].mean(axis=1)
     face = int(holding[int(np.argmin(np.linalg.norm(centroids - mean, axis=1)))])
     return Seed(vertex=vertex, face=face, case=case, in_box=bool(in_box.any()))
-
-
-def choose_seed_face(vertices: np.ndarray, faces: np.ndarray, floor: Plane,
-                     params: RegionGrowingParams = RegionGrowingParams()) -> int:
-    """The seed triangle of :func:`select_seed` (thesis 2.4.1). Returns an index into faces."""
-    return select_seed(vertices, faces, floor, params).face
 
 
 def floor_from_tilt(vertices: np.ndarray, tilt_deg: float, height_m: float | None,

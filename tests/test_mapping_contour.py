@@ -13,7 +13,6 @@ from mapping.contour import (
     subpixel_contour,
     trace_boundary,
     trace_contours,
-    trace_outer_contour,
 )
 
 
@@ -49,7 +48,7 @@ def test_a_grid_phase_shifts_the_pixels_and_keeps_the_floor():
 
 def test_contour_of_the_rectangle_has_its_area_and_place():
     raster = rasterise(_rectangle_triangles(-3.0, -0.5, 2.0, 1.0), 0.05)
-    contour = trace_outer_contour(raster)
+    contour = trace_contours(raster).outer_m
     np.testing.assert_array_equal(contour[0], contour[-1])
     # The ring joins the centres of the boundary pixels: half a pixel inside the edges.
     assert signed_area(contour) == pytest.approx(1.95 * 0.95, abs=1e-9)
@@ -58,7 +57,7 @@ def test_contour_of_the_rectangle_has_its_area_and_place():
     np.testing.assert_allclose(contour.max(axis=0), [-1.025, 0.475], atol=1e-9)
     assert len(contour) == 2 * (40 + 20) - 4 + 1           # every boundary pixel, closed
     # The thesis's back conversion x = min(x) + p j, y = max(y) - p i (1-based): the corner.
-    thesis = trace_outer_contour(raster, pixel_to_world="thesis")
+    thesis = trace_contours(raster, pixel_to_world="thesis").outer_m
     np.testing.assert_allclose(thesis.min(axis=0), [-2.95, -0.5], atol=1e-9)
     np.testing.assert_allclose(thesis.max(axis=0), [-1.0, 0.45], atol=1e-9)
     subpixel = subpixel_contour(_rectangle_triangles(-3.0, -0.5, 2.0, 1.0), raster)
@@ -79,7 +78,7 @@ def test_row_zero_is_at_max_y():
     assert floor_geometry(raster).area == pytest.approx(0.75, abs=1e-9)
     # Centres of the boundary pixels: a 0.9 x 0.4 band and a 0.4 x 0.5 block, plus the half
     # pixel the 8-connected step from (0.55, 0.45) to (0.45, 0.55) cuts across the inner corner.
-    assert signed_area(trace_outer_contour(raster)) == pytest.approx(
+    assert signed_area(trace_contours(raster).outer_m) == pytest.approx(
         0.9 * 0.4 + 0.4 * 0.5 + 0.1 * 0.1 / 2, abs=1e-9)
 
 

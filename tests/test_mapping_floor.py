@@ -6,7 +6,6 @@ import pytest
 from kinect_model.errors import NoFloorFound
 from mapping.floor import (
     SEED_CASE_AXES,
-    choose_seed_face,
     floor_from_tilt,
     identify_floor,
     levelling_rotation,
@@ -79,7 +78,7 @@ def test_seed_face_is_on_the_floor_near_its_centre():
     vertices, faces = grid_mesh([-1, -0.6, -3], [2, 0, 0], [0, 0, 2], 20, 20)  # camera floor
     floor = Plane(abcd=normalise_plane([0, 1, 0, 0.6]), inliers=np.arange(len(vertices)),
                   centroid=vertices.mean(axis=0))
-    seed = choose_seed_face(vertices, faces, floor)
+    seed = select_seed(vertices, faces, floor).face
     centroid = vertices[faces[seed]].mean(axis=0)
     assert np.all(np.abs(centroid[[0, 2]] - [0.0, -2.0]) < 0.1)   # inside the thesis's box
 
