@@ -37,6 +37,17 @@ RENDERERS = ("raycast", "gl")
 #: was cast at has hit something else first: the point is in the projector's shadow.
 PROJECTOR_TOLERANCE_M = 1e-3
 
+#: The projector's clear test (``RayCaster._clear_of_geoms``): a bounding-box face separates the
+#: projector from a point when the projector is more than ``_CLEAR_MARGIN_M`` outside its plane
+#: and the point at most ``_ON_FACE_M`` inside; their ratio (5e-4) must stay below the 1e-3 of
+#: the length that a blocking hit needs.
+_CLEAR_MARGIN_M = 0.02
+_ON_FACE_M = 1e-5
+#: More bounding-box faces than this and the test costs more than the rays it saves: all cast.
+_MAX_CLEAR_FACES = 96
+#: Image rows per band of the clear test (its temporaries stay in the CPU cache).
+_CLEAR_BAND_ROWS = 32
+
 
 class DepthRenderer:
     """Render ideal depth images of one scene.
@@ -196,6 +207,14 @@ class RayCaster:
         self._rays = rays
         # nothing beyond the farthest in-range reading (at the image corner) matters
         self._cutoff = float(spec.max_range_m * self._ray_length.max() * 1.01)
+        # the pinhole's rays are separable, ((u - cx) / fx, -(v - cy) / fy, -1): for the
+        # projector's clear test (None if a camera model's are not)
+        grid = spec.pixel_rays()
+        ray_x, ray_y = grid[0, :, 0].copy(), grid[:, :1, 1].copy()
+        separable = (np.array_equal(grid[..., 0], np.broadcast_to(ray_x, grid.shape[:2]))
+                     and np.array_equal(grid[..., 1], np.broadcast_to(ray_y, grid.shape[:2]))
+                     and np.all(grid[..., 2] == -1.0))
+        self._ray_planes = (ray_x, ray_y) if separable else None
         n = rays.shape[0]
         self._geomid = np.empty(n, dtype=np.int32)
         self._dist = np.empty(n, dtype=np.float64)
@@ -233,14 +252,22 @@ class RayCaster:
         :meth:`DepthRenderer.projector_visibility`."""
         depth = np.asarray(depth)
         shape = (self.spec.height, self.spec.width)
-        valid = (depth > 0).reshape(-1)
-        visible = np.zeros(valid.shape, dtype=bool)
-        n = int(valid.sum())
-        if n == 0:
-            return visible.reshape(shape)
+        valid = depth > 0
+        visible = valid.copy()
         rotation = pose.camera_to_world()
         projector = pose.position + rotation[:, 0] * self.spec.baseline_m
-        index = np.flatnonzero(valid)                 # a gather is faster than a mask here
+        # readings no geom can shadow are lit without a ray (the same answer, see
+        # _clear_of_geoms); the rest are cast
+        cast = valid
+        if tolerance_m >= 0:
+            clear = self._clear_of_geoms(pose, rotation, projector, depth)
+            if clear is not None:
+                cast = valid & ~clear
+        visible = visible.reshape(-1)
+        index = np.flatnonzero(cast)                  # a gather is faster than a mask here
+        n = index.size
+        if n == 0:
+            return visible.reshape(shape)
         points = (depth.reshape(-1).take(index)[:, None].astype(np.float64)
                   * self._rays.take(index, axis=0))
         offsets = _rotate_rows(points, rotation)                # projector -> point, world
@@ -252,8 +279,71 @@ class RayCaster:
         self._multi_ray(projector, vec, geomid, dist, None,
                         float(length.max() * 1.01 + tolerance_m))
         blocked = (geomid >= 0) & (dist < length * (1.0 - 1e-3) - tolerance_m)
-        visible[valid] = ~blocked
+        visible[index] = ~blocked
         return visible.reshape(shape)
+
+    def _clear_of_geoms(self, pose: Pose, rotation: np.ndarray, projector: np.ndarray,
+                        depth: np.ndarray) -> np.ndarray | None:
+        """(H, W) bool: readings whose projector ray provably hits no geom before the point.
+
+        Every geom lies inside its bounding box (``geom_aabb``, in the geom's frame). Where the
+        projector is more than :data:`_CLEAR_MARGIN_M` outside one of the box's face planes
+        and the reading's point is outside that plane too, or at most :data:`_ON_FACE_M`
+        inside it (a point on the geom's own face), the segment projector -> point enters that
+        side at most ``_ON_FACE_M / _CLEAR_MARGIN_M`` (0.05 %) of its length before the point:
+        a hit there is not "blocked" (which needs 0.1 % of the length plus ``tolerance_m``
+        before the point), so the cast's answer, lit, is known. A reading is clear when this
+        holds for every geom the rays can hit. Point-to-plane distances are linear in depth
+        along a pixel's ray, so each face costs four array operations over the image.
+
+        None when there is no such face for some geom (the projector inside or within the
+        margin of its box), when the scene has too many faces to test
+        (:data:`_MAX_CLEAR_FACES`), or for a camera whose rays are not separable.
+        """
+        model, data = self.model, self.data
+        position = pose.position
+        faces = []                       # per geom: [(normal (3,) world, offset), ...]
+        for g in range(model.ngeom):
+            if int(model.geom_bodyid[g]) == self.exclude_body:
+                continue
+            frame = data.geom_xmat[g].reshape(3, 3)
+            aabb = model.geom_aabb[g]
+            centre = data.geom_xpos[g] + frame @ aabb[:3]
+            usable = []
+            for axis in range(3):
+                for sign in (1.0, -1.0):
+                    normal = sign * frame[:, axis]
+                    offset = float(normal @ centre) + float(aabb[3 + axis])
+                    if float(normal @ projector) - offset > _CLEAR_MARGIN_M:
+                        usable.append((normal, offset))
+            if not usable:
+                return None
+            faces.append(usable)
+        if sum(len(f) for f in faces) > _MAX_CLEAR_FACES or self._ray_planes is None:
+            return None
+        ray_x, ray_y = self._ray_planes                # (W,) and (H, 1); the ray's z is -1
+        height, width = depth.shape
+        clear = np.ones((height, width), dtype=bool)
+        scratch = np.empty((_CLEAR_BAND_ROWS, width), dtype=np.float64)
+        outside = np.empty((_CLEAR_BAND_ROWS, width), dtype=bool)
+        either = np.empty((_CLEAR_BAND_ROWS, width), dtype=bool)
+        # a face n . y = offset: n . (position + R (d ray)) - offset >= -_ON_FACE_M
+        #   <=>  d (m . ray) >= offset - n . position - _ON_FACE_M,  m = R.T n
+        tests = [[(rotation.T @ normal, offset - float(normal @ position) - _ON_FACE_M)
+                  for normal, offset in usable] for usable in faces]
+        for r0 in range(0, height, _CLEAR_BAND_ROWS):
+            r1 = min(r0 + _CLEAR_BAND_ROWS, height)
+            n = r1 - r0
+            band, a, out, any_out = depth[r0:r1], scratch[:n], outside[:n], either[:n]
+            for geom_tests in tests:
+                for k, (m, bound) in enumerate(geom_tests):
+                    np.add(m[0] * ray_x, m[1] * ray_y[r0:r1] - m[2], out=a)
+                    a *= band
+                    np.greater_equal(a, bound, out=out if k else any_out)
+                    if k:
+                        any_out |= out
+                clear[r0:r1] &= any_out
+        return clear
 
 
     def _multi_ray(self, origin: np.ndarray, vec: np.ndarray, geomid: np.ndarray,

@@ -71,3 +71,59 @@ def test_render_noisy_renders_only_what_the_model_needs(box_scene):
     k1 = renderer.render_noisy(POSE, KinectNoise(), 9)
     k2 = renderer.render_noisy(POSE, KinectNoise(), 9)
     assert k1.tobytes() == k2.tobytes() and k1.dtype == np.float32
+
+
+# ---------------------------------------------------- readings lit without a projector ray
+
+def _full_cast_visibility(renderer, pose, depth, monkeypatch):
+    """The projector's visibility with a ray for every reading (the clear test switched off)."""
+    from sim.render import RayCaster
+
+    with monkeypatch.context() as patch:
+        patch.setattr(RayCaster, "_clear_of_geoms", lambda self, *args: None)
+        return renderer.projector_visibility(pose, depth)
+
+
+def test_readings_lit_without_a_ray_are_the_cast_s_answer(monkeypatch):
+    from scenes.model import CylinderObstacle, PolygonObstacle
+    from sim.render import HandheldPose
+
+    obstacles = (
+        BoxObstacle("crate", center=(0.5, 0.0), size=(0.2, 0.6), height_m=1.6, yaw_deg=30.0),
+        CylinderObstacle("bin", center=(0.8, 1.0), radius_m=0.25, height_m=0.9),
+        PolygonObstacle("l_desk", vertices=((0.9, -1.6), (1.8, -1.6), (1.8, -0.6), (1.5, -0.6),
+                                            (1.5, -1.3), (0.9, -1.3)), height_m=0.75),
+    )
+    renderer = DepthRenderer(Scene("clear-test", SQUARE, obstacles=obstacles), KINECT_V1)
+    c, s = np.sqrt(3.0) / 2.0, 0.5                  # looking along +x, 60 and 30 degrees down
+    down_60 = np.array([[0.0, c, -s], [-1.0, 0.0, 0.0], [0.0, s, c]])
+    down_30 = np.array([[0.0, s, -c], [-1.0, 0.0, 0.0], [0.0, c, s]])
+    poses = [POSE, Pose(-1.5, -0.5, yaw_deg=20.0, height_m=0.5, tilt_deg=-20.0),
+             HandheldPose([-1.2, 0.3, 2.0], down_60),
+             HandheldPose([-0.45, 0.05, 1.0], down_30)]        # the crate 0.85 m ahead
+    cleared = []
+    for pose in poses:
+        depth = renderer.render(pose)
+        visible = renderer.projector_visibility(pose, depth)
+        assert np.array_equal(visible, _full_cast_visibility(renderer, pose, depth, monkeypatch))
+        rotation = pose.camera_to_world()
+        clear = renderer._caster._clear_of_geoms(
+            pose, rotation, pose.position + rotation[:, 0] * KINECT_V1.baseline_m, depth)
+        assert clear is None or not np.any(clear & (depth > 0) & ~visible)
+        assert np.any(depth > 0)
+        cleared.append(0.0 if clear is None else float(clear[depth > 0].mean()))
+    # the test is not vacuous: many readings need no ray, and the first pose has shadows
+    assert min(cleared) > 0.3
+    assert np.any((renderer.render(POSE) > 0) & ~renderer.projector_visibility(
+        POSE, renderer.render(POSE)))
+
+
+def test_a_changed_depth_image_is_tested_as_given(box_scene, monkeypatch):
+    # the clear test reads the depth it is given, not the last cast's: a wall reading moved in
+    # front of the box's face is shadowed by nothing, one moved behind the wall is behind it
+    renderer, depth, _ = box_scene
+    changed = depth.copy()
+    changed[240, 100:120] = 2.5                       # on the wall's side of the box, nearer
+    changed[240, 500:520] *= 1.3                      # beyond the wall
+    visible = renderer.projector_visibility(POSE, changed)
+    assert np.array_equal(visible, _full_cast_visibility(renderer, POSE, changed, monkeypatch))
