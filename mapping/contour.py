@@ -105,7 +105,8 @@ def _pixel_count(extent: float, pixel_size_m: float) -> int:
 
 
 def rasterise(geometry_xy: np.ndarray, pixel_size_m: float, *,
-              phase: tuple[float, float] = (0.0, 0.0)) -> Raster:
+              phase: tuple[float, float] = (0.0, 0.0), min_coverage: float = 0.0,
+              coverage_supersample: int = 5) -> Raster:
     """World coordinates to pixels: embed the floor in a binary image (thesis 2.6).
 
     Parameters
@@ -122,6 +123,15 @@ def rasterise(geometry_xy: np.ndarray, pixel_size_m: float, *,
         points; a phase ``(u, v)`` starts it at ``min(x) - u p`` and ``max(y) + v p`` (one more
         column and row, so the data still fits). Averaging an error over phases removes the
         luck of where the grid happens to fall (see :func:`eval.score.phase_averaged_contour_error`).
+    min_coverage : float in [0, 1]
+        Triangles only (issue 19, not in the thesis): with ``min_coverage > 0`` a pixel is floor
+        when the triangles cover at least this share of it (measured on a raster
+        ``coverage_supersample`` times finer, by its pixel centres) instead of when its centre
+        lies in one. Above 0.5 this keeps the pixels that straddle a wall out of the floor: a
+        straight edge crossing pixels at random places puts ``(1 - c)^2 / 2`` of a pixel per
+        pixel of edge outside the floor (1/8 at the centre rule, 1/32 at ``c = 0.75``) and leaves
+        ``c^2 / 2`` of the floor out (1/8 and 9/32).
+    coverage_supersample : int >= 1
 
     Returns
     -------
@@ -146,6 +156,14 @@ def rasterise(geometry_xy: np.ndarray, pixel_size_m: float, *,
         shift = ()
     if len(shift) != 2 or not all(0.0 <= v < 1.0 for v in shift):
         raise ValueError(f"phase must be two numbers in [0, 1), got {phase!r}")
+    if isinstance(min_coverage, bool) or not isinstance(min_coverage, (int, float)) \
+            or not 0.0 <= min_coverage <= 1.0:
+        raise ValueError(f"min_coverage must be a number in [0, 1], got {min_coverage!r}")
+    if isinstance(coverage_supersample, bool) or not isinstance(coverage_supersample,
+                                                                (int, np.integer)) \
+            or coverage_supersample < 1:
+        raise ValueError(f"coverage_supersample must be an integer >= 1, got "
+                         f"{coverage_supersample!r}")
 
     flat = data.reshape(-1, 2)
     x_min, y_min = flat.min(axis=0)
@@ -154,7 +172,22 @@ def rasterise(geometry_xy: np.ndarray, pixel_size_m: float, *,
     if shift != (0.0, 0.0):
         x_min, y_max = x_min - shift[0] * pixel_size_m, y_max + shift[1] * pixel_size_m
         shape = (shape[0] + 1, shape[1] + 1)
-    return _rasterise_on(data, (float(x_min), float(y_max)), shape, float(pixel_size_m))
+    origin = (float(x_min), float(y_max))
+    if is_triangles and min_coverage > 0:
+        coverage = _coverage(data, origin, shape, float(pixel_size_m), int(coverage_supersample))
+        return Raster(mask=coverage >= min_coverage - 1e-12, origin=origin,
+                      pixel_size_m=float(pixel_size_m))
+    return _rasterise_on(data, origin, shape, float(pixel_size_m))
+
+
+def _coverage(triangles: np.ndarray, origin: tuple[float, float], shape: tuple[int, int],
+              pixel_size_m: float, supersample: int) -> np.ndarray:
+    """Share of each pixel the triangles cover, ``(rows, cols)`` float in [0, 1]: the centre
+    rule on a raster ``supersample`` times finer, block-averaged."""
+    rows, cols = shape
+    fine = _rasterise_on(triangles, origin, (rows * supersample, cols * supersample),
+                         pixel_size_m / supersample)
+    return fine.mask.reshape(rows, supersample, cols, supersample).mean(axis=(1, 3))
 
 
 def _rasterise_on(data: np.ndarray, origin: tuple[float, float], shape: tuple[int, int],
@@ -506,9 +539,8 @@ def subpixel_contour(geometry_xy: np.ndarray, raster: Raster, supersample: int =
     if data.ndim == 2:      # points: the binary image is all there is
         coverage = raster.mask.astype(np.float64)
     else:
-        fine = _rasterise_on(data, raster.origin, (rows * supersample, cols * supersample),
-                             raster.pixel_size_m / supersample)
-        coverage = fine.mask.reshape(rows, supersample, cols, supersample).mean(axis=(1, 3))
+        coverage = _coverage(data, raster.origin, (rows, cols), raster.pixel_size_m,
+                             supersample)
     padded = np.pad(coverage, 1)
     contours = [c for c in find_contours(padded, 0.5) if np.allclose(c[0], c[-1])]
     if not contours:

@@ -192,6 +192,12 @@ class RegionGrowingParams:
         1.5 m, and stay below a 2 cm door sill out to 1.9 m.
     min_island_area_m2 : float, square metres
         Smallest separate patch of in-band faces added (0: none, only the seed's region).
+    centroid_band_fraction : float
+        With ``noise_band``, every face's centroid (the mean of three corners' noise) must
+        also lie within this share of the band at its depth, tighter than
+        ``max_plane_distance_m``: at 0.5 (4 mm at 1 m, 1 cm at 2 m, 2 cm at 3 m) a 2 cm door
+        sill is no floor out to about 3 m (library scenes narrow_door and long_corridor at
+        320x240 with Kinect noise: sill mapped as floor 0.08 -> 0.05 m^2 and 0.06 -> 0.03).
     """
 
     normal_threshold: float = 0.3
@@ -201,6 +207,7 @@ class RegionGrowingParams:
     band_base_m: float = 0.003
     band_per_m2: float = 0.004
     min_island_area_m2: float = 0.01
+    centroid_band_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         _check_positive(self, "normal_threshold")
@@ -213,6 +220,7 @@ class RegionGrowingParams:
         _check_range(self, "band_base_m", 0.0, 1.0)
         _check_range(self, "band_per_m2", 0.0, 1.0)
         _check_range(self, "min_island_area_m2", 0.0, math.inf)
+        _check_positive(self, "centroid_band_fraction")
 
 
 @dataclass(frozen=True)
@@ -438,15 +446,24 @@ class RasterParams:
     fill : {"triangles", "points"}
         ``"triangles"`` marks every pixel whose centre lies in a floor triangle; ``"points"``
         marks the pixels holding a floor vertex, as the thesis does.
+    min_coverage : float in [0, 1]
+        Issue 19, ``"triangles"`` fill of the faithful mode only: above 0 a pixel is floor when
+        the floor triangles cover at least this share of it (``mapping.contour.rasterise``)
+        instead of when its centre lies in one. 0 (default) is the centre rule; 0.75 keeps
+        most pixels that straddle a wall out of the floor (false floor along an edge 1/32 of a
+        pixel per pixel of edge instead of 1/8) at the price of 9/32 of a pixel of floor along
+        every edge, wall or not.
     """
 
     pixel_size_m: float = 0.05
     fill: RasterFill = "triangles"
+    min_coverage: float = 0.0
 
     def __post_init__(self) -> None:
         _check_positive(self, "pixel_size_m")
         if self.fill not in ("triangles", "points"):
             _fail(self, "fill", "'triangles' or 'points'", self.fill)
+        _check_range(self, "min_coverage", 0.0, 1.0)
 
 
 @dataclass(frozen=True)

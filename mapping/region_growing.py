@@ -140,7 +140,9 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
     (:func:`noise_band_m`) joins in step 4 even when its noise-dominated normal fails the test,
     and every other edge-connected patch of such faces of at least
     ``params.min_island_area_m2`` (floor cut off from the seed's by dropout holes) is added to
-    the region at the end.
+    the region at the end. A face beside one with a corner above the band (at the foot of a
+    wall or a step) keeps the thesis's normal test, and every face must have its centroid
+    within ``params.centroid_band_fraction`` of the band (a low step is not floor).
 
     Parameters
     ----------
@@ -171,10 +173,23 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
         centroids = vertices[faces].mean(axis=1)
         near_plane = np.abs(centroids @ abcd[:3] + abcd[3]) <= params.max_plane_distance_m
         if params.noise_band:
-            vertex_in_band = np.abs(vertices @ abcd[:3] + abcd[3]) <= noise_band_m(vertices,
-                                                                                 params)
-            in_band = vertex_in_band[faces].all(axis=1) & near_plane
+            height = vertices @ abcd[:3] + abcd[3]
+            band = noise_band_m(vertices, params)
+            # A face's centroid averages its corners' noise: held to a fraction of the band,
+            # it keeps a 2 cm door sill off the floor out to about 3 m.
+            near_plane &= np.abs(centroids @ abcd[:3] + abcd[3]) <= \
+                params.centroid_band_fraction * noise_band_m(centroids, params)
+            in_band = (np.abs(height) <= band)[faces].all(axis=1) & near_plane
     neighbours = face_adjacency(faces)
+    if in_band.any():
+        # Not at the foot of something raised: a face beside one with a corner above the band
+        # (a wall's, a step's) keeps the thesis's normal test, so the floor stops short of
+        # walls as it does without noise instead of climbing the crease.
+        raised = (height > band)[faces].any(axis=1)
+        rows = np.repeat(np.arange(len(faces)), np.diff(neighbours.indptr))
+        beside_raised = np.bincount(rows, weights=raised[neighbours.indices],
+                                    minlength=len(faces)) > 0
+        in_band &= ~beside_raised
 
     seen = np.zeros(len(faces), dtype=bool)
     seen[seed_face] = True

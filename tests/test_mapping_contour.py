@@ -252,3 +252,16 @@ def test_the_subpixel_contour_of_floor_points_is_the_binary_image_outline():
     ring = subpixel_contour(points, raster)
     # the 2 x 1 m outline less the four corners marching squares cuts (1/8 pixel each)
     assert signed_area(ring) == pytest.approx(800 * 0.05 ** 2 - 4 * 0.05 ** 2 / 8, abs=1e-9)
+
+
+def test_coverage_rule_keeps_a_pixel_the_floor_covers_by_less_than_the_minimum_out():
+    # Floor x in [0, 1.064], y in [0, 0.5], 0.1 m pixels: the last column is covered 64 % and
+    # its centre (1.05) is on the floor, so the centre rule keeps it; at 5 x 5 sub-pixels the
+    # floor covers 3 of 5 sub-columns (1.01, 1.03, 1.05): 60 %.
+    triangles = _rectangle_triangles(0.0, 0.0, 1.064, 0.5)
+    assert rasterise(triangles, 0.1).mask.sum() == 11 * 5
+    assert rasterise(triangles, 0.1, min_coverage=0.75).mask.sum() == 10 * 5
+    assert rasterise(triangles, 0.1, min_coverage=0.6).mask.sum() == 11 * 5
+    assert rasterise(triangles, 0.1, min_coverage=0.61).mask.sum() == 10 * 5
+    with pytest.raises(ValueError, match="min_coverage must be a number in"):
+        rasterise(triangles, 0.1, min_coverage=1.5)

@@ -173,3 +173,18 @@ def test_region_growing_follows_the_running_mean_normal_along_a_gentle_curve():
     # a threshold of 0.15 (31.8 deg from the mean) stops earlier, and still past the seed's cone
     tighter = grow_region(vertices, faces, seed, RegionGrowingParams(normal_threshold=0.15))
     assert 2 * 16 * 5 < len(tighter) < len(region)
+
+
+def test_a_2_cm_step_welded_to_the_floor_is_floor_only_under_the_thesis_rule():
+    # Floor 0.8-1.4 m ahead, then a 2 cm rise over 5 cm (22 deg, as decimation leaves a
+    # sill's edge) and a 0.3 m deep top, all one mesh. Their normals pass the thesis's test and
+    # their centroids are within 5 cm of the plane; with the noise band the centroids are above
+    # half the band there (about 6 mm): no floor.
+    floor = grid_mesh([-0.5, -0.6, -0.8], [1, 0, 0], [0, 0, -0.6], 10, 6)
+    riser = grid_mesh([-0.5, -0.6, -1.4], [1, 0, 0], [0, 0.02, -0.05], 10, 1)
+    top = grid_mesh([-0.5, -0.58, -1.45], [1, 0, 0], [0, 0, -0.3], 10, 3)
+    vertices, faces = weld_meshes(floor, riser, top)
+    thesis = grow_region(vertices, faces, 0, RegionGrowingParams(noise_band=False), FLOOR)
+    np.testing.assert_array_equal(thesis, np.arange(200))
+    banded = grow_region(vertices, faces, 0, RegionGrowingParams(), FLOOR)
+    np.testing.assert_array_equal(banded, np.arange(120))
