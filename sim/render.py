@@ -231,20 +231,34 @@ class RayCaster:
             The geom each reading hit, ``-1`` where there is no reading.
         """
         rotation = pose.camera_to_world()
-        vec = _rotate_rows(self._unit_rays, rotation).reshape(-1)
-        self._multi_ray(pose.position, vec, self._geomid, self._dist,
-                        self._normal if with_normals else None, self._cutoff)
-        depth = self._dist / self._ray_length
-        valid = ((self._geomid >= 0) & (depth >= self.spec.min_range_m)
-                 & (depth <= self.spec.max_range_m))
+        position = pose.position
+        n = self._dist.shape[0]
+        low, high = self.spec.min_range_m, self.spec.max_range_m
+        depth = np.empty(n, dtype=np.float32)
+        geomid = np.empty(n, dtype=np.int32)
+        normals = np.empty((n, 3), dtype=np.float64) if with_normals else None
+
+        def cast_rows(k: int, lo: int, hi: int) -> None:
+            # each thread turns, casts and converts its own rows (numpy and mj_multiRay release
+            # the GIL), so the conversions run in parallel too; row by row the same arithmetic
+            vec = _rotate_rows(self._unit_rays[lo:hi], rotation).reshape(-1)
+            hit, dist = self._geomid[lo:hi], self._dist[lo:hi]
+            normal = self._normal[3 * lo:3 * hi] if with_normals else None
+            mujoco.mj_multiRay(self.model, self._datas[k], position, vec, None, 1,
+                               self.exclude_body, hit, dist, normal, hi - lo, self._cutoff)
+            along = dist / self._ray_length[lo:hi]
+            valid = (hit >= 0) & (along >= low) & (along <= high)
+            geomid[lo:hi] = np.where(valid, hit, -1)
+            depth[lo:hi] = np.where(valid, along, 0.0)    # rounded to float32 as astype does
+            if with_normals:
+                turned = _rotate_rows(normal.reshape(-1, 3), rotation.T,
+                                      out=normals[lo:hi])          # world -> camera
+                turned[~valid] = 0.0
+
+        self._in_chunks(n, cast_rows)
         shape = (self.spec.height, self.spec.width)
-        geomid = np.where(valid, self._geomid, -1).reshape(shape)
-        depth = np.where(valid, depth, 0.0).astype(np.float32).reshape(shape)
-        if not with_normals:
-            return depth, None, geomid
-        normals = _rotate_rows(self._normal.reshape(-1, 3), rotation.T)   # world -> camera
-        normals[~valid] = 0.0
-        return depth, normals.reshape(*shape, 3), geomid
+        return (depth.reshape(shape), None if normals is None else normals.reshape(*shape, 3),
+                geomid.reshape(shape))
 
     def projector_visibility(self, pose: Pose, depth: np.ndarray,
                              tolerance_m: float = PROJECTOR_TOLERANCE_M) -> np.ndarray:
@@ -350,24 +364,30 @@ class RayCaster:
                    dist: np.ndarray, normal: np.ndarray | None, cutoff: float) -> None:
         """``mj_multiRay`` of the unit directions ``vec`` (3n,) into ``geomid``, ``dist`` (n,)
         and ``normal`` (3n,) or None, split over the data copies' threads."""
-        n = dist.shape[0]
-        chunks = len(self._datas) if n >= 1000 * len(self._datas) else 1
-        bounds = [n * k // chunks for k in range(chunks + 1)]
-
-        def cast(k: int) -> None:
-            lo, hi = bounds[k], bounds[k + 1]
+        def cast(k: int, lo: int, hi: int) -> None:
             mujoco.mj_multiRay(self.model, self._datas[k], origin, vec[3 * lo:3 * hi], None, 1,
                                self.exclude_body, geomid[lo:hi], dist[lo:hi],
                                None if normal is None else normal[3 * lo:3 * hi], hi - lo,
                                cutoff)
 
-        others = [self._pool.submit(cast, k) for k in range(1, chunks)]
-        cast(0)
-        for other in others:
-            other.result()
+        self._in_chunks(dist.shape[0], cast)
+
+    def _in_chunks(self, n: int, work) -> None:
+        """``work(k, lo, hi)`` over ``n`` rays split into one chunk per data copy (chunk 0 in
+        this thread, the others in the pool), or one chunk for fewer than 1000 rays a copy."""
+        chunks = len(self._datas) if n >= 1000 * len(self._datas) else 1
+        bounds = [n * k // chunks for k in range(chunks + 1)]
+        others = [self._pool.submit(work, k, bounds[k], bounds[k + 1])
+                  for k in range(1, chunks)]
+        try:
+            work(0, bounds[0], bounds[1])
+        finally:
+            for other in others:
+                other.result()
 
 
-def _rotate_rows(vectors: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+def _rotate_rows(vectors: np.ndarray, rotation: np.ndarray, out: np.ndarray | None = None
+                 ) -> np.ndarray:
     """``vectors @ rotation.T`` (each row turned by ``rotation``) without BLAS.
 
     A tall ``(n, 3) @ (3, 3)`` product goes to the BLAS's threaded GEMM, whose threads spin and
@@ -379,12 +399,14 @@ def _rotate_rows(vectors: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     ----------
     vectors : (n, 3) float64
     rotation : (3, 3) float64
+    out : (n, 3) float64, optional
+        Where to write the result.
 
     Returns
     -------
-    rotated : (n, 3) float64, C-contiguous
+    rotated : (n, 3) float64, C-contiguous (``out`` if given)
     """
-    return np.einsum("ij,kj->ik", vectors, rotation)
+    return np.einsum("ij,kj->ik", vectors, rotation, out=out)
 
 
 def make_renderer(scene: Scene, spec: KinectSpec = KINECT_V1, *,
