@@ -2,8 +2,11 @@
 capture folders, and the gymnasium navigation environments.
 
 See DESIGN.md: ``sim`` uses ``scenes``, ``kinect_model`` and ``mapping`` (the environments map
-their own frames); nothing below it imports ``sim``. Importing ``sim`` registers
-``floorbench/MappedFloorNav-v0`` and ``floorbench/MappedFloorExplore-v0`` with gymnasium.
+their own frames); nothing below it imports ``sim``. Importing ``sim`` registers the
+environments of :mod:`sim.envs` with gymnasium: ``floorbench/MappedFloorNav-v1`` and
+``floorbench/MappedFloorExplore-v1`` (and their deprecated ``-v0``, which warn when made).
+Without an import first, ``gymnasium.make("sim:floorbench/MappedFloorNav-v1")`` imports ``sim``
+itself (Gymnasium 1.x loads no entry-point plugins).
 """
 
 from sim.envs import register_envs

@@ -288,12 +288,14 @@ class MappedFloorEnv(gym.Env):
         None: the scene's diagonal plus 10 m (v0, so the space depends on the scene).
     iou_every_step : bool
         Rasterise the exact observed floor of every frame during the step so ``info["iou"]``
-        is current (a third of a step at 160x120); False (default) leaves it to
-        :meth:`episode_iou`, which gives the same number when asked.
+        is current (about 0.8 ms a step in the office at 160x120, an eighth of a step); False
+        (default) leaves it to :meth:`episode_iou`, which gives the same number when asked.
     renderer : {"raycast", "gl"}
-        Depth by ``mujoco.mj_multiRay`` (default) or by MuJoCo's OpenGL depth
+        Depth by ray casting (default: :class:`sim.envs.raycast.PrimitiveRayCaster` where the
+        world is boxes, upright cylinders and the floor, else ``mujoco.mj_multiRay``; the same
+        depth) or by MuJoCo's OpenGL depth
         (:class:`sim.render_gl.GLRenderer`, needs EGL or OSMesa; the same depth within 1 mm,
-        3.5x faster at 160x120).
+        3.5x faster than ``mj_multiRay`` at 160x120).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -693,9 +695,13 @@ class MappedFloorEnv(gym.Env):
         points = self._rays.take(index, axis=0) * flat_depth.take(index)[:, None]
         cells = np.floor(points @ a.T + offset).astype(np.int64)
         nx, ny = self._shape
-        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) \
-            & (cells[:, 1] < ny)
-        flat = cells[inside, 0] * ny + cells[inside, 1]
+        low, high = cells.min(axis=0), cells.max(axis=0)
+        if low[0] < 0 or low[1] < 0 or high[0] >= nx or high[1] >= ny:   # off the grid
+            inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) \
+                & (cells[:, 1] < ny)
+            cells = cells[inside]
+        flat = cells[:, 0] * ny
+        flat += cells[:, 1]
         self._observed.reshape(-1)[flat] = True
 
     def _rasterise_pending_truth(self) -> None:
@@ -921,7 +927,7 @@ class MappedFloorEnv(gym.Env):
 
 
 class MappedFloorNavEnv(MappedFloorEnv):
-    """``floorbench/MappedFloorNav-v0``: reach a point goal on the floor the robot maps.
+    """``floorbench/MappedFloorNav-v1``: reach a point goal on the floor the robot maps.
 
     Reward per step, each term in ``info`` (defaults in brackets):
 
@@ -996,7 +1002,7 @@ class MappedFloorNavEnv(MappedFloorEnv):
 
 
 class MappedFloorExploreEnv(MappedFloorEnv):
-    """``floorbench/MappedFloorExplore-v0``: map as much of the free floor as possible.
+    """``floorbench/MappedFloorExplore-v1``: map as much of the free floor as possible.
 
     Reward per step, each term in ``info`` (defaults in brackets): ``reward_new_floor`` (the
     true floor newly mapped this step, m^2, weight 1) + ``reward_false_floor``
