@@ -17,14 +17,12 @@ from mapping.ransac import Plane
 
 __all__ = [
     "WallMatch",
-    "trim_beyond_walls",
-    "wall_extent",
-    "wall_mask",
-    "estimate_rotation_deg",
     "match_walls",
     "rotation_z",
     "transform_to_map",
-    "vertical_normals",
+    "trim_beyond_walls",
+    "wall_extent",
+    "wall_mask",
 ]
 
 
@@ -70,34 +68,6 @@ def transform_to_map(points_levelled: np.ndarray, translation_m: Sequence[float]
     if not math.isfinite(float(rotation_deg)):
         raise ValueError(f"rotation_deg must be finite, got {rotation_deg!r}")
     return points @ rotation_z(rotation_deg).T + np.append(translation, 0.0)
-
-
-def vertical_normals(planes: Sequence[Plane] | np.ndarray, *, max_tilt_deg: float = 15.0
-                     ) -> np.ndarray:
-    """Horizontal unit directions of the near-vertical planes (walls) of a levelled frame.
-
-    Parameters
-    ----------
-    planes : sequence of Plane, or (k, 4) / (k, 3) float
-        Planes (or normals) in a levelled frame.
-    max_tilt_deg : float, degrees
-        A plane is a wall when its normal is within this of horizontal.
-
-    Returns
-    -------
-    (w, 2) float64
-        The walls' normals projected on the xy plane and normalised.
-    """
-    if len(planes) == 0:
-        return np.zeros((0, 2))
-    if isinstance(planes[0], Plane):
-        normals = np.array([p.normal for p in planes])
-    else:
-        normals = np.asarray(planes, dtype=np.float64)[:, :3]
-    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    walls = np.abs(normals[:, 2]) <= math.sin(math.radians(max_tilt_deg))
-    xy = normals[walls, :2]
-    return xy / np.linalg.norm(xy, axis=1, keepdims=True)
 
 
 @dataclass(frozen=True)
@@ -446,45 +416,3 @@ def _assign_globally(walls_a: np.ndarray, walls_b: np.ndarray, angle: np.ndarray
                       angle_deg=float(angle[jb, ia]), residual_deg=float(residual[jb, ia]),
                       offset_residual_m=float(offsets[jb, ia]), weight=1)
             for jb, ia in zip(rows, cols) if feasible[jb, ia]]
-
-
-def estimate_rotation_deg(planes_a: Sequence[Plane] | np.ndarray,
-                          planes_b: Sequence[Plane] | np.ndarray, *,
-                          max_tilt_deg: float = 15.0,
-                          max_rotation_deg: float = 90.0,
-                          prior_deg: float | None = None,
-                          gate_deg: float = 10.0) -> float | None:
-    """Rotation between two frames from the normals of the same wall in both (thesis 2.5).
-
-    The thesis's ``angle = acos(n1 . n2)`` for one wall seen in both frames, with the sign from
-    the z component of ``n_b x n_a``. With ``prior_deg`` (the odometry's heading change) the
-    wall is matched by :func:`match_walls` (nearest normal given the prior, within
-    ``gate_deg``) and the largest match is used; without it, as the pair of walls with the
-    smallest angle between their normals, up to ``max_rotation_deg``.
-
-    Parameters
-    ----------
-    planes_a, planes_b : sequence of Plane, or (k, 4) float
-        Planes of the earlier frame (a) and the later frame (b), each in its own levelled frame.
-    max_tilt_deg : float, degrees
-        A plane is a wall when its normal is within this of horizontal.
-    max_rotation_deg : float, degrees
-        Without a prior: matches further apart than this are not the same wall.
-    prior_deg : float, optional, degrees
-    gate_deg : float, degrees
-
-    Returns
-    -------
-    float or None
-        ``theta`` in degrees, counter-clockwise, such that ``R(theta) @ n_b = n_a``: frame b's
-        heading minus frame a's. None when no wall pair matches.
-    """
-    if prior_deg is not None:
-        matches = match_walls(planes_a, planes_b, prior_deg=prior_deg, gate_deg=gate_deg,
-                              max_tilt_deg=max_tilt_deg)
-        return matches[0].angle_deg if matches else None
-    matches = match_walls(planes_a, planes_b, prior_deg=0.0, gate_deg=max_rotation_deg,
-                          max_tilt_deg=max_tilt_deg)
-    if not matches:
-        return None
-    return min(matches, key=lambda m: m.residual_deg).angle_deg

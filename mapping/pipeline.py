@@ -40,24 +40,28 @@ from mapping.floor import (
 )
 from mapping.map_io import read_map, write_map
 from mapping.map_planes import PlaneObservation, merge_planes
-from mapping.merge import (
-    match_walls,
-    rotation_z,
-    transform_to_map,
-    trim_beyond_walls,
-    wall_mask,
-)
+from mapping.merge import WallMatch, match_walls, rotation_z, transform_to_map
 from mapping.params import PipelineParams
-from mapping.pose import (
-    along_wall_offset,
-    estimate_relative_pose,
-    refine_icp,
-    wall_segment_ends,
-    yaw_deg_of,
+from mapping.pose_step import (
+    FrameSurfaces,
+    extend_pose,
+    frame_surfaces,
+    match_offsets,
+    pose_record,
+    previous_frame,
+    subsample,
+    trim_floor,
 )
 from mapping.ransac import Plane, find_planes
 from mapping.region_growing import grow_region
-from mapping.results import MAP_FRAME, STAGES, FrameArtifacts, FrameResult, MapResult
+from mapping.results import (
+    MAP_FRAME,
+    STAGES,
+    FrameArtifacts,
+    FrameResult,
+    MapResult,
+    PreviousFrame,
+)
 
 __all__ = [
     "MAP_FRAME",
@@ -65,6 +69,7 @@ __all__ = [
     "FrameArtifacts",
     "FrameResult",
     "MapResult",
+    "PreviousFrame",
     "map_capture",
     "map_frame",
     "read_map",
@@ -97,14 +102,8 @@ def _find_floor(planes: list[Plane], vertices: np.ndarray, frame: FrameInput,
 
 
 def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generator,
-              previous_planes_levelled: np.ndarray | None,
-              previous_rotation_deg: float | None, *,
-              previous_plane_sizes: np.ndarray | None = None,
-              previous_odometry_rotation_deg: float | None = None,
-              previous_translation_m: tuple[float, float] | None = None,
-              keep_artifacts: bool = False,
-              previous_result: FrameResult | None = None,
-              previous_input: FrameInput | None = None) -> FrameResult:
+              previous: PreviousFrame | None = None, *,
+              keep_artifacts: bool = False) -> FrameResult:
     """Find one frame's floor and bring it into the map frame (thesis 2.2 - 2.5).
 
     Parameters
@@ -113,23 +112,11 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     params : PipelineParams
     rng : Generator
         RANSAC's sampling.
-    previous_planes_levelled : (p, 4) float or None
-        Planes of the previous used frame in its levelled frame.
-    previous_rotation_deg : float or None
-        Rotation used for that frame, degrees.
-    previous_plane_sizes : (p,) int, optional
-        Consensus sizes of those planes (the largest matched wall is used).
-    previous_odometry_rotation_deg : float, optional
-        That frame's odometry heading; the prior of the wall matching is this frame's odometry
-        heading minus it (0 when not given).
-    previous_translation_m : (2,) float, optional
-        That frame's odometry translation (separates parallel walls by offset).
+    previous : PreviousFrame, optional
+        The previous used frame (:func:`mapping.pose_step.previous_frame`): the walls are
+        matched with its planes, the rotation and pose chained onto its; None for the first.
     keep_artifacts : bool
         Attach a :class:`FrameArtifacts` (``kept_after_common_removal`` still None).
-    previous_result, previous_input : FrameResult and FrameInput, optional
-        The previous used frame's result and input: needed for ``params.pose_source`` other
-        than ``"odometry"`` (the pose from the planes matched with it, chained onto its pose)
-        and for ``FrameResult.pose``.
 
     Returns
     -------
@@ -151,16 +138,19 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     n_vertices, n_faces = len(vertices), len(faces)
     timings["read"], clock = time.perf_counter() - clock, time.perf_counter()
 
+    # 2.2 Decimation to about target_faces triangles.
     if params.decimation.enabled:
         vertices, faces = decimate(vertices, faces, params.decimation.target_faces)
     timings["decimate"], clock = time.perf_counter() - clock, time.perf_counter()
 
+    # 2.3 RANSAC planes, largest first.
     planes = find_planes(vertices, params.ransac, rng)
     timings["ransac"], clock = time.perf_counter() - clock, time.perf_counter()
 
     common = dict(file=frame.file, n_vertices=n_vertices, n_faces=n_faces,
                   n_faces_decimated=len(faces), planes=_planes_list(planes),
                   translation_m=[float(v) for v in frame.translation_m], timings_s=timings)
+    # 2.3.2 The floor plane; 2.4.1 the seed point and triangle; 2.4 region growing.
     try:
         floor, levelling = _find_floor(planes, vertices, frame, params)
         seed = select_seed(vertices, faces, floor, params.region_growing)
@@ -171,114 +161,36 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     region = grow_region(vertices, faces, seed.face, params.region_growing, floor)
     timings["region_growing"], clock = time.perf_counter() - clock, time.perf_counter()
 
+    # 2.5 Levelling: the floor normal turned onto +z, the sensor's heading kept.
     rotation_cam_to_lev = levelling_rotation(floor.normal)
     planes_levelled = np.array([np.append(rotation_cam_to_lev @ p.normal, p.offset)
                                 for p in planes]).reshape(-1, 4)
     plane_sizes = np.array([len(p.inliers) for p in planes], dtype=np.int64)
-
     levelled = vertices @ rotation_cam_to_lev.T
-    extra_planes, extra_points = (_extra_planes(raw_vertices, planes, params, rng)
-                                  if params.pose_source != "odometry" else ([], []))
-    all_planes = planes + extra_planes
-    all_points = [levelled[p.inliers] for p in planes] + \
-        [points @ rotation_cam_to_lev.T for points in extra_points]
-    pose_levelled = np.array([np.append(rotation_cam_to_lev @ p.normal, p.offset)
-                              for p in all_planes]).reshape(-1, 4)
-    pose_sizes = np.array([len(p.inliers) for p in all_planes], dtype=np.int64)
-    icp_points = _icp_points(all_points, all_planes, pose_levelled, floor, params)
-    pose_ends = (wall_segment_ends(raw_vertices, np.array([p.abcd for p in all_planes]),
-                                   rotation_cam_to_lev, np.asarray(floor.abcd, dtype=float))
-                 if params.pose_source != "odometry" else [])
-    chained = params.pose_source != "odometry" and previous_result is not None \
-        and previous_input is not None
-    odometry_step = None
-    if previous_input is not None:
-        odometry_step = _odometry_step(previous_input, frame)
-    translation_a, translation_b = previous_translation_m, frame.translation_m
-    if chained:
-        # The offset tie-break of the wall matching with the poses being estimated: the
-        # previous frame where it was put, this one predicted by the odometry's step.
-        translation_a = tuple(previous_result.translation_m)
-        translation_b = tuple(np.asarray(translation_a) + rotation_z(
-            previous_result.rotation_deg)[:2, :2] @ odometry_step[1][:2])
+    # Beyond the thesis (mapping.pose_step): the pose-only planes, which planes may be walls.
+    surfaces = frame_surfaces(raw_vertices, levelled, planes, floor, rotation_cam_to_lev,
+                              params, rng)
 
-    # Which vertical planes may be walls (issue 19: a pillar's plane, or one cut across a
-    # corridor through a pillar, is not), from the same subsampled inliers stored per frame.
-    max_points = params.map_planes.max_points_per_plane
-    long_walls = dataclasses.replace(params.walls, min_extent_m=max(
-        params.walls.min_extent_m, params.walls.min_anchor_extent_m))
-    eligible = wall_mask([_subsample(q, max_points) for q in all_points], pose_levelled,
-                         floor.offset, params.walls)
-    previous_eligible = None
-    if previous_result is not None and previous_result.plane_points_levelled is not None \
-            and previous_result.pose_planes_levelled is not None:
-        previous_eligible = wall_mask(previous_result.plane_points_levelled,
-                                      previous_result.pose_planes_levelled,
-                                      previous_result.sensor_height_m, params.walls)
-    # A step's matches count only with one wall long enough to anchor them (a desk's front
-    # cut by the view joins a wall's match; alone it does not set the rotation).
-    anchor = wall_mask([_subsample(q, max_points) for q in all_points], pose_levelled,
-                       floor.offset, long_walls)
-    previous_anchor = None
-    if previous_eligible is not None:
-        previous_anchor = wall_mask(previous_result.plane_points_levelled,
-                                    previous_result.pose_planes_levelled,
-                                    previous_result.sensor_height_m, long_walls)
-    matches = []
-    if previous_planes_levelled is not None:
-        prior = frame.rotation_deg - (previous_odometry_rotation_deg
-                                      if previous_odometry_rotation_deg is not None
-                                      else frame.rotation_deg)
-        matches = match_walls(
-            previous_planes_levelled, planes_levelled, prior_deg=prior,
-            gate_deg=params.merge.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
-            sizes_a=previous_plane_sizes, sizes_b=plane_sizes,
-            min_wall_fraction=params.merge.min_wall_fraction,
-            translation_a=translation_a, translation_b=translation_b,
-            rotation_a_deg=previous_rotation_deg or 0.0,
-            eligible_a=None if previous_eligible is None
-            else previous_eligible[:len(previous_planes_levelled)],
-            eligible_b=eligible[:len(planes_levelled)])
-        matches = _anchored(matches, previous_anchor, anchor)
+    # 2.5 Rotation: the angle between the normals of a wall this frame and the previous one
+    # both see (Tables 4 and 7), matched by the nearest normal given the odometry's heading
+    # change; with rotation_source="planes" it is added to the previous frame's rotation,
+    # else (and with no wall matched) the odometry's heading stands.
+    matches = _wall_matches(previous, frame, planes_levelled, plane_sizes, surfaces, params)
     estimated = matches[0].angle_deg if matches else None
-    pose_matches = []
-    if chained:
-        pose_matches = match_walls(
-            previous_result.pose_planes_levelled, pose_levelled, prior_deg=prior,
-            gate_deg=params.pose.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
-            translation_a=translation_a, translation_b=translation_b,
-            rotation_a_deg=previous_rotation_deg or 0.0,
-            max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global",
-            eligible_a=previous_eligible, eligible_b=eligible)
-    pose_anchored = [previous_anchor is None
-                     or bool(previous_anchor[m.plane_a] and anchor[m.plane_b])
-                     for m in pose_matches]
     rotation, rotation_from = frame.rotation_deg, "odometry"
     translation = tuple(float(v) for v in frame.translation_m)
-    relative = None
-    if chained:
-        relative = _pose_from_planes(previous_result, floor.offset, pose_levelled,
-                                     pose_matches, odometry_step, params, icp_points,
-                                     pose_ends, pose_anchored)
-        rotation = previous_result.rotation_deg + yaw_deg_of(relative[0].rotation)
-        rotation_from = relative[1]
-        translation = tuple(float(v) for v in np.asarray(previous_result.translation_m)
-                            + rotation_z(previous_result.rotation_deg)[:2, :2]
-                            @ relative[0].translation[:2])
-    elif params.rotation_source == "planes" and previous_rotation_deg is not None \
-            and estimated is not None:
-        rotation, rotation_from = previous_rotation_deg + estimated, "planes"
-    elif params.rotation_source == "planes" and previous_rotation_deg is not None \
-            and previous_odometry_rotation_deg is not None:
-        # No wall matched: the previous estimate plus the odometry's step (issue 19), not the
-        # odometry's absolute heading with all its drift.
-        rotation = previous_rotation_deg + (frame.rotation_deg - previous_odometry_rotation_deg)
-        rotation_from = "odometry_step"
-    # False floor beyond known walls (issue 19): floor vertices a noise's width behind a wall
-    # that stands on the floor there are moved onto its plane.
-    floor_levelled = trim_beyond_walls(levelled, faces[region], pose_levelled, eligible,
-                                       all_points, floor.offset, params.walls,
-                                       max_tilt_deg=params.merge.wall_max_tilt_deg)
+    if params.rotation_source == "planes" and previous is not None and estimated is not None:
+        rotation, rotation_from = previous.rotation_deg + estimated, "planes"
+    # Beyond the thesis: the heading chained when no wall matched (issue 19), or the whole
+    # step from the planes / ICP (pose_source planes, icp).
+    step = extend_pose(previous, frame, floor, surfaces, estimated, params)
+    if step is not None:
+        rotation, rotation_from, translation = (step.rotation_deg, step.rotation_from,
+                                                step.translation_m)
+
+    # 2.5 Merge: the floor's levelled points into the map frame, R(theta) p + [tx, ty, 0]
+    # (after trimming the false floor behind known walls, issue 19).
+    floor_levelled = trim_floor(levelled, faces[region], surfaces, floor, params)
     vertices_map = transform_to_map(floor_levelled, translation, rotation)
     triangles_map = vertices_map[faces[region]]
     timings["merge"] = time.perf_counter() - clock
@@ -293,13 +205,12 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     seed_info = {"vertex": seed.vertex, "face": seed.face, "case": seed.case,
                  "point_m": [float(v) for v in vertices[seed.vertex]], "in_box": seed.in_box}
     pose = None
-    if previous_result is not None and previous_input is not None:
-        pose = _pose_record(previous_result, previous_input, frame, floor, rotation_cam_to_lev,
-                            rotation, translation, rotation_from, relative,
-                            pose_matches if chained else matches, params)
+    if previous is not None:
+        pose = pose_record(previous, frame, floor, rotation_cam_to_lev, rotation, translation,
+                           rotation_from, step, matches, params)
     floor_index = next((k for k, p in enumerate(planes) if p is floor), None)
-    plane_points = [_subsample(points, params.map_planes.max_points_per_plane)
-                    for points in all_points]
+    plane_points = [subsample(points, params.map_planes.max_points_per_plane)
+                    for points in surfaces.points]
     common["translation_m"] = [float(v) for v in translation]
     return FrameResult(**common, floor_plane=[float(v) for v in floor.abcd],
                        n_floor_faces=len(region), sensor_height_m=floor.offset,
@@ -312,204 +223,38 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
                        artifacts=artifacts, floor_triangles_map=triangles_map,
                        planes_levelled=planes_levelled, plane_sizes=plane_sizes,
                        pose=pose, plane_points_levelled=plane_points, floor_index=floor_index,
-                       icp_points_levelled=icp_points, pose_planes=_planes_list(extra_planes),
-                       pose_planes_levelled=pose_levelled, pose_plane_sizes=pose_sizes,
-                       pose_plane_ends=pose_ends)
+                       icp_points_levelled=surfaces.icp_points,
+                       pose_planes=_planes_list(surfaces.extra_planes),
+                       pose_planes_levelled=surfaces.planes_levelled,
+                       pose_plane_sizes=surfaces.sizes, pose_plane_ends=surfaces.ends)
 
 
-def _extra_planes(raw_vertices: np.ndarray, planes: list[Plane], params: PipelineParams,
-                  rng: np.random.Generator) -> tuple[list[Plane], list[np.ndarray]]:
-    """Smaller planes than the thesis's RANSAC keeps (a side wall, a desk's side), for the pose
-    only: RANSAC on an even subsample of the full-resolution frame (whose point density, unlike
-    the decimated mesh's, follows the surfaces' image area) without the points on the thesis's
-    planes. Returns the planes and each one's points (camera frame)."""
-    p = params.pose
-    if p.extra_planes == 0:
-        return [], []
-    sample = _subsample(raw_vertices, p.extra_sample_points)
-    free = np.ones(len(sample), dtype=bool)
-    for plane in planes:
-        free &= np.abs(sample @ plane.normal + plane.offset) > params.ransac.distance_threshold_m
-    points = sample[free]
-    if len(points) < 3:
-        return [], []
-    fraction = min(1.0, p.extra_plane_fraction * len(sample) / len(points))
-    ransac = dataclasses.replace(params.ransac, min_consensus_fraction=fraction,
-                                 max_planes=p.extra_planes)
-    found = find_planes(points, ransac, np.random.default_rng(rng.integers(2 ** 63)))
-    # A noisy surface leaves slabs beside its plane's consensus band (a desk face 3 m away);
-    # found again, they are the same surface a centimetre or two off and would be matched in
-    # its stead: a plane parallel to one kept before and as near as the map planes' merging
-    # offset is dropped.
-    kept: list[Plane] = []
-    cos = np.cos(np.radians(params.map_planes.angle_deg))
-    for plane in found:
-        if not any(abs(plane.normal @ other.normal) >= cos and
-                   abs(plane.offset - float(np.sign(plane.normal @ other.normal)) * other.offset)
-                   < params.map_planes.offset_m for other in planes + kept):
-            kept.append(plane)
-    return kept, [points[q.inliers] for q in kept]
-
-
-def _subsample(points: np.ndarray, most: int) -> np.ndarray:
-    """At most ``most`` rows of ``points``, evenly spaced (deterministic)."""
-    if len(points) <= most:
-        return points
-    return points[np.linspace(0, len(points) - 1, most).astype(np.int64)]
-
-
-def _odometry_step(before: FrameInput, after: FrameInput) -> tuple[float, np.ndarray]:
-    """The odometry's heading change and translation from ``before`` to ``after``, in the
-    levelled frame of ``before`` (z = 0): ``(dtheta_deg, (3,) metres)``."""
-    delta = np.asarray(after.translation_m, dtype=np.float64) - np.asarray(before.translation_m)
-    step = rotation_z(-before.rotation_deg)[:2, :2] @ delta
-    return after.rotation_deg - before.rotation_deg, np.append(step, 0.0)
-
-
-def _icp_points(points_per_plane: list[np.ndarray], planes: list[Plane],
-                planes_levelled: np.ndarray, floor: Plane, params: PipelineParams) -> np.ndarray:
-    """Floor and wall points of a frame with their planes' normals, (n, 6), levelled frame."""
-    if params.pose_source != "icp":
-        return np.zeros((0, 6))
-    wall_sin = np.sin(np.radians(params.merge.wall_max_tilt_deg))
-    chunks = []
-    for k, plane in enumerate(planes):
-        normal = planes_levelled[k, :3]
-        if plane is not floor and abs(normal[2]) > wall_sin:
-            continue
-        points = points_per_plane[k]
-        chunks.append(np.column_stack([points, np.broadcast_to(normal, points.shape)]))
-    if not chunks:
-        return np.zeros((0, 6))
-    return _subsample(np.concatenate(chunks), params.pose.icp_max_points)
-
-
-def _anchored(matches, anchor_a, anchor_b):
-    """``matches`` if one of them pairs two long walls (``anchor_a[plane_a]`` and
-    ``anchor_b[plane_b]``; without ``anchor_a`` every match does), else ``[]``."""
-    if anchor_a is None or any(anchor_a[m.plane_a] and anchor_b[m.plane_b] for m in matches):
+def _wall_matches(previous: PreviousFrame | None, frame: FrameInput, planes_levelled: np.ndarray,
+                  plane_sizes: np.ndarray, surfaces: FrameSurfaces, params: PipelineParams
+                  ) -> list[WallMatch]:
+    """The thesis's wall pairs with the previous used frame (2.5, Tables 4 and 7), largest
+    first: nearest normal given the odometry's heading change, parallel walls told apart by
+    offset; only planes that may be walls, and only if one pair is of two long walls
+    (``WallParams``, issue 19)."""
+    if previous is None:
+        return []
+    before = previous.result
+    translation_a, translation_b = match_offsets(previous, frame, params)
+    matches = match_walls(
+        before.planes_levelled, planes_levelled,
+        prior_deg=frame.rotation_deg - previous.odometry.rotation_deg,
+        gate_deg=params.merge.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
+        sizes_a=before.plane_sizes, sizes_b=plane_sizes,
+        min_wall_fraction=params.merge.min_wall_fraction,
+        translation_a=translation_a, translation_b=translation_b,
+        rotation_a_deg=before.rotation_deg or 0.0,
+        eligible_a=previous.walls[:len(before.planes_levelled)],
+        eligible_b=surfaces.walls[:len(planes_levelled)])
+    # A step's matches count only with one wall long enough to anchor them (a desk's front
+    # cut by the view joins a wall's match; alone it does not set the rotation).
+    if any(previous.anchors[m.plane_a] and surfaces.anchors[m.plane_b] for m in matches):
         return matches
     return []
-
-
-def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: np.ndarray,
-                      matches, odometry_step, params: PipelineParams, icp_points: np.ndarray,
-                      ends: list | None = None, anchored: list | None = None):
-    """This frame's pose in the previous used frame's levelled frame from the floor and the
-    matched walls, the matched walls' physical segment ends for the translation along parallel
-    walls, the odometry's step for what they leave open; ``(RelativePose, source,
-    components)`` with ``components`` the translation's directions (levelled frame of the
-    previous frame) and what fixed each (``"floor"``, ``"walls"``, ``"wall_ends"`` or
-    ``"odometry"``); ``anchored`` per match: do both its planes have the extent of a long
-    wall (``WallParams.min_anchor_extent_m``; default all)."""
-    matches, dropped = list(matches), 0
-    anchored = [True] * len(matches) if anchored is None else list(anchored)
-    while True:
-        if matches and not any(anchored):
-            # only short faces left: none anchors the rotation (issue 19)
-            dropped += len(matches)
-            matches, anchored = [], []
-        rows_a = [[0.0, 0.0, 1.0, previous.sensor_height_m]]
-        rows_b = [[0.0, 0.0, 1.0, height_m]]
-        for match in matches:
-            rows_a.append(previous.pose_planes_levelled[match.plane_a])
-            rows_b.append(planes_levelled[match.plane_b])
-        relative = estimate_relative_pose(np.array(rows_a), np.array(rows_b),
-                                          prior_rotation=rotation_z(odometry_step[0]),
-                                          prior_translation=odometry_step[1],
-                                          min_angle_deg=params.pose.min_angle_deg)
-        if not matches:
-            break
-        # A wall the estimate leaves far off its partner is not the same surface (or not a
-        # plane): it would make the rotation worse than the prior it corrects. Drop the
-        # worst and estimate again, down to the odometry's step (issue 19).
-        a = np.array(rows_a[1:])[:, :3]
-        b = np.array(rows_b[1:])[:, :3] @ relative.rotation.T
-        cos = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
-        misfit = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-        worst = int(np.argmax(misfit))
-        if misfit[worst] <= params.walls.max_normal_residual_deg:
-            break
-        matches.pop(worst)
-        anchored.pop(worst)
-        dropped += 1
-    source = "planes" if relative.rotation_axes_from_planes == 3 else "odometry"
-    components = [([0.0, 0.0, 1.0], "floor")]
-    horizontal = relative.translation_axes_from_planes - 1
-    if horizontal >= 2:
-        components += [([1.0, 0.0, 0.0], "walls"), ([0.0, 1.0, 0.0], "walls")]
-    elif horizontal == 1:
-        # parallel walls: their normal is fixed, the direction along them is open
-        normals = np.array([previous.pose_planes_levelled[m.plane_a][:2] for m in matches])
-        signs = np.where(normals @ normals[0] < 0, -1.0, 1.0)
-        normal = (normals * signs[:, None]).sum(axis=0)
-        normal /= np.linalg.norm(normal)
-        free = np.array([-normal[1], normal[0], 0.0])
-        offset, _ = along_wall_offset(
-            previous.pose_plane_ends, ends or [],
-            [(m.plane_a, m.plane_b) for m in matches], relative.rotation,
-            relative.translation, free, gate_m=params.pose.match_offset_gate_m)
-        components.append(([float(normal[0]), float(normal[1]), 0.0], "walls"))
-        if offset is None:
-            components.append(([float(v) for v in free], "odometry"))
-        else:
-            relative = dataclasses.replace(relative,
-                                           translation=relative.translation + offset * free)
-            components.append(([float(v) for v in free], "wall_ends"))
-    else:
-        components += [([1.0, 0.0, 0.0], "odometry"), ([0.0, 1.0, 0.0], "odometry")]
-    if params.pose_source == "icp" and len(previous.icp_points_levelled) and len(icp_points):
-        p = params.pose
-        rotation, translation = refine_icp(
-            icp_points[:, :3], previous.icp_points_levelled[:, :3],
-            previous.icp_points_levelled[:, 3:], relative.rotation, relative.translation,
-            iterations=p.icp_iterations, max_distance_m=p.icp_max_distance_m,
-            trim_fraction=p.icp_trim_fraction, free=(False, False, True, True, True, True))
-        relative = dataclasses.replace(relative, rotation=rotation, translation=translation)
-        source = "icp"
-    return relative, source, components, dropped
-
-
-def _pose_record(previous: FrameResult, previous_input: FrameInput, frame: FrameInput,
-                 floor: Plane, rotation_cam_to_lev: np.ndarray, rotation_deg: float,
-                 translation_m, rotation_from: str, relative, matches,
-                 params: PipelineParams) -> dict:
-    """``FrameResult.pose`` (see :class:`mapping.results.FrameResult`)."""
-    previous_levelling = levelling_rotation(np.asarray(previous.floor_plane[:3]))
-    yaw = rotation_deg - previous.rotation_deg
-    step_xy = rotation_z(-previous.rotation_deg)[:2, :2] @ (
-        np.asarray(translation_m) - np.asarray(previous.translation_m))
-    t_levelled = np.append(step_xy, floor.offset - previous.sensor_height_m)
-    rotation_cam = previous_levelling.T @ rotation_z(yaw) @ rotation_cam_to_lev
-    translation_cam = previous_levelling.T @ t_levelled
-    if relative is None:
-        translation_from = "odometry"
-    else:
-        horizontal = relative[0].translation_axes_from_planes - 1
-        ends = any(source == "wall_ends" for _, source in relative[2])
-        translation_from = ("icp" if relative[1] == "icp" else
-                            "planes" if horizontal >= 2 else
-                            "planes+ends" if horizontal == 1 and ends else
-                            "planes+odometry" if horizontal == 1 else "odometry")
-    record = {"source": params.pose_source, "rotation_from": rotation_from,
-              "translation_from": translation_from, "previous_file": previous.file,
-              "n_walls": len(matches),
-              "odometry": {"translation_m": [float(v) for v in frame.translation_m],
-                           "rotation_deg": float(frame.rotation_deg)},
-              "relative_camera": {"rotation": rotation_cam.tolist(),
-                                  "translation_m": [float(v) for v in translation_cam]}}
-    if relative is not None:
-        # what the planes fixed of this step (issue 19): the rotation needs the floor and a
-        # wall, each horizontal axis a wall across it; walls whose normals the estimate
-        # could not bring within WallParams.max_normal_residual_deg were dropped
-        record["planes_constrain"] = {
-            "rotation": relative[0].rotation_axes_from_planes == 3,
-            "translation_axes": int(max(0, relative[0].translation_axes_from_planes - 1)),
-            "walls_dropped": int(relative[3]) if len(relative) > 3 else 0}
-        record["relative_levelled"] = relative[0].to_dict()
-        record["translation_components"] = [{"direction": direction, "from": source}
-                                            for direction, source in relative[2]]
-    return record
 
 
 def raster_geometry(triangles_map: np.ndarray, params: PipelineParams) -> np.ndarray:
@@ -530,7 +275,8 @@ def merged_floor_triangles(result: MapResult) -> np.ndarray:
 
 def _raster_of(triangles_map: np.ndarray, params: PipelineParams):
     xy = raster_geometry(triangles_map, params)
-    return xy, rasterise(xy, params.raster.pixel_size_m)
+    return xy, rasterise(xy, params.raster.pixel_size_m,
+                         min_coverage=params.raster.min_coverage)
 
 
 def trace_map_contours(raster, params: PipelineParams):
@@ -620,22 +366,11 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     results: list[FrameResult] = []
     warnings: list[str] = []
     notes: list[str] = []
-    previous: FrameResult | None = None
-    previous_input: FrameInput | None = None
+    previous: PreviousFrame | None = None
     kept: list[np.ndarray] = []
     for index, frame in enumerate(frames_in):
         rng = np.random.default_rng([params.seed, index])
-        result = map_frame(
-            frame, params, rng,
-            None if previous is None else previous.planes_levelled,
-            None if previous is None else previous.rotation_deg,
-            previous_plane_sizes=None if previous is None else previous.plane_sizes,
-            previous_odometry_rotation_deg=None if previous_input is None
-            else previous_input.rotation_deg,
-            previous_translation_m=None if previous_input is None
-            else previous_input.translation_m,
-            keep_artifacts=keep_artifacts, previous_result=previous,
-            previous_input=previous_input)
+        result = map_frame(frame, params, rng, previous, keep_artifacts=keep_artifacts)
         if result.skipped is not None:
             warnings.append(f"frame {index} ({frame.file}) skipped: {result.skipped}")
         else:
@@ -654,7 +389,7 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                                 "the manifest's tilt_deg")
             result = _remove_common(result, kept, params)
             kept.append(result.floor_triangles_map)
-            previous, previous_input = result, frame
+            previous = previous_frame(result, frame, params)
         result = with_fingerprint(result)  # what each stage produced (for regress)
         results.append(result)
         if progress is not None:

@@ -24,9 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mapping.floor import rotation_between
+from mapping.params import WallParams
+
 __all__ = [
     "RelativePose",
     "SegmentEnd",
+    "SegmentEndParams",
     "along_wall_offset",
     "estimate_relative_pose",
     "kabsch",
@@ -99,17 +103,6 @@ def kabsch(a: np.ndarray, b: np.ndarray, weights: np.ndarray | None = None) -> n
     u, _, vt = np.linalg.svd(covariance)
     d = np.sign(np.linalg.det(u @ vt)) or 1.0
     return u @ np.diag([1.0, 1.0, d]) @ vt
-
-
-def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotation about ``a x b`` taking unit ``a`` onto unit ``b`` (Rodrigues)."""
-    axis = np.cross(a, b)
-    sin, cos = float(np.linalg.norm(axis)), float(a @ b)
-    if sin < 1e-12:
-        return np.eye(3)
-    k = axis / sin
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + sin * kx + (1.0 - cos) * (kx @ kx)
 
 
 @dataclass(frozen=True)
@@ -217,8 +210,8 @@ def estimate_relative_pose(planes_a: np.ndarray, planes_b: np.ndarray, *,
         # One direction: tilt the prior so that the (mean) normal matches; keep its turn.
         mean_b = (r0 @ (nb * w[:, None]).sum(axis=0))
         mean_a = (na * w[:, None]).sum(axis=0)
-        rotation = _minimal_rotation(mean_b / np.linalg.norm(mean_b),
-                                     mean_a / np.linalg.norm(mean_a)) @ r0
+        rotation = rotation_between(mean_b / np.linalg.norm(mean_b),
+                                    mean_a / np.linalg.norm(mean_a)) @ r0
         rotation_axes = 2
 
     # n_a . t = d_b - d_a, solved in the subspace the normals span; the prior elsewhere.
@@ -369,32 +362,198 @@ class SegmentEnd:
                 "n_points": self.n_points}
 
 
+@dataclass(frozen=True)
+class SegmentEndParams:
+    """How :func:`wall_segment_ends` finds a wall plane's segments and classifies their ends.
+
+    Parameters
+    ----------
+    distance_m : float, metres
+        A vertex within this of the plane is on it (and within this of the floor, on the floor).
+    gap_m : float, metres
+        A wider gap along the wall between its points splits it into segments.
+    min_points : int
+        Points a segment needs.
+    end_rank : int
+        A segment's ends are its ``end_rank``-th extreme points (robust to a stray point).
+    band_m : float, metres
+        The points within this of an end are its edge; the border test looks this far beyond.
+    border_margin : float, image units (tangent of the angle)
+        Beyond the edge, within this of the frame's image border counts as outside the image.
+    border_fraction : float in (0, 1)
+        The end is ``"border"`` when more than this share of the edge is outside.
+    range_margin_m : float, metres
+        The end is ``"range"`` when an edge point's depth is within this of the frame's
+        largest.
+    occlusion_radius : float, image units
+        What the image shows beside an edge point: the vertices within this in the image.
+    occluder_margin_m : float, metres
+        An occluder is nearer to the sensor than the wall along its ray by more than this, and
+        more than twice this from the edge point.
+    occluded_fraction : float in (0, 1)
+        The end is ``"occluded"`` when more than this share of the (up to 64) edge points
+        examined has an occluder beside it.
+    """
+
+    distance_m: float = 0.03
+    gap_m: float = 0.08
+    min_points: int = 200
+    end_rank: int = 10
+    band_m: float = 0.03
+    border_margin: float = 0.015
+    border_fraction: float = 0.25
+    range_margin_m: float = 0.1
+    occlusion_radius: float = 0.03
+    occluder_margin_m: float = 0.05
+    occluded_fraction: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ("distance_m", "gap_m", "band_m", "border_margin", "occlusion_radius"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SegmentEndParams.{name} must be > 0, got "
+                                 f"{getattr(self, name)!r}")
+        if self.end_rank < 1 or self.min_points < self.end_rank:
+            raise ValueError(f"SegmentEndParams needs 1 <= end_rank <= min_points, got "
+                             f"{self.end_rank} and {self.min_points}")
+
+
+@dataclass
+class _FrameView:
+    """What every end's test reads of one frame: its vertices in front of the sensor, their
+    image coordinates (``x / -z``, ``y / -z``) and that image's extent, the largest depth,
+    each vertex's height above the floor, and a k-d tree of the image (built when first
+    needed)."""
+
+    vertices: np.ndarray
+    image: np.ndarray
+    lo_image: np.ndarray
+    hi_image: np.ndarray
+    max_depth: float
+    height: np.ndarray
+    off_floor: np.ndarray
+    _tree: object = None
+
+    @classmethod
+    def of(cls, vertices: np.ndarray, floor: np.ndarray, distance_m: float) -> _FrameView:
+        image = vertices[:, :2] / -vertices[:, 2:3]
+        height = vertices @ floor[:3] + floor[3]                # above the floor, metres
+        return cls(vertices, image, image.min(axis=0), image.max(axis=0),
+                   float(-vertices[:, 2].min()), height, np.abs(height) > distance_m)
+
+    @property
+    def tree(self):
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.image)
+        return self._tree
+
+
+def _wall_points(view: _FrameView, planes: np.ndarray, j: int, min_height_m: float,
+                 distance_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices near plane ``j`` (``(n,) bool``) and the indices of those that are its
+    wall's: above the floor and nearer to it than to any crossing plane."""
+    normal, offset = planes[j, :3], planes[j, 3]
+    distance = np.abs(view.vertices @ normal + offset)
+    near_plane = distance < distance_m
+    on_plane = near_plane & (view.height > min_height_m)
+    for other in planes:
+        # a crossing surface's strip along this plane (at a corner) is not this wall:
+        # each point goes to the nearer of the two
+        if abs(other[:3] @ normal) < math.cos(math.radians(20.0)):
+            on_plane &= np.abs(view.vertices @ other[:3] + other[3]) >= distance
+    return near_plane, np.flatnonzero(on_plane)
+
+
+def _segments(index: np.ndarray, t: np.ndarray, params: SegmentEndParams):
+    """The runs of a wall's points along it (``t``, metres) split at gaps over ``gap_m``,
+    those of at least ``min_points``: ``(indices, t)`` each, sorted along the wall."""
+    order = np.argsort(t)
+    index, t = index[order], t[order]
+    cuts = np.flatnonzero(np.diff(t) > params.gap_m) + 1
+    for run_index, run_t in zip(np.split(index, cuts), np.split(t, cuts)):
+        if len(run_t) >= params.min_points:
+            yield run_index, run_t
+
+
+def _beyond_border(view: _FrameView, edge: np.ndarray, outward_cam: np.ndarray,
+                   params: SegmentEndParams) -> bool:
+    """Does the image border cut the wall at this end? A step of ``band_m`` beyond the edge,
+    seen in the image: outside it (or behind the sensor) for more than ``border_fraction`` of
+    the edge (a vertical edge may still reach the top row)."""
+    beyond = view.vertices[edge] + params.band_m * outward_cam
+    with np.errstate(divide="ignore", invalid="ignore"):
+        beyond_image = beyond[:, :2] / -beyond[:, 2:3]
+    outside = (beyond[:, 2] >= 0) | np.any(
+        (beyond_image < view.lo_image + params.border_margin)
+        | (beyond_image > view.hi_image - params.border_margin), axis=1)
+    return bool(outside.mean() > params.border_fraction)
+
+
+def _beside_edge(view: _FrameView, edge: np.ndarray, near_plane: np.ndarray,
+                 normal: np.ndarray, offset: float, params: SegmentEndParams
+                 ) -> tuple[int, int, int]:
+    """What the image shows right beside (up to 64 of) the edge points: for each, the nearest
+    vertex on neither this wall nor the floor. Returns ``(examined, seen, nearer)``: edge
+    points examined, with such a vertex, and with one nearer to the sensor than the wall
+    along its ray by over ``occluder_margin_m`` and apart from the edge (not a crossing wall's
+    continuation at a corner)."""
+    vertices = view.vertices
+    pick = np.linspace(0, len(edge) - 1, min(len(edge), 64)).astype(np.int64)
+    _, near = view.tree.query(view.image[edge][pick], k=min(len(vertices), 1024),
+                              distance_upper_bound=params.occlusion_radius)
+    valid = near < len(vertices)
+    near = np.where(valid, near, 0)
+    valid &= ~near_plane[near] & view.off_floor[near]
+    first = np.argmax(valid, axis=1)
+    seen = valid[np.arange(len(pick)), first]
+    q = vertices[near[np.arange(len(pick)), first][seen]]
+    denominator = q @ normal
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = -offset / denominator     # the wall at scale * q
+    nearer = (denominator * offset < 0) & \
+        ((scale - 1.0) * np.linalg.norm(q, axis=1) > params.occluder_margin_m) & \
+        (np.linalg.norm(q - vertices[edge[pick][seen]], axis=1) > 2.0 * params.occluder_margin_m)
+    return len(pick), len(q), int(nearer.sum())
+
+
+def _end_kind(view: _FrameView, edge: np.ndarray, outward_cam: np.ndarray,
+              near_plane: np.ndarray, normal: np.ndarray, offset: float,
+              params: SegmentEndParams) -> str:
+    """``SegmentEnd.kind`` of one end from its edge points (see :func:`wall_segment_ends`)."""
+    if _beyond_border(view, edge, outward_cam, params):
+        return "border"
+    examined, seen, nearer = _beside_edge(view, edge, near_plane, normal, offset, params)
+    if nearer > params.occluded_fraction * examined:
+        return "occluded"
+    if -view.vertices[edge, 2].min() > view.max_depth - params.range_margin_m:
+        return "range"
+    return "missing" if seen < 0.5 * examined else "end"
+
+
 def wall_segment_ends(vertices_cam: np.ndarray, planes_cam: np.ndarray,
                       rotation_cam_to_lev: np.ndarray, floor_cam: np.ndarray, *,
-                      walls: list[int] | None = None, distance_m: float = 0.03,
-                      min_height_m: float = 0.05, gap_m: float = 0.08,
-                      min_points: int = 200, end_rank: int = 10, band_m: float = 0.03,
-                      border_margin: float = 0.015, border_fraction: float = 0.25,
-                      range_margin_m: float = 0.1,
-                      occlusion_radius: float = 0.03,
-                      occluder_margin_m: float = 0.05, occluded_fraction: float = 0.3
-                      ) -> list[SegmentEnd]:
+                      indices: list[int] | None = None,
+                      params: SegmentEndParams | None = None,
+                      walls: WallParams | None = None) -> list[SegmentEnd]:
     """The segment ends of a frame's wall planes, each classified as physical or not.
 
-    A wall plane's points (the frame's vertices within ``distance_m`` of it, at least
-    ``min_height_m`` above the floor) are projected on the wall's horizontal line and split
-    where they leave a gap of more than ``gap_m``; each run of at least ``min_points`` points is
-    a segment, its ends the ``end_rank``-th extreme points (robust to a stray point). The points
-    within ``band_m`` of an end are the end's edge. The end is
+    A wall plane's points (the frame's vertices within ``params.distance_m`` of it, at least
+    ``walls.min_height_m`` above the floor, nearer to it than to a crossing plane) are
+    projected on the wall's horizontal line and split where they leave a gap of more than
+    ``gap_m``; each run of at least ``min_points`` points is a segment, its ends the
+    ``end_rank``-th extreme points (robust to a stray point). The points within ``band_m`` of
+    an end are the end's edge. The end is
 
     * ``"border"`` when, of the edge points moved ``band_m`` further along the wall, more than
       ``border_fraction`` fall within ``border_margin`` (in ``x / -z``, ``y / -z`` image units)
       of the frame's image border (the extent of all its vertices) or beyond;
     * ``"occluded"`` when, for more than ``occluded_fraction`` of (up to 64 of) the edge
-      points, the vertex nearest in the image (within ``occlusion_radius``) on neither the wall nor the floor is
-      nearer to the sensor than the wall along its ray by more than ``occluder_margin_m`` and
-      more than twice that from the edge point (a depth jump towards the sensor: something
-      in front hides the rest of the wall, rather than a crossing wall going on from it);
+      points, the vertex nearest in the image (within ``occlusion_radius``) on neither the
+      wall nor the floor is nearer to the sensor than the wall along its ray by more than
+      ``occluder_margin_m`` and more than twice that from the edge point (a depth jump towards
+      the sensor: something in front hides the rest of the wall, rather than a crossing wall
+      going on from it);
     * else ``"range"`` when an edge point's depth is within ``range_margin_m`` of the frame's
       largest depth (the sensor's range cut the wall);
     * else ``"missing"`` when beside most edge points the image shows nothing within
@@ -414,50 +573,34 @@ def wall_segment_ends(vertices_cam: np.ndarray, planes_cam: np.ndarray,
         The frame's levelling rotation (``p_lev = R p_cam``; floor normal to +z).
     floor_cam : (4,) float
         The floor plane, camera frame, unit normal pointing up (towards the sensor).
-    walls : list of int, optional
+    indices : list of int, optional
         Which planes to look at (all by default); planes more than 20 deg from vertical are
         skipped anyway.
-    distance_m, min_height_m, gap_m : float, metres
-    min_points, end_rank : int
-    band_m : float, metres
-    border_margin, occlusion_radius : float, image units (tangent of the angle)
-    border_fraction : float in (0, 1)
-    range_margin_m : float, metres
-    occluder_margin_m : float, metres
-    occluded_fraction : float in (0, 1)
+    params : SegmentEndParams, optional
+        The segment and end tests (defaults by default).
+    walls : mapping.params.WallParams, optional
+        Its ``min_height_m``: a wall's points lower than this above the floor are left out
+        (the floor's strip along its foot), as for the wall test.
 
     Returns
     -------
     list of SegmentEnd
         Two per segment, in plane order.
     """
-    from scipy.spatial import cKDTree
-
+    params = SegmentEndParams() if params is None else params
+    min_height_m = (WallParams() if walls is None else walls).min_height_m
     vertices = np.asarray(vertices_cam, dtype=np.float64).reshape(-1, 3)
     planes = np.asarray(planes_cam, dtype=np.float64).reshape(-1, 4)
     rotation = _check_rotation("rotation_cam_to_lev", rotation_cam_to_lev)
     floor = np.asarray(floor_cam, dtype=np.float64)
     if floor.shape != (4,) or not np.all(np.isfinite(floor)):
         raise ValueError(f"floor_cam must be 4 finite numbers, got {floor_cam!r}")
-    for name, value in (("distance_m", distance_m), ("gap_m", gap_m), ("band_m", band_m),
-                        ("border_margin", border_margin),
-                        ("occlusion_radius", occlusion_radius)):
-        if not value > 0:
-            raise ValueError(f"{name} must be > 0, got {value!r}")
-    if end_rank < 1 or min_points < end_rank:
-        raise ValueError(f"need 1 <= end_rank <= min_points, got {end_rank} and {min_points}")
     vertices = vertices[vertices[:, 2] < -1e-6]            # in front of the sensor
     if len(vertices) == 0 or len(planes) == 0:
         return []
-    image = vertices[:, :2] / -vertices[:, 2:3]
-    lo_image, hi_image = image.min(axis=0), image.max(axis=0)
-    max_depth = float(-vertices[:, 2].min())
-    height = vertices @ floor[:3] + floor[3]                # above the floor, metres
-    off_floor = np.abs(height) > distance_m
-    tree = None
+    view = _FrameView.of(vertices, floor, params.distance_m)
     ends: list[SegmentEnd] = []
-    indices = range(len(planes)) if walls is None else walls
-    for j in indices:
+    for j in range(len(planes)) if indices is None else indices:
         normal, offset = planes[j, :3], planes[j, 3]
         normal_lev = rotation @ normal
         horizontal = np.hypot(normal_lev[0], normal_lev[1])
@@ -465,64 +608,16 @@ def wall_segment_ends(vertices_cam: np.ndarray, planes_cam: np.ndarray,
             continue
         n2 = normal_lev[:2] / horizontal
         along = np.array([-n2[1], n2[0]])
-        distance = np.abs(vertices @ normal + offset)
-        near_plane = distance < distance_m
-        on_plane = near_plane & (height > min_height_m)
-        for other in planes:
-            # a crossing surface's strip along this plane (at a corner) is not this wall:
-            # each point goes to the nearer of the two
-            if abs(other[:3] @ normal) < math.cos(math.radians(20.0)):
-                on_plane &= np.abs(vertices @ other[:3] + other[3]) >= distance
-        if on_plane.sum() < min_points:
+        near_plane, index = _wall_points(view, planes, j, min_height_m, params.distance_m)
+        if len(index) < params.min_points:
             continue
-        index = np.flatnonzero(on_plane)
         t = (vertices[index] @ rotation.T)[:, :2] @ along
-        order = np.argsort(t)
-        index, t = index[order], t[order]
-        cuts = np.flatnonzero(np.diff(t) > gap_m) + 1
-        for run_index, run_t in zip(np.split(index, cuts), np.split(t, cuts)):
-            if len(run_t) < min_points:
-                continue
-            for side, value in ((-1.0, run_t[end_rank - 1]), (1.0, run_t[-end_rank])):
-                edge = run_index[np.abs(run_t - value) <= band_m]
-                edge_image = image[edge]
-                # a step of band_m beyond the end, seen in the image: outside it means the
-                # image border cut the wall (a vertical edge may still reach the top row)
+        for run_index, run_t in _segments(index, t, params):
+            rank = params.end_rank
+            for side, value in ((-1.0, run_t[rank - 1]), (1.0, run_t[-rank])):
+                edge = run_index[np.abs(run_t - value) <= params.band_m]
                 outward_cam = rotation.T @ np.append(side * along, 0.0)
-                beyond = vertices[edge] + band_m * outward_cam
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    beyond_image = beyond[:, :2] / -beyond[:, 2:3]
-                outside = (beyond[:, 2] >= 0) | np.any(
-                    (beyond_image < lo_image + border_margin)
-                    | (beyond_image > hi_image - border_margin), axis=1)
-                if outside.mean() > border_fraction:
-                    kind = "border"
-                else:
-                    if tree is None:
-                        tree = cKDTree(image)
-                    pick = np.linspace(0, len(edge) - 1, min(len(edge), 64)).astype(np.int64)
-                    # what the image shows right beside the edge: the nearest vertices on
-                    # neither this wall nor the floor
-                    _, near = tree.query(edge_image[pick], k=min(len(vertices), 1024),
-                                         distance_upper_bound=occlusion_radius)
-                    valid = near < len(vertices)
-                    near = np.where(valid, near, 0)
-                    valid &= ~near_plane[near] & off_floor[near]
-                    first = np.argmax(valid, axis=1)
-                    seen = valid[np.arange(len(pick)), first]
-                    q = vertices[near[np.arange(len(pick)), first][seen]]
-                    denominator = q @ normal
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        scale = -offset / denominator     # the wall at scale * q
-                    # nearer along the ray, and apart from the edge (not a crossing wall's
-                    # continuation at a corner)
-                    nearer = (denominator * offset < 0) & \
-                        ((scale - 1.0) * np.linalg.norm(q, axis=1) > occluder_margin_m) & \
-                        (np.linalg.norm(q - vertices[edge[pick][seen]], axis=1)
-                         > 2.0 * occluder_margin_m)
-                    kind = ("occluded" if nearer.sum() > occluded_fraction * len(pick) else
-                            "range" if -vertices[edge, 2].min() > max_depth - range_margin_m
-                            else "missing" if len(q) < 0.5 * len(pick) else "end")
+                kind = _end_kind(view, edge, outward_cam, near_plane, normal, offset, params)
                 # the wall's line at the sensor's height: n2 . p + offset / horizontal = 0
                 point = value * along - (offset / horizontal) * n2
                 ends.append(SegmentEnd(int(j), point, side * along, kind, len(run_t)))

@@ -29,7 +29,7 @@ from shapely.geometry import MultiPolygon, Polygon
 from mapping.contour import Raster
 from mapping.params import PipelineParams
 
-__all__ = ["MAP_FRAME", "STAGES", "FrameArtifacts", "FrameResult", "MapResult"]
+__all__ = ["MAP_FRAME", "STAGES", "FrameArtifacts", "FrameResult", "MapResult", "PreviousFrame"]
 
 MAP_FRAME = ("common map frame (thesis 2.5): origin at the first frame's sensor, levelled, z up, "
              "the first sensor's forward along -x and its left along -y; metres")
@@ -133,7 +133,15 @@ class FrameResult:
         ``case`` is the thesis's 1 (plane mostly along x, y), 2 (x, z) or 3 (y, z), ``in_box``
         whether a consensus point lay within *value* of the consensus mean.
     rotation_from : str or None
-        ``"planes"`` when ``rotation_deg`` came from matched wall normals, else ``"odometry"``.
+        Where ``rotation_deg`` came from. With ``pose_source="odometry"``: ``"planes"`` (the
+        previous used frame's rotation plus the angle of the largest wall matched with it,
+        thesis 2.5), ``"odometry_step"`` (``rotation_source="planes"`` and no wall matched: the
+        previous frame's rotation plus the odometry's heading change, issue 19) or
+        ``"odometry"`` (the odometry's heading, as read: ``rotation_source="odometry"`` and the
+        first frame). With ``pose_source`` planes or icp, the step's rotation chained onto the
+        previous frame's: ``"planes"`` (the floor and a wall fixed it), ``"icp"`` (refined by
+        ICP) or ``"odometry"`` (the planes did not fix it: the odometry's heading change).
+        None for a skipped frame.
     rotation_matches : list of dict
         The wall pairs matched with the previous used frame (thesis Tables 4 and 7):
         ``{"plane_previous", "plane", "angle_deg", "residual_deg", "used"}`` with plane indices
@@ -157,10 +165,14 @@ class FrameResult:
         ``relative_levelled``: ``[{"direction": [x, y, z], "from": "floor" | "walls" |
         "wall_ends" | "odometry"}]``, the translation's directions in the previous frame's
         levelled frame and what fixed each, before any ICP), ``"previous_file"``, ``"n_walls"``
-        (walls matched),
+        (walls matched with the previous used frame and kept: with a pose from planes those the
+        estimate used, not those it dropped; else the thesis's matches, ``rotation_matches``),
         ``"odometry": {"translation_m", "rotation_deg"}`` (the capture's, as read),
         ``"relative_levelled"`` (:meth:`mapping.pose.RelativePose.to_dict` in the previous
-        frame's levelled frame; absent with ``source="odometry"``) and
+        frame's levelled frame; absent with ``source="odometry"``),
+        ``"planes_constrain": {"rotation", "translation_axes", "walls_dropped"}`` (with it: did
+        the floor and a wall fix the rotation, how many horizontal axes of the translation
+        walls fixed, how many matched walls the estimate dropped) and
         ``"relative_camera": {"rotation", "translation_m"}``: this frame's camera pose in the
         previous used frame's camera frame (Kinect axes, ``p_prev = R p + t``) as the map used
         it, with the vertical from the two floor heights.``}``
@@ -240,6 +252,36 @@ class FrameResult:
 
 
 @dataclass(frozen=True, eq=False)
+class PreviousFrame:
+    """The previous used frame, as the next frame's step needs it (built by
+    :func:`mapping.pose_step.previous_frame`).
+
+    Attributes
+    ----------
+    result : FrameResult
+        Its result: the thesis's planes, levelled, and their sizes, and the rotation used
+        (the thesis's wall matching, 2.5); the pose planes, their points and segment ends, the
+        ICP points, the pose used and the floor height (the pose extension).
+    odometry : mapping.capture_io.FrameInput
+        Its capture reading: the odometry's heading and translation (the wall matching's prior
+        and the odometry's step).
+    walls, anchors : (p,) bool
+        Per plane of ``result.pose_planes_levelled``: may it be a wall, and is it long enough
+        to anchor a step (``WallParams``; :func:`mapping.merge.wall_mask`).
+    """
+
+    result: FrameResult
+    odometry: object
+    walls: np.ndarray
+    anchors: np.ndarray
+
+    @property
+    def rotation_deg(self) -> float:
+        """The rotation used for the frame, degrees."""
+        return self.result.rotation_deg
+
+
+@dataclass(frozen=True, eq=False)
 class MapResult:
     """The map of a capture.
 
@@ -269,8 +311,9 @@ class MapResult:
     contour_holes_m, contour_subpixel_m
         See above.
     notes : list of str
-        Expected events worth knowing (a frame merged with the odometry's rotation because it
-        shares no wall with the previous one).
+        Expected events worth knowing (a frame that shares no wall with the previous one,
+        merged with the previous rotation plus the odometry's step; a pose step the planes do
+        not constrain).
     map_planes : list of MapPlane
         The planes of all frames merged across frames (:mod:`mapping.map_planes`): floor,
         walls, others, each with its extent; walls with their 2D segment.

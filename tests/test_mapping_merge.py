@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mapping.merge import estimate_rotation_deg, match_walls, rotation_z, transform_to_map
+from mapping.merge import match_walls, rotation_z, transform_to_map
 
 
 def test_rotation_by_90_deg_maps_x_to_y():
@@ -31,18 +31,25 @@ def _walls(heading_deg):
     return np.column_stack([normals, world[:, 3]])
 
 
-def test_estimate_rotation_recovers_28_deg_from_two_wall_sets():
-    assert estimate_rotation_deg(_walls(0.0), _walls(28.0)) == pytest.approx(28.0, abs=1e-9)
-    assert estimate_rotation_deg(_walls(10.0), _walls(-18.0)) == pytest.approx(-28.0, abs=1e-9)
+def _rotation_deg(planes_a, planes_b, prior_deg):
+    """The pipeline's rotation estimate (thesis 2.5): the angle of the largest wall matched."""
+    matches = match_walls(planes_a, planes_b, prior_deg=prior_deg)
+    return matches[0].angle_deg if matches else None
+
+
+def test_matched_walls_recover_28_deg_from_two_wall_sets():
+    # the odometry's prior 3 deg off: the walls still pair up, and give the true angle
+    assert _rotation_deg(_walls(0.0), _walls(28.0), 25.0) == pytest.approx(28.0, abs=1e-9)
+    assert _rotation_deg(_walls(10.0), _walls(-18.0), -31.0) == pytest.approx(-28.0, abs=1e-9)
     # R(theta) applied to frame b's normals gives frame a's.
-    theta = estimate_rotation_deg(_walls(0.0), _walls(28.0))
+    theta = _rotation_deg(_walls(0.0), _walls(28.0), 25.0)
     np.testing.assert_allclose(_walls(28.0)[:, :3] @ rotation_z(theta).T, _walls(0.0)[:, :3],
                                atol=1e-12)
 
 
-def test_estimate_rotation_without_walls_is_none():
+def test_no_wall_no_match():
     floor_only = np.array([[0.0, 0.0, 1.0, 0.6]])
-    assert estimate_rotation_deg(floor_only, _walls(5.0)) is None
+    assert match_walls(floor_only, _walls(5.0), prior_deg=5.0) == []
 
 
 def test_walls_are_matched_given_the_odometry_prior_not_across_90_deg():
@@ -51,7 +58,6 @@ def test_walls_are_matched_given_the_odometry_prior_not_across_90_deg():
     side = np.array([[0.0, -1.0, 0.0, 0.88], [0.0, 0.0, 1.0, 0.64]])
     ahead = np.array([[1.0, 0.0, 0.0, 3.2], [0.0, 0.0, 1.0, 0.64]])
     assert match_walls(side, ahead, prior_deg=0.0) == []
-    assert estimate_rotation_deg(side, ahead, prior_deg=0.0) is None
     # With a prior of -90 deg the same pair is one wall.
     matches = match_walls(side, ahead, prior_deg=-90.0)
     assert len(matches) == 1 and matches[0].angle_deg == pytest.approx(-90.0)
@@ -69,8 +75,7 @@ def test_parallel_walls_are_told_apart_by_their_offsets():
 
 
 def test_estimated_angle_and_sign_with_a_28_deg_prior():
-    theta = estimate_rotation_deg(_walls(0.0), _walls(28.3), prior_deg=28.0)
-    assert theta == pytest.approx(28.3, abs=1e-9)
+    assert _rotation_deg(_walls(0.0), _walls(28.3), 28.0) == pytest.approx(28.3, abs=1e-9)
     matches = match_walls(_walls(0.0), _walls(28.3), prior_deg=28.0, gate_deg=1.0)
     assert {(m.plane_a, m.plane_b) for m in matches} == {(0, 0), (1, 1)}
     assert all(m.residual_deg == pytest.approx(0.3) for m in matches)

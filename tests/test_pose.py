@@ -70,6 +70,19 @@ def test_floor_alone_keeps_the_prior_heading_and_fixes_the_tilt():
     assert yaw_deg_of(pose.rotation) == pytest.approx(12.0, abs=0.3)
 
 
+def test_one_direction_facing_the_other_way_is_a_half_turn_onto_it():
+    # One plane whose normal, turned by the prior, points opposite its partner's: the
+    # rotation (floor.rotation_between's half turn) still takes n_b onto n_a, about an axis
+    # normal to it, applied after the prior.
+    a = np.array([[0.0, 0.0, 1.0, 0.6]])
+    b = np.array([[0.0, 0.0, -1.0, 0.6]])
+    pose = estimate_relative_pose(a, b, prior_rotation=_rot("z", 30))
+    assert pose.rotation_axes_from_planes == 2
+    np.testing.assert_allclose(pose.rotation @ b[0, :3], a[0, :3], atol=1e-12)
+    assert rotation_angle_deg(pose.rotation @ _rot("z", 30).T) == pytest.approx(180.0)
+    assert np.linalg.det(pose.rotation) == pytest.approx(1.0)
+
+
 @pytest.mark.parametrize("call, match", [
     (lambda: estimate_relative_pose(np.zeros((2, 4)) + [0, 0, 1, 1], [[0, 0, 1, 1]]),
      "pair up"),

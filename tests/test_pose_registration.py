@@ -8,9 +8,9 @@ import pytest
 
 from kinect_model.ply import write_ply
 from mapping.floor import levelling_rotation
-from mapping.params import DecimationParams, PipelineParams
+from mapping.params import DecimationParams, PipelineParams, WallParams
 from mapping.pipeline import map_capture
-from mapping.pose import SegmentEnd, along_wall_offset, wall_segment_ends
+from mapping.pose import SegmentEnd, SegmentEndParams, along_wall_offset, wall_segment_ends
 
 WIDTH, HEIGHT = 160, 120
 HEIGHT_M, TILT_DEG = 0.64, -15.0
@@ -153,8 +153,6 @@ def test_pipeline_takes_the_translation_along_parallel_walls_from_their_ends(
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"floor_cam": np.zeros(3)}, "floor_cam"),
-    ({"distance_m": 0.0}, "distance_m"),
-    ({"end_rank": 0}, "end_rank"),
     ({"rotation_cam_to_lev": np.eye(2)}, "rotation_cam_to_lev"),
 ])
 def test_segment_ends_refuse_bad_input(kwargs, match):
@@ -163,6 +161,34 @@ def test_segment_ends_refuse_bad_input(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         wall_segment_ends(**args)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"distance_m": 0.0}, "distance_m"),
+    ({"border_margin": -0.1}, "border_margin"),
+    ({"end_rank": 0}, "end_rank"),
+    ({"min_points": 5}, "end_rank <= min_points"),
+])
+def test_segment_end_params_refuse_bad_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SegmentEndParams(**kwargs)
+
+
+def test_segment_end_options_reach_the_ends():
+    # The desk's ends with the defaults; none when a segment needs more points than the
+    # frame has, or when the wall test's height starts above the 0.75 m desk.
+    vertices, _ = _frame(0.0, [FRONT_WALL, DESK])
+    rotation, _ = _camera(0.0)
+    floor_cam = np.append(rotation.T @ [0.0, 0.0, 1.0], HEIGHT_M)
+    walls = np.array([np.append(rotation.T @ [-1.0, 0.0, 0.0], x) for x in (4.0, 3.0)])
+    levelling = levelling_rotation(floor_cam[:3])
+    kinds = {e.kind for e in wall_segment_ends(vertices, walls, levelling, floor_cam,
+                                               indices=[1])}
+    assert kinds == {"border", "end"}
+    assert wall_segment_ends(vertices, walls, levelling, floor_cam, indices=[1],
+                             params=SegmentEndParams(min_points=len(vertices) + 1)) == []
+    assert wall_segment_ends(vertices, walls, levelling, floor_cam, indices=[1],
+                             walls=WallParams(min_height_m=1.0)) == []
 
 
 def _match_pose_walls(planes_a, planes_b, prior_deg, translation_a, translation_b,

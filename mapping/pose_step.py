@@ -1,0 +1,443 @@
+"""The pose extension of the per-frame step: what floorbench adds to the thesis's 2.5.
+
+The thesis merges a frame with the odometry's translation and either the odometry's heading or
+the previous heading plus the angle between the normals of one wall both frames see
+(:func:`mapping.pipeline.map_frame`). Beyond that, and kept here:
+
+* :func:`frame_surfaces`: a frame's planes as the rotation and the pose use them: the thesis's
+  planes plus smaller pose-only planes (``PoseParams.extra_planes``), which of them may be walls
+  and which are long enough to anchor a step (``WallParams``, issue 19: a pillar's plane is no
+  wall), the floor and wall points for ICP, and the walls' segment ends;
+* :func:`match_offsets`: the translations the wall matching separates parallel walls with;
+* :func:`extend_pose`: the heading chained when no wall matched (issue 19), or the whole step
+  from the planes matched with the previous frame (:mod:`mapping.pose`, the thesis's future
+  work, ch. 4), optionally refined by ICP;
+* :func:`trim_floor`: false floor beyond known walls trimmed (issue 19);
+* :func:`pose_record`: ``FrameResult.pose``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapping.capture_io import FrameInput
+from mapping.floor import levelling_rotation
+from mapping.merge import WallMatch, match_walls, rotation_z, trim_beyond_walls, wall_mask
+from mapping.params import PipelineParams
+from mapping.pose import (
+    RelativePose,
+    SegmentEnd,
+    along_wall_offset,
+    estimate_relative_pose,
+    refine_icp,
+    wall_segment_ends,
+    yaw_deg_of,
+)
+from mapping.ransac import Plane, find_planes
+from mapping.results import FrameResult, PreviousFrame
+
+__all__ = [
+    "FrameSurfaces",
+    "PoseStep",
+    "extend_pose",
+    "frame_surfaces",
+    "match_offsets",
+    "odometry_step",
+    "pose_record",
+    "previous_frame",
+    "subsample",
+    "trim_floor",
+]
+
+
+def subsample(points: np.ndarray, most: int) -> np.ndarray:
+    """At most ``most`` rows of ``points``, evenly spaced (deterministic)."""
+    if len(points) <= most:
+        return points
+    return points[np.linspace(0, len(points) - 1, most).astype(np.int64)]
+
+
+def _long_walls(params: PipelineParams):
+    """``WallParams`` for the walls that anchor a step (``min_anchor_extent_m``)."""
+    return dataclasses.replace(params.walls, min_extent_m=max(
+        params.walls.min_extent_m, params.walls.min_anchor_extent_m))
+
+
+@dataclass(frozen=True, eq=False)
+class FrameSurfaces:
+    """One frame's planes as the rotation and the pose use them (levelled frame).
+
+    Attributes
+    ----------
+    extra_planes : list of Plane
+        Pose-only planes (camera frame), after the thesis's; empty with
+        ``pose_source="odometry"``.
+    planes_levelled : (p, 4) float
+        The thesis's planes then ``extra_planes``, levelled (the pose's plane indices).
+    sizes : (p,) int
+        Their consensus sizes.
+    points : list of (n_k, 3) float, metres
+        Each plane's inliers, levelled.
+    walls : (p,) bool
+        :func:`mapping.merge.wall_mask`: may the plane be a wall (extent and support).
+    anchors : (p,) bool
+        The same with ``WallParams.min_anchor_extent_m``: long enough to anchor a step.
+    icp_points : (n, 6) float
+        Floor and wall points with their planes' normals (empty unless ``pose_source="icp"``).
+    ends : list of SegmentEnd
+        The walls' segment ends (empty with ``pose_source="odometry"``).
+    """
+
+    extra_planes: list[Plane]
+    planes_levelled: np.ndarray
+    sizes: np.ndarray
+    points: list[np.ndarray]
+    walls: np.ndarray
+    anchors: np.ndarray
+    icp_points: np.ndarray
+    ends: list[SegmentEnd]
+
+
+def frame_surfaces(raw_vertices: np.ndarray, levelled: np.ndarray, planes: list[Plane],
+                   floor: Plane, rotation_cam_to_lev: np.ndarray, params: PipelineParams,
+                   rng: np.random.Generator) -> FrameSurfaces:
+    """A frame's :class:`FrameSurfaces`.
+
+    Parameters
+    ----------
+    raw_vertices : (n, 3) float, metres
+        The full-resolution frame, camera frame (pose-only planes, segment ends).
+    levelled : (m, 3) float, metres
+        The decimated frame's vertices, levelled (the thesis planes' inliers index it).
+    planes : list of Plane
+        The thesis's RANSAC planes (2.3), camera frame.
+    floor : Plane
+    rotation_cam_to_lev : (3, 3) float
+    params : PipelineParams
+    rng : Generator
+        For the pose-only planes' RANSAC (drawn after the thesis's).
+    """
+    posing = params.pose_source != "odometry"
+    extra_planes, extra_points = (_extra_planes(raw_vertices, planes, params, rng)
+                                  if posing else ([], []))
+    all_planes = planes + extra_planes
+    points = [levelled[p.inliers] for p in planes] + \
+        [q @ rotation_cam_to_lev.T for q in extra_points]
+    planes_levelled = np.array([np.append(rotation_cam_to_lev @ p.normal, p.offset)
+                                for p in all_planes]).reshape(-1, 4)
+    sizes = np.array([len(p.inliers) for p in all_planes], dtype=np.int64)
+    icp_points = _icp_points(points, all_planes, planes_levelled, floor, params)
+    ends = (wall_segment_ends(raw_vertices, np.array([p.abcd for p in all_planes]),
+                              rotation_cam_to_lev, np.asarray(floor.abcd, dtype=float))
+            if posing else [])
+    # Which vertical planes may be walls (issue 19: a pillar's plane, or one cut across a
+    # corridor through a pillar, is not), from the same subsampled inliers stored per frame;
+    # and which are long enough to anchor a step's matches (a desk's front cut by the view
+    # joins a wall's match; alone it does not set the rotation).
+    stored = [subsample(q, params.map_planes.max_points_per_plane) for q in points]
+    walls = wall_mask(stored, planes_levelled, floor.offset, params.walls)
+    anchors = wall_mask(stored, planes_levelled, floor.offset, _long_walls(params))
+    return FrameSurfaces(extra_planes, planes_levelled, sizes, points, walls, anchors,
+                         icp_points, ends)
+
+
+def previous_frame(result: FrameResult, frame: FrameInput,
+                   params: PipelineParams) -> PreviousFrame:
+    """The :class:`PreviousFrame` the next frame is matched with: ``result`` (a used frame),
+    its capture reading ``frame`` and its planes' wall masks (from the stored inliers, as
+    :func:`frame_surfaces` computed them)."""
+    walls = wall_mask(result.plane_points_levelled, result.pose_planes_levelled,
+                      result.sensor_height_m, params.walls)
+    anchors = wall_mask(result.plane_points_levelled, result.pose_planes_levelled,
+                        result.sensor_height_m, _long_walls(params))
+    return PreviousFrame(result=result, odometry=frame, walls=walls, anchors=anchors)
+
+
+def odometry_step(before: FrameInput, after: FrameInput) -> tuple[float, np.ndarray]:
+    """The odometry's heading change and translation from ``before`` to ``after``, in the
+    levelled frame of ``before`` (z = 0): ``(dtheta_deg, (3,) metres)``."""
+    delta = np.asarray(after.translation_m, dtype=np.float64) - np.asarray(before.translation_m)
+    step = rotation_z(-before.rotation_deg)[:2, :2] @ delta
+    return after.rotation_deg - before.rotation_deg, np.append(step, 0.0)
+
+
+def _chained(previous: PreviousFrame | None, params: PipelineParams) -> bool:
+    """Is the whole step taken from the planes (``pose_source`` planes or icp)?"""
+    return params.pose_source != "odometry" and previous is not None
+
+
+def match_offsets(previous: PreviousFrame, frame: FrameInput, params: PipelineParams
+                  ) -> tuple[tuple, tuple]:
+    """The two frames' translations the wall matching's offset test puts their planes in the
+    map frame with: the odometry's readings, or, with the poses being estimated
+    (``pose_source`` planes or icp), the previous frame where it was put and this one predicted
+    by the odometry's step."""
+    if not _chained(previous, params):
+        return previous.odometry.translation_m, frame.translation_m
+    translation_a = tuple(previous.result.translation_m)
+    translation_b = tuple(np.asarray(translation_a) + rotation_z(
+        previous.result.rotation_deg)[:2, :2] @ odometry_step(previous.odometry, frame)[1][:2])
+    return translation_a, translation_b
+
+
+@dataclass(frozen=True, eq=False)
+class PoseStep:
+    """How :func:`extend_pose` placed a frame.
+
+    Attributes
+    ----------
+    rotation_deg : float, degrees
+    rotation_from : str
+        ``"odometry_step"`` (the heading chained), or with a pose from planes ``"planes"``,
+        ``"icp"`` or ``"odometry"`` (the odometry's step, chained on the previous pose).
+    translation_m : (2,) tuple of float, metres
+    relative : RelativePose or None
+        The step in the previous frame's levelled frame (None when only the heading was
+        chained).
+    components : list of (direction, source)
+        What fixed each direction of the translation (see ``FrameResult.pose``).
+    matches : list of WallMatch
+        The walls the pose was estimated from, as matched.
+    dropped : int
+        Of ``matches``, how many the estimate dropped (short faces alone, or walls left more
+        than ``WallParams.max_normal_residual_deg`` off).
+    """
+
+    rotation_deg: float
+    rotation_from: str
+    translation_m: tuple
+    relative: RelativePose | None = None
+    components: list = dataclasses.field(default_factory=list)
+    matches: list[WallMatch] = dataclasses.field(default_factory=list)
+    dropped: int = 0
+
+
+def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
+                surfaces: FrameSurfaces, estimated_deg: float | None,
+                params: PipelineParams) -> PoseStep | None:
+    """Where the pose extension places a frame, or None where the thesis's step stands.
+
+    With ``pose_source`` planes or icp, the whole step from the floor and the walls matched
+    with the previous frame (:func:`mapping.pose.estimate_relative_pose`; the translation
+    along parallel walls from their segment ends; ICP for icp), chained onto the previous
+    pose. Else, with ``rotation_source="planes"`` and no wall matched (``estimated_deg``
+    None), the previous estimate plus the odometry's step (issue 19), not the odometry's
+    absolute heading with all its drift.
+    """
+    if previous is None:
+        return None
+    step = odometry_step(previous.odometry, frame)
+    if _chained(previous, params):
+        prior = frame.rotation_deg - previous.odometry.rotation_deg
+        translation_a, translation_b = match_offsets(previous, frame, params)
+        matches = match_walls(
+            previous.result.pose_planes_levelled, surfaces.planes_levelled, prior_deg=prior,
+            gate_deg=params.pose.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
+            translation_a=translation_a, translation_b=translation_b,
+            rotation_a_deg=previous.result.rotation_deg or 0.0,
+            max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global",
+            eligible_a=previous.walls, eligible_b=surfaces.walls)
+        anchored = [bool(previous.anchors[m.plane_a] and surfaces.anchors[m.plane_b])
+                    for m in matches]
+        relative, source, components, dropped = _pose_from_planes(
+            previous.result, floor.offset, surfaces.planes_levelled, matches, step, params,
+            surfaces.icp_points, surfaces.ends, anchored)
+        rotation = previous.result.rotation_deg + yaw_deg_of(relative.rotation)
+        translation = tuple(float(v) for v in np.asarray(previous.result.translation_m)
+                            + rotation_z(previous.result.rotation_deg)[:2, :2]
+                            @ relative.translation[:2])
+        return PoseStep(rotation, source, translation, relative, components, matches, dropped)
+    if params.rotation_source == "planes" and estimated_deg is None:
+        rotation = previous.result.rotation_deg + (frame.rotation_deg
+                                                   - previous.odometry.rotation_deg)
+        return PoseStep(rotation, "odometry_step",
+                        tuple(float(v) for v in frame.translation_m))
+    return None
+
+
+def trim_floor(levelled: np.ndarray, floor_faces: np.ndarray, surfaces: FrameSurfaces,
+               floor: Plane, params: PipelineParams) -> np.ndarray:
+    """The frame's levelled vertices with the false floor a noise's width behind a wall that
+    stands on the floor there moved onto its plane (issue 19;
+    :func:`mapping.merge.trim_beyond_walls`)."""
+    return trim_beyond_walls(levelled, floor_faces, surfaces.planes_levelled, surfaces.walls,
+                             surfaces.points, floor.offset, params.walls,
+                             max_tilt_deg=params.merge.wall_max_tilt_deg)
+
+
+def _extra_planes(raw_vertices: np.ndarray, planes: list[Plane], params: PipelineParams,
+                  rng: np.random.Generator) -> tuple[list[Plane], list[np.ndarray]]:
+    """Smaller planes than the thesis's RANSAC keeps (a side wall, a desk's side), for the pose
+    only: RANSAC on an even subsample of the full-resolution frame (whose point density, unlike
+    the decimated mesh's, follows the surfaces' image area) without the points on the thesis's
+    planes. Returns the planes and each one's points (camera frame)."""
+    p = params.pose
+    if p.extra_planes == 0:
+        return [], []
+    sample = subsample(raw_vertices, p.extra_sample_points)
+    free = np.ones(len(sample), dtype=bool)
+    for plane in planes:
+        free &= np.abs(sample @ plane.normal + plane.offset) > params.ransac.distance_threshold_m
+    points = sample[free]
+    if len(points) < 3:
+        return [], []
+    fraction = min(1.0, p.extra_plane_fraction * len(sample) / len(points))
+    ransac = dataclasses.replace(params.ransac, min_consensus_fraction=fraction,
+                                 max_planes=p.extra_planes)
+    found = find_planes(points, ransac, np.random.default_rng(rng.integers(2 ** 63)))
+    # A noisy surface leaves slabs beside its plane's consensus band (a desk face 3 m away);
+    # found again, they are the same surface a centimetre or two off and would be matched in
+    # its stead: a plane parallel to one kept before and as near as the map planes' merging
+    # offset is dropped.
+    kept: list[Plane] = []
+    cos = np.cos(np.radians(params.map_planes.angle_deg))
+    for plane in found:
+        if not any(abs(plane.normal @ other.normal) >= cos and
+                   abs(plane.offset - float(np.sign(plane.normal @ other.normal)) * other.offset)
+                   < params.map_planes.offset_m for other in planes + kept):
+            kept.append(plane)
+    return kept, [points[q.inliers] for q in kept]
+
+
+def _icp_points(points_per_plane: list[np.ndarray], planes: list[Plane],
+                planes_levelled: np.ndarray, floor: Plane, params: PipelineParams) -> np.ndarray:
+    """Floor and wall points of a frame with their planes' normals, (n, 6), levelled frame."""
+    if params.pose_source != "icp":
+        return np.zeros((0, 6))
+    wall_sin = np.sin(np.radians(params.merge.wall_max_tilt_deg))
+    chunks = []
+    for k, plane in enumerate(planes):
+        normal = planes_levelled[k, :3]
+        if plane is not floor and abs(normal[2]) > wall_sin:
+            continue
+        points = points_per_plane[k]
+        chunks.append(np.column_stack([points, np.broadcast_to(normal, points.shape)]))
+    if not chunks:
+        return np.zeros((0, 6))
+    return subsample(np.concatenate(chunks), params.pose.icp_max_points)
+
+
+def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: np.ndarray,
+                      matches, odometry_step, params: PipelineParams, icp_points: np.ndarray,
+                      ends: list | None = None, anchored: list | None = None):
+    """This frame's pose in the previous used frame's levelled frame from the floor and the
+    matched walls, the matched walls' physical segment ends for the translation along parallel
+    walls, the odometry's step for what they leave open; ``(RelativePose, source,
+    components, dropped)`` with ``components`` the translation's directions (levelled frame of
+    the previous frame) and what fixed each (``"floor"``, ``"walls"``, ``"wall_ends"`` or
+    ``"odometry"``) and ``dropped`` the matches left out; ``anchored`` per match: do both its
+    planes have the extent of a long wall (``WallParams.min_anchor_extent_m``; default all)."""
+    matches, dropped = list(matches), 0
+    anchored = [True] * len(matches) if anchored is None else list(anchored)
+    while True:
+        if matches and not any(anchored):
+            # only short faces left: none anchors the rotation (issue 19)
+            dropped += len(matches)
+            matches, anchored = [], []
+        rows_a = [[0.0, 0.0, 1.0, previous.sensor_height_m]]
+        rows_b = [[0.0, 0.0, 1.0, height_m]]
+        for match in matches:
+            rows_a.append(previous.pose_planes_levelled[match.plane_a])
+            rows_b.append(planes_levelled[match.plane_b])
+        relative = estimate_relative_pose(np.array(rows_a), np.array(rows_b),
+                                          prior_rotation=rotation_z(odometry_step[0]),
+                                          prior_translation=odometry_step[1],
+                                          min_angle_deg=params.pose.min_angle_deg)
+        if not matches:
+            break
+        # A wall the estimate leaves far off its partner is not the same surface (or not a
+        # plane): it would make the rotation worse than the prior it corrects. Drop the
+        # worst and estimate again, down to the odometry's step (issue 19).
+        a = np.array(rows_a[1:])[:, :3]
+        b = np.array(rows_b[1:])[:, :3] @ relative.rotation.T
+        cos = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+        misfit = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        worst = int(np.argmax(misfit))
+        if misfit[worst] <= params.walls.max_normal_residual_deg:
+            break
+        matches.pop(worst)
+        anchored.pop(worst)
+        dropped += 1
+    source = "planes" if relative.rotation_axes_from_planes == 3 else "odometry"
+    components = [([0.0, 0.0, 1.0], "floor")]
+    horizontal = relative.translation_axes_from_planes - 1
+    if horizontal >= 2:
+        components += [([1.0, 0.0, 0.0], "walls"), ([0.0, 1.0, 0.0], "walls")]
+    elif horizontal == 1:
+        # parallel walls: their normal is fixed, the direction along them is open
+        normals = np.array([previous.pose_planes_levelled[m.plane_a][:2] for m in matches])
+        signs = np.where(normals @ normals[0] < 0, -1.0, 1.0)
+        normal = (normals * signs[:, None]).sum(axis=0)
+        normal /= np.linalg.norm(normal)
+        free = np.array([-normal[1], normal[0], 0.0])
+        offset, _ = along_wall_offset(
+            previous.pose_plane_ends, ends or [],
+            [(m.plane_a, m.plane_b) for m in matches], relative.rotation,
+            relative.translation, free, gate_m=params.pose.match_offset_gate_m)
+        components.append(([float(normal[0]), float(normal[1]), 0.0], "walls"))
+        if offset is None:
+            components.append(([float(v) for v in free], "odometry"))
+        else:
+            relative = dataclasses.replace(relative,
+                                           translation=relative.translation + offset * free)
+            components.append(([float(v) for v in free], "wall_ends"))
+    else:
+        components += [([1.0, 0.0, 0.0], "odometry"), ([0.0, 1.0, 0.0], "odometry")]
+    if params.pose_source == "icp" and len(previous.icp_points_levelled) and len(icp_points):
+        p = params.pose
+        rotation, translation = refine_icp(
+            icp_points[:, :3], previous.icp_points_levelled[:, :3],
+            previous.icp_points_levelled[:, 3:], relative.rotation, relative.translation,
+            iterations=p.icp_iterations, max_distance_m=p.icp_max_distance_m,
+            trim_fraction=p.icp_trim_fraction, free=(False, False, True, True, True, True))
+        relative = dataclasses.replace(relative, rotation=rotation, translation=translation)
+        source = "icp"
+    return relative, source, components, dropped
+
+
+def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
+                rotation_cam_to_lev: np.ndarray, rotation_deg: float, translation_m,
+                rotation_from: str, step: PoseStep | None, thesis_matches: list[WallMatch],
+                params: PipelineParams) -> dict:
+    """``FrameResult.pose`` (see :class:`mapping.results.FrameResult`)."""
+    before = previous.result
+    previous_levelling = levelling_rotation(np.asarray(before.floor_plane[:3]))
+    yaw = rotation_deg - before.rotation_deg
+    step_xy = rotation_z(-before.rotation_deg)[:2, :2] @ (
+        np.asarray(translation_m) - np.asarray(before.translation_m))
+    t_levelled = np.append(step_xy, floor.offset - before.sensor_height_m)
+    rotation_cam = previous_levelling.T @ rotation_z(yaw) @ rotation_cam_to_lev
+    translation_cam = previous_levelling.T @ t_levelled
+    relative = None if step is None else step.relative
+    if relative is None:
+        translation_from = "odometry"
+    else:
+        horizontal = relative.translation_axes_from_planes - 1
+        ends = any(source == "wall_ends" for _, source in step.components)
+        translation_from = ("icp" if step.rotation_from == "icp" else
+                            "planes" if horizontal >= 2 else
+                            "planes+ends" if horizontal == 1 and ends else
+                            "planes+odometry" if horizontal == 1 else "odometry")
+    matches = step.matches if relative is not None else thesis_matches
+    record = {"source": params.pose_source, "rotation_from": rotation_from,
+              "translation_from": translation_from, "previous_file": before.file,
+              "n_walls": len(matches),
+              "odometry": {"translation_m": [float(v) for v in frame.translation_m],
+                           "rotation_deg": float(frame.rotation_deg)},
+              "relative_camera": {"rotation": rotation_cam.tolist(),
+                                  "translation_m": [float(v) for v in translation_cam]}}
+    if relative is not None:
+        # what the planes fixed of this step (issue 19): the rotation needs the floor and a
+        # wall, each horizontal axis a wall across it; walls whose normals the estimate
+        # could not bring within WallParams.max_normal_residual_deg were dropped
+        record["planes_constrain"] = {
+            "rotation": relative.rotation_axes_from_planes == 3,
+            "translation_axes": int(max(0, relative.translation_axes_from_planes - 1)),
+            "walls_dropped": int(step.dropped)}
+        record["relative_levelled"] = relative.to_dict()
+        record["translation_components"] = [{"direction": direction, "from": source}
+                                            for direction, source in step.components]
+    return record
