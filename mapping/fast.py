@@ -77,6 +77,11 @@ class FastParams:
     raster_rule : {"face_centres", "points"}
         Which pixels a frame's floor marks: those whose centre lies in a floor face, or those
         holding a floor point.
+    min_island_area_m2 : float, square metres
+        The other connected regions of the frame's floor raster at least this large are floor
+        too (0: only the seed's, the thesis's one region). :func:`fast_params_from` takes the
+        faithful mode's ``RegionGrowingParams.min_island_area_m2`` when its ``noise_band`` is
+        on, so both modes keep the same patches of floor cut off from the seed's (issue 19).
     """
 
     distance_threshold_m: float = 0.015
@@ -88,6 +93,7 @@ class FastParams:
     pixel_size_m: float = 0.05
     connectivity: int = 8
     raster_rule: str = "face_centres"
+    min_island_area_m2: float = 0.0
 
     def __post_init__(self) -> None:
         positive = ("distance_threshold_m", "pixel_size_m", "max_tilt_deg")
@@ -105,6 +111,11 @@ class FastParams:
                              f"{self.raster_rule!r}")
         if self.connectivity not in (4, 8):
             raise ValueError(f"FastParams.connectivity must be 4 or 8, got {self.connectivity!r}")
+        if not (isinstance(self.min_island_area_m2, (int, float))
+                and not isinstance(self.min_island_area_m2, bool)
+                and math.isfinite(self.min_island_area_m2) and self.min_island_area_m2 >= 0):
+            raise ValueError("FastParams.min_island_area_m2 must be a finite number >= 0, got "
+                             f"{self.min_island_area_m2!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -388,6 +399,11 @@ def map_frame_fast(vertices: np.ndarray, faces: np.ndarray, translation_m, rotat
         _, (nx, ny) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
         seed_label = labels[nx[sx, sy], ny[sx, sy]]
     region = labels == seed_label
+    if params.min_island_area_m2 > 0:
+        sizes = np.bincount(labels.ravel())
+        large = sizes * (p * p) >= params.min_island_area_m2 - 1e-12
+        large[0] = False
+        region |= large[labels]
     kept_cells = np.argwhere(region) + np.array([x0, y0])
     floor_xy = None
     if keep_points:
@@ -643,9 +659,12 @@ class IncrementalFloorMap:
 def fast_params_from(params) -> FastParams:
     """The fast mode's parameters from a :class:`~mapping.params.PipelineParams`: the same
     RANSAC distance, floor tilt limit and pixel size as the faithful pipeline."""
+    growing = params.region_growing
     return FastParams(distance_threshold_m=params.ransac.distance_threshold_m,
                       max_tilt_deg=params.floor.max_tilt_deg,
-                      pixel_size_m=params.raster.pixel_size_m)
+                      pixel_size_m=params.raster.pixel_size_m,
+                      min_island_area_m2=growing.min_island_area_m2 if growing.noise_band
+                      else 0.0)
 
 
 _FREED_MEMORY_KEPT = False

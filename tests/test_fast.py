@@ -102,6 +102,24 @@ def test_only_the_seed_region_is_kept():
     assert result.floor_xy[:, 1].max() < 1.1  # the patch at camera x >= 2 m is left out
 
 
+def test_islands_of_floor_are_kept_as_the_faithful_mode_keeps_them():
+    from mapping.fast import fast_params_from
+    from mapping.params import PipelineParams, RegionGrowingParams
+
+    vertices, faces = floor_and_wall(gap=True)
+    alone = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(), rng=0)
+    # the 0.5 x 0.5 m patch beside it: cells whose centre it holds, 10 x 10 of 5 cm
+    both = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(min_island_area_m2=0.01),
+                          rng=0)
+    assert len(both.cells) - len(alone.cells) == 100
+    assert fast_params_from(PipelineParams()).min_island_area_m2 == 0.01
+    thesis = PipelineParams(region_growing=RegionGrowingParams(noise_band=False))
+    assert fast_params_from(thesis).min_island_area_m2 == 0.0
+    big = map_frame_fast(vertices, faces, [0.0, 0.0], 0.0, FastParams(min_island_area_m2=0.3),
+                         rng=0)
+    assert len(big.cells) == len(alone.cells)
+
+
 def test_same_seed_same_result():
     vertices, faces = floor_and_wall(-10.0)
     vertices = vertices + np.random.default_rng(3).normal(0, 0.003, vertices.shape)
