@@ -101,26 +101,31 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
     if not renderers:
         raise FloorbenchError(f"bench: no depth backend can run here: {skipped}")
     stages = {b: {k: [] for k in SENSOR_STAGES} for b in renderers}
+    cpu_stages = {b: {k: [] for k in SENSOR_STAGES} for b in renderers}    # all threads' CPU
     outputs = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for backend, renderer in renderers.items():     # warm-up (first GL frame, caches)
-            renderer.render_with_normals(pose)
+        for backend, renderer in renderers.items():     # warm-up (first GL frame, caches,
+            depth, normals = renderer.render_with_normals(pose)     # the noise's imports)
+            noise.apply(depth, np.random.default_rng(seed), spec=KINECT_V1, normals=normals,
+                        projector_visible=renderer.projector_visibility(pose, depth))
         for i in range(repeats):
             for backend, renderer in renderers.items():
                 path = Path(tmp) / f"{backend}_{i}.ply"
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 depth, normals = renderer.render_with_normals(pose)
-                t1 = time.perf_counter()
+                t1, c1 = time.perf_counter(), time.process_time()
                 visible = renderer.projector_visibility(pose, depth)
-                t2 = time.perf_counter()
+                t2, c2 = time.perf_counter(), time.process_time()
                 noisy = noise.apply(depth, np.random.default_rng(seed), spec=KINECT_V1,
                                     normals=normals, projector_visible=visible)
-                t3 = time.perf_counter()
+                t3, c3 = time.perf_counter(), time.process_time()
                 n_vertices, n_faces = write_grid_ply(path, noisy, KINECT_V1)
-                t4 = time.perf_counter()
-                for key, value in zip(SENSOR_STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3,
-                                                      t4 - t0)):
+                t4, c4 = time.perf_counter(), time.process_time()
+                for key, value, cpu in zip(SENSOR_STAGES,
+                                           (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0),
+                                           (c1 - c0, c2 - c1, c3 - c2, c4 - c3, c4 - c0)):
                     stages[backend][key].append(value)
+                    cpu_stages[backend][key].append(cpu)
                 outputs[backend] = (noisy, path.stat().st_size, n_vertices, n_faces)
                 if i:
                     path.unlink()
@@ -146,6 +151,7 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
         goal_s = SENSOR_GOALS_S[backend]
         per_backend[backend] = {
             "median_s": median, "all_total_s": stages[backend]["total"],
+            "median_cpu_s": {k: statistics.median(v) for k, v in cpu_stages[backend].items()},
             "ply_bytes": ply_bytes, "n_vertices": n_vertices, "n_faces": n_faces,
             "goal_total_s": goal_s,
             "met": {"median_total_s": median["total"] < goal_s, "ply_bytes": ply_bytes < goal_bytes},
@@ -183,6 +189,9 @@ def sensor_markdown(result: dict, info: dict) -> str:
     backends = result.get("backends") or {"raycast": result}
     names = list(backends)
     ms = {b: {k: f"{1000 * v:.1f}" for k, v in backends[b]["median_s"].items()} for b in names}
+    for b in names:                 # wall (CPU of all threads) where the CPU time was measured
+        for k, v in (backends[b].get("median_cpu_s") or {}).items():
+            ms[b][k] += f" ({1000 * v:.1f})"
     verdict = {b: "met" if backends[b]["met"]["median_total_s"] else "NOT met" for b in names}
 
     def goal(backend: str) -> float:       # older results: one goal of 100 ms
@@ -200,9 +209,11 @@ def sensor_markdown(result: dict, info: dict) -> str:
         (f"{result['what']}; median of {result['repeats']} runs per depth backend "
          "(`--renderer`), the backends' runs interleaved; every run writes a new PLY file, as a "
          "capture does (`mesh_and_ply`: `write_grid_ply`, the grid mesh built into the PLY "
-         "buffer, written and fsynced)."),
+         "buffer, written and fsynced). In brackets the process's CPU time in the stage (all "
+         "threads: the ray cast runs on two; on a loaded machine it stays near what an idle one "
+         "takes where the wall time does not)."),
         "",
-        "| stage | " + " | ".join(f"{b} median ms" for b in names) + " |",
+        "| stage | " + " | ".join(f"{b} median ms (CPU ms)" for b in names) + " |",
         "|---|" + "---|" * len(names),
         *(f"| {k} | " + " | ".join(ms[b][k] for b in names) + " |"
           for k in SENSOR_STAGES if k != "total"),
