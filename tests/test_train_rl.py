@@ -33,13 +33,18 @@ def test_training_writes_the_curve_files(tiny_runs):
         rows = list(csv.DictReader(handle))
     # one evaluation before training, one at the end (eval_every is beyond the 64 steps)
     assert [int(r["env_steps"]) for r in rows] == [0, 64]
-    assert list(rows[0]) == ["env_steps", "wall_s", "cpu_s", "success", "spl", "steps",
-                             "collisions", "refused_moves", "train_episodes", "train_success"]
+    assert list(rows[0]) == ["env_steps", "wall_s", "cpu_s", "eval_cpu_s", "success", "spl",
+                             "steps", "collisions", "refused_moves", "train_episodes",
+                             "train_success"]
     for row in rows:
         # every one of the 20 fixed episodes is cut at 3 steps or stopped before
         assert 1.0 <= float(row["steps"]) <= 3.0
         assert 0.0 <= float(row["success"]) <= 1.0 and float(row["wall_s"]) >= 0.0
+        assert 0.0 < float(row["eval_cpu_s"]) <= float(row["cpu_s"])
     saved = json.loads((out / "curve.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())
+    assert "training_episodes" not in summary
+    assert [r["env_steps"] for r in summary["curve"]] == [0, 64]
     assert [e["episodes"] for e in saved["evaluations"]] == [20, 20]
     episodes = saved["training_episodes"]
     assert int(rows[0]["train_episodes"]) == 0
@@ -53,7 +58,7 @@ def test_training_writes_the_curve_files(tiny_runs):
 def test_training_is_deterministic_per_seed(tiny_runs):
     (out_a, a), (out_b, b) = tiny_runs
     assert a["training_episodes"] == b["training_episodes"]
-    drop = ("wall_s", "cpu_s")
+    drop = ("wall_s", "cpu_s", "eval_cpu_s")
     assert [{k: v for k, v in e.items() if k not in drop} for e in a["evaluations"]] == \
         [{k: v for k, v in e.items() if k not in drop} for e in b["evaluations"]]
     from stable_baselines3 import PPO
@@ -109,3 +114,20 @@ def test_train_rl_bad_reward_weight_is_one_line_exit_2(capsys):
     code = main(["train-rl", "--steps", "10", "--reward", "bonus=3", "--out", "unused"])
     assert code == 2
     assert "--reward must be NAME=VALUE" in capsys.readouterr().err
+
+
+def test_sigusr1_ends_training_early_with_a_final_evaluation(tmp_path):
+    import os
+    import signal
+
+    def progress(done, total):
+        if done == 32:
+            os.kill(os.getpid(), signal.SIGUSR1)
+
+    settings = dict(TINY, steps=6400, eval_max_steps=1)
+    curve = train(out=tmp_path, seed=0, progress=progress, eval_at_start=False, **settings)
+    # the signal lands at step 32 (16 vector steps of 2 envs), learn stops at that step
+    assert curve["stopped_early"] is True
+    assert [e["env_steps"] for e in curve["evaluations"]] == [32]
+    assert (tmp_path / "model.zip").exists()
+    assert signal.getsignal(signal.SIGUSR1) == signal.SIG_DFL

@@ -2,18 +2,23 @@
 
 Needs the optional extra ``rl`` (``pip install '.[rl]'``: stable-baselines3 and a CPU torch).
 
-The policy is stable-baselines3's ``MultiInputPolicy``: a NatureCNN (Mnih et al. 2015) on each
-image observation (``depth`` (1, H, W) metres and ``map`` (1, 64, 64) labels, both fed as they
-are: ``normalize_images=False``), the vectors (``pose``, ``pointgoal``, ``last_move``)
-flattened beside them. It trains on episodes sampled from seeds (the training episodes;
-``episodes="sampled"``) in ``--envs`` environments stepped in this process, and every
-``--eval-every`` steps runs the deterministic policy on the scene's fixed episodes
-(``sim/episodes/<scene-id>.json``, 20 for the office), the ones ``floorbench nav-eval``
-reports for the frontier and random agents. Written to ``--out``:
+The policy (``--policy small``, the default) is :class:`eval.ppo_nav.SmallNavCNN` in
+stable-baselines3's ``MultiInputPolicy``: small conv stacks on the egocentric ``map`` (and, unless
+``--no-depth``, on the uint8 ``depth``), the point goal as ``(d, cos a, sin a)``, ``last_move``
+and the last action (:class:`eval.ppo_nav.NavObservation`); ``--policy nature`` is sb3's
+NatureCNN on each image. It trains on episodes sampled from seeds (``episodes="sampled"``) with
+a curriculum on the start-goal geodesic distance (0-2 m growing to the fixed episodes' 1-6 m over
+the first 40 % of the steps) and a shorter time limit (``--train-max-steps``), in ``--envs``
+environments, and every ``--eval-every`` steps runs the deterministic policy on the scene's
+fixed episodes (``sim/episodes/<scene-id>.json``, 20 for the office) with the env's default
+reward and termination, the episodes ``floorbench nav-eval`` reports for the frontier and random
+agents. Written to ``--out``:
 
 - ``curve.json``: per evaluation the steps trained, wall and CPU seconds so far, success, SPL,
   mean steps, collisions and refused moves; per finished training episode its end step,
   return, length and success;
+- ``curve.csv``: one row per evaluation (:data:`CSV_COLUMNS`), and ``summary.json``: the
+  settings and those rows (the small files ``eval/baselines/ppo_office/`` keeps);
 - ``curve.png``: success and SPL on the fixed episodes and the training episodes' success
   (a moving mean), and below the episodes' lengths, against environment steps;
 - ``model.zip``: the final policy (``stable_baselines3.PPO.load``).
@@ -21,13 +26,15 @@ reports for the frontier and random agents. Written to ``--out``:
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from pathlib import Path
 
 from eval.commands.common import console
 
-#: PPO settings of the example (stable-baselines3 names); chosen by the short runs in
-#: ``eval/baselines/ppo_office/README.md``.
+#: PPO settings of the example (stable-baselines3 names), those of the run kept in
+#: ``eval/baselines/ppo_office/``.
 PPO_SETTINGS = {"n_steps": 128, "batch_size": 256, "n_epochs": 4, "learning_rate": 3e-4,
                 "gamma": 0.99, "gae_lambda": 0.95, "ent_coef": 0.01, "clip_range": 0.2}
 #: Training-only settings of the example (the evaluation is always the env's defaults).
@@ -97,6 +104,17 @@ def _process_tree_cpu_s() -> float:
     return total
 
 
+def _stop_on_request(flag: list):
+    """A callback that ends ``learn`` once ``flag`` is non-empty (set by SIGUSR1)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StopOnRequest(BaseCallback):
+        def _on_step(self) -> bool:
+            return not flag
+
+    return StopOnRequest()
+
+
 def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
           resolution=(80, 60), eval_every: int = 50_000, eval_max_steps: int = 500,
           seed: int = 0, progress=None, policy: str = TRAIN_DEFAULTS["policy"],
@@ -123,6 +141,8 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
     seed : int
         Seeds PPO, the training environments (``seed + k``) and hence the training episodes.
     progress : callable(done, total), optional
+        Called every step; without it a log line every 10,000 steps (training episodes'
+        success, length, the curriculum's range).
     policy : {"small", "nature"}
         :class:`eval.ppo_nav.SmallNavCNN`, or stable-baselines3's NatureCNN on each image
         (``MultiInputPolicy``'s default extractor, ``normalize_images=False``).
@@ -218,9 +238,11 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
              "evaluations": [], "training_episodes": []}
 
     def evaluate(done: int) -> None:
+        before = _process_tree_cpu_s()
         row = evaluate_policy_on_fixed(model, eval_env, max_steps=eval_max_steps)
-        row.update(env_steps=done, wall_s=time.perf_counter() - wall0,
-                   cpu_s=_process_tree_cpu_s() - cpu0)
+        after = _process_tree_cpu_s()
+        row.update(env_steps=done, wall_s=time.perf_counter() - wall0, cpu_s=after - cpu0,
+                   eval_cpu_s=after - before)
         curve["evaluations"].append(row)
         console.print(f"steps {done}: success {row['success']:.2f} spl {row['spl']:.3f} "
                       f"mean steps {row['steps']:.0f} ({row['wall_s']:.0f} s)")
@@ -271,15 +293,23 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
                     f"{sum(e['length'] for e in recent) / len(recent):.1f}, range "
                     f"{self._range[0]:.2f}-{self._range[1]:.2f} m")
 
+    # SIGUSR1 ends training early (at the next step) with the final evaluation and files
+    stop_requested = []
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGUSR1, lambda *_: stop_requested.append(True))
     if eval_at_start:
         evaluate(0)
     try:
-        model.learn(total_timesteps=steps, callback=Curve())
+        model.learn(total_timesteps=steps, callback=[Curve(), _stop_on_request(stop_requested)])
         if not curve["evaluations"] \
                 or curve["evaluations"][-1]["env_steps"] != model.num_timesteps:
             evaluate(int(model.num_timesteps))
     finally:
         vec_env.close()
+        if previous is not None:
+            signal.signal(signal.SIGUSR1, previous)
+    curve["stopped_early"] = bool(stop_requested)
     curve["wall_s"] = time.perf_counter() - wall0
     curve["cpu_s"] = _process_tree_cpu_s() - cpu0
     model.save(out / "model.zip")
@@ -288,12 +318,15 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
 
 
 #: Columns of ``curve.csv`` (one row per evaluation on the fixed episodes).
-CSV_COLUMNS = ("env_steps", "wall_s", "cpu_s", "success", "spl", "steps", "collisions",
-               "refused_moves", "train_episodes", "train_success")
+CSV_COLUMNS = ("env_steps", "wall_s", "cpu_s", "eval_cpu_s", "success", "spl", "steps",
+               "collisions", "refused_moves", "train_episodes", "train_success")
 
 
 def curve_rows(curve: dict) -> list[dict]:
     """``curve.csv``'s rows: each evaluation, with the training episodes finished since the last.
+
+    ``cpu_s`` is the CPU time of the whole run so far (this process and its workers),
+    ``eval_cpu_s`` the part of it this evaluation took.
 
     ``train_episodes`` counts the training episodes that ended after the previous evaluation
     and by this one, ``train_success`` is their success share (None when there were none).
@@ -302,7 +335,7 @@ def curve_rows(curve: dict) -> list[dict]:
     for e in curve["evaluations"]:
         window = [t for t in curve["training_episodes"] if last < t["env_steps"] <= e["env_steps"]]
         last = e["env_steps"]
-        row = {k: e[k] for k in CSV_COLUMNS[:8]}
+        row = {k: e.get(k) for k in CSV_COLUMNS[:9]}
         row["train_episodes"] = len(window)
         row["train_success"] = (sum(t["success"] for t in window) / len(window)
                                 if window else None)
@@ -329,6 +362,10 @@ def _write(out: Path, curve: dict) -> None:
     from eval.atomic import write_json_atomic
 
     write_json_atomic(out / "curve.json", curve)
+    # the small files (what eval/baselines/ppo_office/ keeps): no per-episode list
+    write_json_atomic(out / "summary.json",
+                      {k: v for k, v in curve.items() if k != "training_episodes"}
+                      | {"curve": curve_rows(curve)})
     _write_csv(out / "curve.csv", curve)
     plot_curve(curve, out / "curve.png")
 
@@ -393,12 +430,12 @@ def run(args) -> int:
            "ent_coef": args.ent_coef, "learning_rate": args.lr}
     reward = dict(_reward_arg(text) for text in args.reward)
     _require_rl()
-    with progress_bar(f"PPO on {args.scene}", args.steps,
-                      enabled=not getattr(args, "no_progress", False)) as update:
+    quiet_bar = getattr(args, "no_progress", False)
+    with progress_bar(f"PPO on {args.scene}", args.steps, enabled=not quiet_bar) as update:
         curve = train(steps=args.steps, out=args.out, scene=args.scene, envs=args.envs,
                       resolution=(width, height), eval_every=args.eval_every,
                       eval_max_steps=args.eval_max_steps, seed=getattr(args, "seed", 0),
-                      progress=update,
+                      progress=None if quiet_bar else update,
                       policy=args.policy, depth=not args.no_depth,
                       curriculum=not args.no_curriculum,
                       train_max_steps=args.train_max_steps, vec=args.vec, ppo=ppo,
@@ -426,7 +463,8 @@ def add_parser(sub) -> None:
                "finished since the last evaluation), curve.json (the same with every "
                "training episode and the settings), curve.png and model.zip "
                "(stable_baselines3.PPO.load; the observation is eval.ppo_nav.NavObservation's)."
-               "\n\n--seed (shared option) seeds PPO and the training episodes. "
+               "\n\nkill -USR1 PID ends the training early: the policy is evaluated and "
+               "the files written as at the end.\n\n--seed (shared option) seeds PPO and the training episodes. "
                "The defaults reproduce eval/baselines/ppo_office/ with --steps set as "
                "there.")
     p.add_argument("--steps", type=int, default=100_000,
