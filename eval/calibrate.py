@@ -63,7 +63,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["RealFrames", "load_frames", "measure_statistics", "plane_replica_frames",
-           "calibrate_noise", "fit_dropout", "LAGS", "INCIDENCE_BINS_DEG", "RANGE_BINS_M",
+           "calibrate_noise", "fit_dropout", "real_occluders", "LAGS", "INCIDENCE_BINS_DEG", "RANGE_BINS_M",
            "SD_BANDS_M", "FLOOR_BAND_M", "GATE_M", "LAYOUTS", "summary_row_values"]
 
 #: Lags of the autocorrelation, pixels.
@@ -353,7 +353,7 @@ def _edge_zone(depth: np.ndarray) -> np.ndarray:
 
 
 def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
-                       border: dict | None = None) -> dict:
+                       border: dict | None = None, occluded: list | None = None) -> dict:
     """The issue-18 statistics of a set of depth frames (see the module docstring).
 
     Parameters
@@ -366,6 +366,10 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
         fitted); fitted for every frame by default.
     border : dict, optional
         The registration border's widths (``left_px`` ...); measured from the frames by default.
+    occluded : list of (H, W) bool or None, optional
+        Per frame, pixels left out of the expected-plane pixels (the dropout statistics): where
+        the real frame saw something in front of its plane that a replica lacks
+        (:func:`real_occluders`), so real and simulated dropout count the same pixels.
 
     Returns
     -------
@@ -393,7 +397,10 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
     pattern_n = np.zeros((by, bx))
     block_index = ((np.arange(shape[0]) // block)[:, None] * bx
                    + (np.arange(shape[1]) // block)[None, :])
-    residuals, depths_kept, inc_all, z_all, invalid_all = [], [], [], [], []
+    residuals, depths_kept, inc_all, z_all, invalid_all, rho2_all = [], [], [], [], [], []
+    from kinect_model.noise import image_radius2
+
+    rho2 = image_radius2(spec)
     highpass = []
     normal_errors, height_errors, fitted = [], [], []
     edge_total = edge_invalid = 0
@@ -422,7 +429,10 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
         incidence = _incidence_deg(abcd, rays)
         near_plane = valid & (np.abs(signed) < GATE_M)
         expected = (z_plane > 0.5) & (z_plane < 8.0) & inner & (~valid | near_plane)
+        if occluded is not None and occluded[k] is not None:
+            expected &= ~np.asarray(occluded[k], dtype=bool)
         inc_all.append(incidence[expected])
+        rho2_all.append(rho2[expected])
         z_all.append(z_plane[expected])
         invalid_all.append(~valid[expected])
         residuals.append(residual)
@@ -536,7 +546,29 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
     }
     # the dropout samples, kept (subsampled) for the maximum-likelihood fit
     take = rng.choice(len(inc), min(len(inc), 200000), replace=False)
-    out["_dropout_samples"] = (inc[take], zz[take], bad[take])
+    out["_dropout_samples"] = (inc[take], zz[take], bad[take], np.concatenate(rho2_all)[take])
+    return out
+
+
+def real_occluders(frames: RealFrames, planes: list) -> list:
+    """Per frame, the readings that are not on the frame's plane (more than :data:`GATE_M`
+    off it: an object, a wall), (H, W) bool, or None without a plane.
+
+    A replica holds only part of the real scene (the TUM replica: the floor and the cabinet;
+    the plane replica: the plane alone), so where the real frame saw something else the
+    simulated frame sees floor, which drops out at far range and grazing incidence where the
+    real floor was hidden. Passed as ``occluded`` to :func:`measure_statistics` for the
+    simulated frames, it lets both count dropout on the same pixels."""
+    rays = _optical_rays(frames.spec)
+    out = []
+    for depth, abcd in zip(frames.depths, planes):
+        if abcd is None:
+            out.append(None)
+            continue
+        abcd = np.asarray(abcd, dtype=np.float64)
+        valid = depth > 0
+        signed = (depth[..., None] * rays) @ abcd[:3] + abcd[3]
+        out.append(valid & (np.abs(signed) >= GATE_M))
     return out
 
 
@@ -594,20 +626,29 @@ def fit_dropout(samples: tuple, *, start: tuple = (78.0, 2.0, 5.0, 0.8, 0.02)) -
 
     Parameters
     ----------
-    samples : (incidence_deg (n,), depth_m (n,), invalid (n,) bool)
+    samples : (incidence_deg (n,), depth_m (n,), invalid (n,) bool[, rho2 (n,)])
+        With the pixels' squared image radius ``rho2`` (1 at the corners,
+        :func:`kinect_model.noise.image_radius2`) the angle's ceiling and the corner fall-off
+        are fitted too.
     start : (incidence50, width, range50, range_width, base)
 
     Returns
     -------
     dict
         ``incidence50_deg``, ``incidence_width_deg``, ``range50_m``, ``range_width_m``,
-        ``base_probability`` (:class:`kinect_model.noise.GradualDropout`'s fields).
+        ``base_probability`` (:class:`kinect_model.noise.GradualDropout`'s fields), and with
+        ``rho2`` also ``incidence_ceiling``, ``corner50``, ``corner_width``.
     """
     from scipy.optimize import minimize
     from scipy.special import expit
 
-    inc, z, bad = (np.asarray(a) for a in samples)
+    inc, z, bad = (np.asarray(a) for a in samples[:3])
     bad = bad.astype(np.float64)
+    if len(samples) >= 4:
+        # the full model by its gradient from ``start`` (no 5-parameter pass first)
+        first = dict(zip(("incidence50_deg", "incidence_width_deg", "range50_m",
+                          "range_width_m", "base_probability"), (float(v) for v in start)))
+        return _fit_dropout_full(inc, z, bad, np.asarray(samples[3], dtype=np.float64), first)
 
     def unpack(x):
         return (x[0], math.exp(x[1]), x[2], math.exp(x[3]), float(expit(x[4])))
@@ -623,9 +664,65 @@ def fit_dropout(samples: tuple, *, start: tuple = (78.0, 2.0, 5.0, 0.8, 0.02)) -
     result = minimize(nll, x0, method="Nelder-Mead",
                       options={"maxiter": 2000, "xatol": 1e-4, "fatol": 1e-3})
     i50, iw, r50, rw, base = unpack(result.x)
-    return {"incidence50_deg": float(np.clip(i50, 0.0, 180.0)),
-            "incidence_width_deg": float(iw), "range50_m": float(max(r50, 0.0)),
-            "range_width_m": float(rw), "base_probability": float(base)}
+    out = {"incidence50_deg": float(np.clip(i50, 0.0, 180.0)),
+           "incidence_width_deg": float(iw), "range50_m": float(max(r50, 0.0)),
+           "range_width_m": float(rw), "base_probability": float(base)}
+    return out
+
+
+def _fit_dropout_full(inc, z, bad, rho2, first: dict) -> dict:
+    """:func:`fit_dropout` with the angle's ceiling and the corner fall-off: maximum
+    likelihood by L-BFGS-B with the analytic gradient, started from ``first`` (the
+    5-parameter curve's fields) with a ceiling near 1 and the corners' 50 % at rho2 0.8."""
+    from scipy.optimize import minimize
+    from scipy.special import expit, log_expit
+
+    def unpack_full(x):
+        return (x[0], math.exp(x[1]), x[2], math.exp(x[3]), float(expit(x[4])),
+                float(expit(x[5])), x[6], math.exp(x[7]))
+
+    n = len(bad)
+
+    def nll_and_gradient(x):
+        i50, iw, r50, rw, base, ceiling, c50, cw = unpack_full(x)
+        a, b, e = (inc - i50) / iw, (r50 - z) / rw, (c50 - rho2) / cw
+        sa, sb, se = expit(a), expit(b), expit(e)
+        angle = 1.0 - ceiling * sa
+        log_keep = np.minimum(np.log(np.maximum(angle, 1e-300)) + log_expit(b) + log_expit(e)
+                              + math.log1p(-base), -1e-12)
+        keep = np.exp(log_keep)
+        value = -float(np.sum(bad * np.log(-np.expm1(log_keep)) + (1 - bad) * log_keep)) / n
+        g = (bad * keep / (1.0 - keep) - (1.0 - bad)) / n      # d value / d log_keep
+        d_angle_a = -ceiling * sa * (1.0 - sa) / angle
+        gradient = np.array([
+            float(g @ (d_angle_a * (-1.0 / iw))),              # incidence50
+            float(g @ (d_angle_a * (-a))),                     # log width
+            float(g @ ((1.0 - sb) / rw)),                      # range50
+            float(g @ ((1.0 - sb) * (-b))),                    # log range width
+            -float(g.sum()) * base,                            # logit base
+            float(g @ (-sa / angle)) * ceiling * (1.0 - ceiling),   # logit ceiling
+            float(g @ ((1.0 - se) / cw)),                      # corner50
+            float(g @ ((1.0 - se) * (-e))),                    # log corner width
+        ])
+        return value, gradient
+
+    b0 = min(max(first["base_probability"], 1e-4), 0.5)
+    x0 = np.array([first["incidence50_deg"], math.log(first["incidence_width_deg"]),
+                   min(max(first["range50_m"], 0.5), 40.0),
+                   min(max(math.log(first["range_width_m"]), -3.0), 2.0),
+                   math.log(b0 / (1 - b0)), math.log(0.95 / 0.05), 0.8, math.log(0.1)])
+    x0[0] = min(max(x0[0], 40.0), 120.0)
+    x0[1] = min(max(x0[1], -3.0), 3.0)
+    full = minimize(nll_and_gradient, x0, jac=True, method="L-BFGS-B",
+                    bounds=[(40.0, 120.0), (-3.0, 3.0), (0.5, 40.0), (-3.0, 2.0), (-12.0, 0.0),
+                            (-6.0, 10.0), (0.05, 4.0), (-5.0, 0.5)])
+    out = dict(first)
+    i50, iw, r50, rw, base, ceiling, c50, cw = unpack_full(full.x)
+    out.update({"incidence50_deg": float(i50), "incidence_width_deg": float(iw),
+                "range50_m": float(r50), "range_width_m": float(rw),
+                "base_probability": float(base), "incidence_ceiling": float(ceiling),
+                "corner50": float(c50), "corner_width": float(cw)})
+    return out
 
 
 def _fit_pattern(blocks: np.ndarray, spec) -> dict:
@@ -719,13 +816,16 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
         def simulate(model):
             return plane_replica_frames(frames, planes, model, seed=seed)
 
+    occluded = real_occluders(frames, real["planes"])
     sim, history = None, []
     for it in range(iterations):
-        sim = measure_statistics(simulate(noise), rng=seed, border=real["border"])
+        sim = measure_statistics(simulate(noise), rng=seed, border=real["border"],
+                                 occluded=occluded)
         noise = _update(noise, real, sim, history)
         if progress is not None:
             progress(it + 1, iterations + 1)
-    sim = measure_statistics(simulate(noise), rng=seed, border=real["border"])
+    sim = measure_statistics(simulate(noise), rng=seed, border=real["border"],
+                             occluded=occluded)
     if progress is not None:
         progress(iterations + 1, iterations + 1)
     return noise, real, sim
@@ -746,10 +846,12 @@ def _replica_planes(frames: RealFrames, fitted: list) -> list:
 def default_start():
     """The first guess of the calibration: Nguyen's fit with correlated error, edge-only
     lateral noise, gradual dropout, a zero pattern, no border."""
-    from kinect_model.noise import (CorrelatedAxialNoise, EdgeLateralNoise, FixedPattern,
-                                    GradualDropout, KinectNoise, RegistrationBorder)
+    from kinect_model.noise import (CorrelatedAxialNoise, EdgeLateralNoise, FilledShadow,
+                                    FixedPattern, GradualDropout, KinectNoise,
+                                    RegistrationBorder)
 
-    return KinectNoise(lateral=EdgeLateralNoise(), dropout=GradualDropout(),
+    return KinectNoise(shadow=FilledShadow(), lateral=EdgeLateralNoise(),
+                       dropout=GradualDropout(),
                        axial=CorrelatedAxialNoise(), pattern=FixedPattern(),
                        border=RegistrationBorder())
 
@@ -757,7 +859,7 @@ def default_start():
 def _update(noise, real: dict, sim: dict, history: list):
     """One step of the simulate-measure-update loop; ``history`` collects (offset, height
     error) pairs for the offset's secant step."""
-    from kinect_model.noise import GradualDropout
+    from kinect_model.noise import FilledShadow, GradualDropout
 
     axial = noise.axial
     # the sd the model should have at each depth bin: today's times real / simulated; then
@@ -815,7 +917,17 @@ def _update(noise, real: dict, sim: dict, history: list):
         if ratio is not None:
             dropout = replace(dropout, edge_probability=float(np.clip(
                 dropout.edge_probability * ratio, 0.0, 1.0)))
-    return replace(noise, axial=axial, pattern=pattern, dropout=dropout)
+    shadow = noise.shadow
+    r_edge, s_edge = real.get("edge_invalid"), sim.get("edge_invalid")
+    if isinstance(shadow, FilledShadow) and r_edge is not None and s_edge is not None:
+        # the edge dropout's other knob, once the random edge loss is nearly gone: one pixel
+        # more (or less) of the projector's shadow read at each of its lit sides
+        if s_edge > r_edge + 0.01 and dropout is not None \
+                and getattr(dropout, "edge_probability", 0.0) < 0.05:
+            shadow = replace(shadow, fill_px=int(shadow.fill_px) + 1)
+        elif s_edge < r_edge - 0.02 and shadow.fill_px > 0:
+            shadow = replace(shadow, fill_px=int(shadow.fill_px) - 1)
+    return replace(noise, axial=axial, pattern=pattern, dropout=dropout, shadow=shadow)
 
 
 def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
@@ -838,16 +950,28 @@ def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
             width = (72.5 - dropout.incidence50_deg) / math.log(q / (1 - q))
             out["incidence_width_deg"] = float(np.clip(
                 math.sqrt(dropout.incidence_width_deg * width), 0.2, 10.0))
-    for key, index, centre, field, width in (
-            ("invalid_by_incidence", 3, 77.5, "incidence50_deg", dropout.incidence_width_deg),
-            ("invalid_by_range", 2, 4.0, "range50_m", dropout.range_width_m)):
+    for key, index, centre, field, width, height in (
+            ("invalid_by_incidence", 3, 77.5, "incidence50_deg", dropout.incidence_width_deg,
+             dropout.incidence_ceiling),
+            ("invalid_by_range", 2, 4.0, "range50_m", dropout.range_width_m, 1.0)):
         r, m = (real.get(key) or [None] * 5)[index], (sim.get(key) or [None] * 5)[index]
         if r is None or m is None or r["invalid"] is None or m["invalid"] is None:
             continue
         p = 1.0 / (1.0 + math.exp(-(centre - getattr(dropout, field)) / width))
-        slope = max(p * (1 - p) / width, 0.02 / width)       # d share / d centre, at most
+        # d share / d centre (at most; the ceiling scales the curve's height)
+        slope = max(height * p * (1 - p) / width, 0.02 / width)
         step = (m["invalid"] - r["invalid"]) / slope
         out[field] = float(getattr(dropout, field) + np.clip(step, -3 * width, 3 * width))
+    # the ceiling from the most grazing bin (> 80 deg), where the angle's curve has levelled
+    # off: its share lost to the angle scales with the ceiling (only for a dropout fitted with
+    # a ceiling, i.e. with the corner term)
+    r, m = (real.get("invalid_by_incidence") or [None] * 5)[4], \
+        (sim.get("invalid_by_incidence") or [None] * 5)[4]
+    if dropout.corner50 is not None and r and m and r["invalid"] is not None \
+            and m["invalid"] is not None and m["invalid"] > 0:
+        out["incidence_ceiling"] = float(np.clip(
+            dropout.incidence_ceiling * np.clip(r["invalid"] / m["invalid"], 0.8, 1.25),
+            0.05, 1.0))
     return out
 
 

@@ -32,9 +32,10 @@ import numpy as np
 
 from eval.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
 from eval.calibrate import (RealFrames, _replica_planes, load_frames, measure_statistics,
-                            plane_replica_frames, summary_row_values)
+                            plane_replica_frames, real_occluders, summary_row_values)
 
-__all__ = ["TUM_CABINET", "REPLICAS", "tum_cabinet_scene", "render_replica", "run_realism",
+__all__ = ["TUM_CABINET", "REPLICAS", "tum_cabinet_scene", "ReplicaViews", "render_replica",
+           "run_realism",
            "check_targets", "report_markdown"]
 
 #: The replicas :func:`run_realism` knows (``auto``: ``tum-cabinet`` for a folder named
@@ -61,10 +62,58 @@ def tum_cabinet_scene():
                  description="TUM fr3/cabinet: floor and a box for the cabinet (issue 18)")
 
 
+class ReplicaViews:
+    """The ideal views of a replica at the frames' poses, rendered once: depth, normals and
+    the projector's visibility per frame, so each noise model (or calibration round) only
+    applies its noise. ``apply(noise, seed)`` gives the same bytes as
+    ``renderer.render_noisy`` of each pose (the same inputs, the same stream).
+
+    Parameters
+    ----------
+    frames : RealFrames
+        With poses (camera-to-world of the optical frame, world z up, floor at z = 0).
+    scene : scenes.model.Scene
+    backend : {"raycast", "gl"}
+    """
+
+    def __init__(self, frames: RealFrames, scene, *, backend: str = "raycast") -> None:
+        from sim.render import HandheldPose, make_renderer
+
+        if frames.poses is None:
+            raise ValueError(f"{frames.source}: the replica needs the frames' poses")
+        self.frames = frames
+        renderer = make_renderer(scene, frames.spec, backend=backend)
+        views = []
+        try:
+            for rotation, t in frames.poses:
+                pose = HandheldPose.from_optical(t, rotation)
+                depth, normals = renderer.render_with_normals(pose)
+                visible = renderer.projector_visibility(pose, depth)
+                views.append((depth, normals, visible))
+        finally:
+            close = getattr(renderer, "close", None)
+            if close is not None:
+                close()
+        self.views = tuple(views)
+
+    def apply(self, noise, *, seed: int = 0) -> RealFrames:
+        """The frames seen through ``noise`` (frame ``k`` draws from ``default_rng([seed,
+        k])``), depths float64 metres."""
+        needs = noise.required_inputs()
+        depths = []
+        for k, (depth, normals, visible) in enumerate(self.views):
+            noisy = noise.apply(depth, np.random.default_rng([seed, k]), spec=self.frames.spec,
+                                normals=normals if "normals" in needs else None,
+                                projector_visible=visible if "projector_visible" in needs
+                                else None)
+            depths.append(np.asarray(noisy, dtype=np.float64))
+        return replace(self.frames, depths=tuple(depths))
+
+
 def render_replica(frames: RealFrames, scene, noise, *, seed: int = 0,
                    backend: str = "raycast", progress=None) -> RealFrames:
     """The frames' poses rendered in ``scene`` through ``noise`` (frame ``k`` draws from
-    ``default_rng([seed, k])``).
+    ``default_rng([seed, k])``). :class:`ReplicaViews` renders once for many models.
 
     Parameters
     ----------
@@ -221,15 +270,21 @@ def run_realism(real_dir: str | Path, out_dir: str | Path, *,
     planes = _replica_planes(frames, real["planes"])
     scene = tum_cabinet_scene() if replica == "tum-cabinet" else None
     sims, simulated = {}, {}
+    # the real frames' objects a replica lacks: left out of both sides' dropout statistics
+    occluded = real_occluders(frames, real["planes"])
+    views = None
+    if scene is not None:
+        say(f"rendering the {replica} replica at {len(frames.depths)} poses")
+        views = ReplicaViews(frames, scene, backend=backend)
     for name, model in models.items():
         say(f"simulating {name} ({replica} replica)")
-        if scene is not None:
-            sim_frames = render_replica(frames, scene, model, seed=seed, backend=backend)
+        if views is not None:
+            sim_frames = views.apply(model, seed=seed)
         else:
             sim_frames = plane_replica_frames(frames, planes, model, seed=seed)
         simulated[name] = sim_frames
         say(f"measuring {name}")
-        sims[name] = measure_statistics(sim_frames, rng=seed)
+        sims[name] = measure_statistics(sim_frames, rng=seed, occluded=occluded)
         if scene is None:
             sims[name]["edge_invalid"] = None    # a lone plane has no depth edges to compare
     summary = {

@@ -55,7 +55,8 @@ from kinect_model.spec import KINECT_V1, KinectSpec
 __all__ = ["NoiseModel", "NoNoise", "GaussianNoise", "AxialNoise", "LateralNoise",
            "DisparityQuantisation", "ProjectorShadow", "Dropout", "ComposedNoise", "KinectNoise",
            "CorrelatedAxialNoise", "EdgeLateralNoise", "GradualDropout", "FixedPattern",
-           "RegistrationBorder", "correlated_field", "fixed_pattern_px",
+           "FilledShadow",
+           "RegistrationBorder", "correlated_field", "fixed_pattern_px", "image_radius2",
            "incidence_angle", "axial_sigma", "lateral_sigma_px", "quantisation_step",
            "noise_from_name", "noise_from_dict", "NOISE_MODELS", "NOISE_PRESETS",
            "noise_preset_path", "noise_to_toml", "noise_from_toml"]
@@ -510,6 +511,44 @@ class ProjectorShadow(NoiseModel):
 
 
 @dataclass(frozen=True)
+class FilledShadow(ProjectorShadow):
+    """The projector's shadow with its edges read anyway (issue 18).
+
+    Real frames lose less next to an object than the geometric shadow: the sensor's
+    correlation window (about 9 px) straddling the shadow's edge still matches on its lit part,
+    and a depth image registered to the colour camera (TUM's) sees the shadow from 2.5 cm
+    nearer the projector. Here a shadowed pixel within ``fill_px`` pixels along its row of a
+    lit reading keeps its depth; the rest of the shadow has none. On the TUM cabinet the
+    geometric shadow alone leaves 18 % of the pixels near depth edges without a reading where
+    the real frames have 11 %. Needs ``projector_visible``.
+
+    Parameters
+    ----------
+    fill_px : int, >= 0
+        Pixels from each lit side of a shadow that read depth (0: :class:`ProjectorShadow`).
+    """
+
+    name: ClassVar[str] = "shadow-filled"
+    fill_px: int = 0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.fill_px, bool) or int(self.fill_px) != self.fill_px \
+                or self.fill_px < 0:
+            raise ValueError(f"fill_px must be an integer >= 0, got {self.fill_px!r}")
+
+    def _perturb(self, depth, valid, rng, frame):
+        lit = frame.projector_visible & valid
+        reach = int(self.fill_px)
+        if reach > 0:
+            grown = lit.copy()
+            for k in range(1, min(reach, lit.shape[1] - 1) + 1):
+                grown[:, k:] |= lit[:, :-k]
+                grown[:, :-k] |= lit[:, k:]
+            lit = grown & valid
+        return np.where(lit | frame.projector_visible, depth, 0.0)
+
+
+@dataclass(frozen=True)
 class Dropout(NoiseModel):
     """Missing readings at grazing incidence and at depth edges.
 
@@ -769,10 +808,20 @@ class GradualDropout(Dropout):
     """Dropout that rises smoothly with the incidence angle and the range (issue 18).
 
     A reading is kept with probability
-    ``(1 - base_probability) (1 - L((theta - incidence50_deg) / incidence_width_deg))
-    (1 - L((z - range50_m) / range_width_m))``, ``L`` the logistic function, drawn per pixel;
-    depth edges drop as in :class:`Dropout`, and ``max_incidence_deg`` (a hard cut) is off by
-    default. Needs ``normals``.
+    ``(1 - base_probability) (1 - c L((theta - incidence50_deg) / incidence_width_deg))
+    (1 - L((z - range50_m) / range_width_m)) (1 - L((rho2 - corner50) / corner_width))``,
+    ``L`` the logistic function, drawn per pixel; depth edges drop as in :class:`Dropout`, and
+    ``max_incidence_deg`` (a hard cut) is off by default. Needs ``normals``.
+
+    ``c`` (``incidence_ceiling``) is the most the angle can take: on the TUM sample's floor the
+    share without a reading levels off near half past 75 deg in the middle of the image rather
+    than reaching 1 (the pattern smears but much of it still decodes). ``rho2`` is the squared
+    distance of a pixel from the principal point, 1 at the image's corners
+    (``((u - cx)^2 + (v - cy)^2) / ((W/2)^2 + (H/2)^2)``): the IR image darkens towards its
+    corners (lens and projector fall-off), and real frames lose readings there at any angle
+    (0-4 % in the middle, 27 % beyond ``rho2`` 0.6 on the TUM floor below 60 deg). The corner
+    term is off with ``corner50 = None`` (the default), the ceiling with 1; both then give the
+    same draws and the same bytes as before they existed.
 
     Parameters
     ----------
@@ -786,6 +835,12 @@ class GradualDropout(Dropout):
         The same for the depth ``z``.
     base_probability : float in [0, 1]
         Readings lost anywhere (before angle and range).
+    incidence_ceiling : float in [0, 1]
+        The largest share of the readings the angle takes (1: all, at grazing incidence).
+    corner50 : float in [0, 4] or None
+        ``rho2`` at which half the readings are lost towards the corners; None: no corner loss.
+    corner_width : float, > 0
+        Width of that rise in ``rho2``.
     """
 
     name: ClassVar[str] = "dropout-gradual"
@@ -795,6 +850,9 @@ class GradualDropout(Dropout):
     range50_m: float = 6.0
     range_width_m: float = 0.8
     base_probability: float = 0.0
+    incidence_ceiling: float = 1.0
+    corner50: float | None = None
+    corner_width: float = 0.1
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -803,29 +861,60 @@ class GradualDropout(Dropout):
         _check_number("range50_m", self.range50_m)
         _check_number("range_width_m", self.range_width_m, strict=True)
         _check_number("base_probability", self.base_probability, high=1.0)
+        _check_number("incidence_ceiling", self.incidence_ceiling, high=1.0)
+        if self.corner50 is not None:
+            _check_number("corner50", self.corner50, high=4.0)
+        _check_number("corner_width", self.corner_width, strict=True)
 
     def required_inputs(self) -> frozenset[str]:
         return frozenset({"normals"})
 
-    def keep_probability(self, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """Chance that a reading at depth ``z`` (metres) and incidence ``theta`` (radians)
-        survives the angle and the range (edges aside), (broadcast) float64.
+    def keep_probability(self, z: np.ndarray, theta: np.ndarray,
+                         rho2: np.ndarray | float | None = None) -> np.ndarray:
+        """Chance that a reading at depth ``z`` (metres), incidence ``theta`` (radians) and
+        squared image radius ``rho2`` (1 at the corners; :func:`image_radius2`) survives the
+        angle, the range and the corner fall-off (edges aside), (broadcast) float64.
 
         ``1 - L(x) = L(-x)``: the kept share of each curve is the logistic of minus its
-        argument."""
+        argument. ``rho2`` is needed only with ``corner50`` set."""
         theta = np.asarray(theta, dtype=np.float64)
         z = np.asarray(z, dtype=np.float64)
-        keep = _logistic((math.radians(self.incidence50_deg) - theta)
-                         * (180.0 / math.pi / self.incidence_width_deg))
+        argument = ((math.radians(self.incidence50_deg) - theta)
+                    * (180.0 / math.pi / self.incidence_width_deg))
+        if self.incidence_ceiling == 1.0:
+            keep = _logistic(argument)
+        else:
+            keep = 1.0 - self.incidence_ceiling * _logistic(-argument)
         keep *= _logistic((self.range50_m - z) / self.range_width_m)
+        if self.corner50 is not None:
+            if rho2 is None:
+                raise ValueError("keep_probability needs rho2 when corner50 is set")
+            keep *= _logistic((self.corner50 - np.asarray(rho2, dtype=np.float64))
+                              / self.corner_width)
         keep *= 1.0 - self.base_probability
         return keep
 
     def _perturb(self, depth, valid, rng, frame):
         kept = Dropout._perturb(self, depth, valid, rng, frame)
         draw = rng.random(depth.shape)
-        keep = draw < self.keep_probability(depth, frame.theta)
+        rho2 = None if self.corner50 is None else image_radius2(frame.spec)
+        keep = draw < self.keep_probability(depth, frame.theta, rho2)
         return np.where(keep, kept, 0.0)
+
+
+def image_radius2(spec: KinectSpec) -> np.ndarray:
+    """Squared distance of every pixel from the principal point, 1 at the image's corners:
+    ``((u - cx)^2 + (v - cy)^2) / ((W/2)^2 + (H/2)^2)``, (H, W) float64 (the corner term of
+    :class:`GradualDropout`; the same normalisation as :class:`FixedPattern`'s bowl)."""
+    return _image_radius2(spec.width, spec.height, float(spec.cx), float(spec.cy))
+
+
+@functools.lru_cache(maxsize=8)
+def _image_radius2(width: int, height: int, cx: float, cy: float) -> np.ndarray:
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    out = ((u - cx) ** 2 + (v - cy) ** 2) / ((width / 2.0) ** 2 + (height / 2.0) ** 2)
+    out.setflags(write=False)
+    return out
 
 
 def fixed_pattern_px(pattern: "FixedPattern", spec: KinectSpec) -> np.ndarray:
@@ -1088,7 +1177,7 @@ NOISE_MODELS: dict[str, type[NoiseModel]] = {
     cls.name: cls for cls in (NoNoise, GaussianNoise, KinectNoise, AxialNoise, LateralNoise,
                               DisparityQuantisation, ProjectorShadow, Dropout, ComposedNoise,
                               CorrelatedAxialNoise, EdgeLateralNoise, GradualDropout,
-                              FixedPattern, RegistrationBorder)}
+                              FixedPattern, RegistrationBorder, FilledShadow)}
 
 
 def noise_from_name(name: str, **params) -> NoiseModel:

@@ -18,8 +18,23 @@ Presets (:data:`SENSOR_PRESETS`, :func:`spec_from_preset`), all with the 57° x 
   (readings beyond 3.5 m are kept, as the Kinect reports them; issue 18), for the calibrated
   ``kinect-v1-real`` noise, whose dropout rises with the range.
 
-The default (``kinect-v1``) keeps 57° x 43°: every thesis experiment, baseline and regression
-reference was captured with it, and the thesis states the field of view, not the focal length.
+The default (``kinect-v1``) keeps 57° x 43° and so non-square pixels (fx 589.4, fy 609.3), on
+purpose (issue 18 asked for square pixels by default or a documented reason not to):
+
+- the thesis gives the optics only as a field of view, "43° vertical by 57° horizontal field of
+  view" (its Table 1, Kinect for Windows specifications), never a focal length, and DESIGN.md
+  specifies 57 x 43; the default reproduces what the thesis used, not what a calibrated IR
+  camera measures;
+- every thesis experiment, Table 8 cell, regression baseline (``tests/regress``) and stored
+  capture was made with it: square pixels change every ray's vertical angle by up to 3 % (the
+  view 44.3° instead of 43° high), so every capture's bytes and every score;
+- what it costs the pipeline is small: a capture's frames are meshes in metres, made with the
+  capture's own intrinsics (recorded in ``capture.json``'s ``sensor``), so the mapping does not
+  depend on the pixel shape; only the image's vertical reach (1.3° less) and the pixel
+  footprint's aspect differ from a calibrated Kinect.
+
+Square pixels are one flag away: ``--sensor kinect-v1-square`` (0.8-3.5 m) or ``kinect-v1-real``
+(0.5-8 m, with the calibrated noise), 57° horizontal and 44.3° vertical at fx = fy = 589.4.
 """
 
 from __future__ import annotations

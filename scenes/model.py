@@ -250,7 +250,15 @@ class Pose:
     height_m : float
         Height of the sensor's optical centre above the floor.
     tilt_deg : float
-        The Kinect motor's tilt, degrees: positive looks up, negative down (spec: within +-27).
+        The Kinect motor's tilt, degrees: positive looks up, negative down (spec: within +-27;
+        the renderer and scene files hold that range, ``camera_to_world`` and the ground truth
+        take any tilt short of straight up or down).
+    roll_deg : float
+        Rotation about the optical axis, degrees, after yaw and tilt: positive turns the
+        camera's right side up (the image turns clockwise). 0 (the default) is the Kinect on
+        its motor, and gives the same rotation, bit for bit, as before roll existed. A
+        hand-held sensor is rolled a few degrees (issue 18); :func:`scenes.ground_truth.
+        view_footprint` and the renderers use :meth:`camera_to_world`, so both follow it.
     """
 
     x: float
@@ -258,6 +266,13 @@ class Pose:
     yaw_deg: float = 0.0
     height_m: float = 0.64
     tilt_deg: float = 0.0
+    roll_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        roll = self.roll_deg
+        if isinstance(roll, bool) or not isinstance(roll, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(roll):
+            raise ValueError(f"roll_deg must be a finite number of degrees, got {roll!r}")
 
     @property
     def position(self) -> np.ndarray:
@@ -275,6 +290,10 @@ class Pose:
                             math.sin(tilt)])
         right = np.array([math.sin(yaw), -math.cos(yaw), 0.0])
         up = np.cross(right, forward)
+        if self.roll_deg != 0.0:
+            # turn right and up about the optical axis (right towards up for positive roll)
+            c, s = math.cos(math.radians(self.roll_deg)), math.sin(math.radians(self.roll_deg))
+            right, up = c * right + s * up, c * up - s * right
         return np.column_stack([right, up, -forward])
 
 

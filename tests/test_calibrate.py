@@ -174,3 +174,45 @@ def test_realism_of_ideal_frames_against_the_ideal_model_meets_every_target(tmp_
     text = (tmp_path / "out" / "realism.md").read_text()
     assert "| statistic | real | `none` | `kinect` |" in text
     assert (tmp_path / "out" / "realism.png").stat().st_size > 10000
+
+
+def test_fit_dropout_with_image_radius_recovers_the_ceiling_and_the_corners():
+    rng = np.random.default_rng(1)
+    n = 30000
+    inc = rng.uniform(40.0, 89.0, n)
+    z = rng.uniform(1.0, 7.0, n)
+    rho2 = rng.uniform(0.0, 1.0, n)
+    model = GradualDropout(incidence50_deg=76.0, incidence_width_deg=1.5, range50_m=5.5,
+                           range_width_m=0.5, base_probability=0.03, incidence_ceiling=0.5,
+                           corner50=0.85, corner_width=0.06)
+    bad = rng.random(n) >= model.keep_probability(z, np.radians(inc), rho2)
+    fit = fit_dropout((inc, z, bad, rho2))
+    assert fit["incidence_ceiling"] == pytest.approx(0.5, abs=0.05)
+    assert fit["incidence50_deg"] == pytest.approx(76.0, abs=0.8)
+    assert fit["corner50"] == pytest.approx(0.85, abs=0.03)
+    assert fit["corner_width"] == pytest.approx(0.06, rel=0.3)
+    assert fit["range50_m"] == pytest.approx(5.5, abs=0.2)
+    assert fit["base_probability"] == pytest.approx(0.03, abs=0.01)
+    GradualDropout(**fit)                                   # a valid model
+
+
+def test_real_occluders_are_the_readings_off_the_plane_and_leave_the_dropout_to_the_floor():
+    from eval.calibrate import real_occluders
+
+    frames = _frames(NoNoise())
+    depth = frames.depths[1].copy()
+    box = np.zeros(depth.shape, dtype=bool)
+    box[40:70, 60:100] = True
+    depth[box] = np.where(depth[box] > 0, 0.6 * depth[box], 0.0)   # an object in front
+    depth[10:20, 10:20] = 0.0                                      # floor without a reading
+    real = RealFrames((frames.depths[0], depth) + frames.depths[2:], SPEC, POSES, UP,
+                      frames.names, "synthetic")
+    planes = measure_statistics(frames)["planes"]
+    masks = real_occluders(real, planes)
+    assert (masks[1] == (box & (frames.depths[1] > 0))).all()
+    assert not masks[0].any()
+    # counted on the same pixels, the occluded real frame and the plain replica agree
+    plain = measure_statistics(frames, planes=planes, occluded=masks)
+    seen = measure_statistics(real, planes=planes, occluded=masks)
+    for a, b in zip(plain["invalid_by_range"], seen["invalid_by_range"]):
+        assert a["n"] == b["n"]

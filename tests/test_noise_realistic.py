@@ -277,3 +277,68 @@ def test_a_handheld_pose_looking_45_degrees_down_with_roll_sees_the_floor_where_
     np.testing.assert_allclose(depth[both], expected[both], rtol=1e-4)
     with pytest.raises(ValueError, match="rotation must be a 3x3 rotation matrix"):
         HandheldPose([0, 0, 1], np.eye(3) * 2)
+
+
+# ------------------------------------------------------ dropout ceiling, corners, shadow fill
+
+def test_gradual_dropout_defaults_keep_the_formula_it_had_before_the_ceiling_and_corners():
+    model = GradualDropout(incidence50_deg=77.0, incidence_width_deg=1.5, range50_m=4.5,
+                           range_width_m=0.4, base_probability=0.03)
+    theta = np.radians(np.linspace(0.0, 89.0, 500))
+    z = np.linspace(0.5, 7.5, 500)
+    # written out: (1 - base) L((i50 - theta) / w) L((r50 - z) / wr)
+    from scipy.special import expit
+
+    old = expit((77.0 - np.degrees(theta)) / 1.5) * expit((4.5 - z) / 0.4) * 0.97
+    np.testing.assert_allclose(model.keep_probability(z, theta), old, rtol=1e-12)
+    same = GradualDropout(incidence50_deg=77.0, incidence_width_deg=1.5, range50_m=4.5,
+                          range_width_m=0.4, base_probability=0.03, incidence_ceiling=1.0,
+                          corner50=None)
+    depth, normals = _floor()
+    a = model.apply(depth, 5, spec=SPEC, normals=normals)
+    assert a.tobytes() == same.apply(depth, 5, spec=SPEC, normals=normals).tobytes()
+
+
+def test_the_incidence_ceiling_caps_what_the_angle_takes():
+    model = GradualDropout(incidence50_deg=70.0, incidence_width_deg=1.0, range50_m=40.0,
+                           incidence_ceiling=0.4, edge_probability=0.0)
+    # at 89 deg the angle's logistic is 1 - L(-19) = 1: 40 % lost, 60 % kept
+    assert model.keep_probability(1.0, math.radians(89.0)) == pytest.approx(0.6, abs=1e-6)
+    assert model.keep_probability(1.0, math.radians(70.0)) == pytest.approx(0.8, abs=1e-6)
+    out = model.apply(np.full(SHAPE, 2.0), 0, spec=SPEC, normals=_normals_at(85.0))
+    assert float((out == 0).mean()) == pytest.approx(0.4, abs=0.01)
+
+
+def test_corner_dropout_loses_readings_towards_the_corners_only():
+    model = GradualDropout(incidence50_deg=88.0, incidence_width_deg=0.5, range50_m=40.0,
+                           corner50=0.8, corner_width=0.1, edge_probability=0.0)
+    out = model.apply(np.full(SHAPE, 2.0), 0, spec=SPEC, normals=_normals_at(0.0))
+    v, u = np.mgrid[0:SPEC.height, 0:SPEC.width]
+    rho2 = ((u - SPEC.cx) ** 2 + (v - SPEC.cy) ** 2) / (320.0 ** 2 + 240.0 ** 2)
+    lost = out == 0
+    assert lost[rho2 < 0.4].mean() < 0.02                    # L(-4) = 1.8 % at most
+    corner = (rho2 > 0.95)
+    assert lost[corner].mean() == pytest.approx(1 - 1 / (1 + math.exp(1.75)), abs=0.06)
+    with pytest.raises(ValueError, match="rho2"):
+        model.keep_probability(2.0, 0.0)
+
+
+def test_filled_shadow_reads_its_edges_and_zero_fill_is_the_plain_shadow():
+    from kinect_model.noise import FilledShadow, ProjectorShadow
+
+    depth = np.full((4, 40), 2.0)
+    lit = np.ones((4, 40), dtype=bool)
+    lit[:, 10:20] = False                                  # a 10-px shadow on every row
+    plain = ProjectorShadow().apply(depth, 0, spec=SPEC.with_resolution(40, 4),
+                                    projector_visible=lit)
+    zero = FilledShadow(fill_px=0).apply(depth, 0, spec=SPEC.with_resolution(40, 4),
+                                         projector_visible=lit)
+    assert plain.tobytes() == zero.tobytes()
+    filled = FilledShadow(fill_px=3).apply(depth, 0, spec=SPEC.with_resolution(40, 4),
+                                           projector_visible=lit)
+    assert (filled[:, 10:13] == 2.0).all() and (filled[:, 17:20] == 2.0).all()
+    assert (filled[:, 13:17] == 0.0).all()
+    assert (filled[:, :10] == 2.0).all() and (filled[:, 20:] == 2.0).all()
+    with pytest.raises(ValueError, match="fill_px"):
+        FilledShadow(fill_px=-1)
+    assert noise_from_dict(FilledShadow(fill_px=2).to_dict()) == FilledShadow(fill_px=2)

@@ -69,12 +69,12 @@ def run(args) -> int:
         replica = ("tum-cabinet" if Path(args.real_dir).resolve().name == "tum_fr3_cabinet"
                    and frames.poses is not None and frames.world_up is not None else "plane")
     if replica == "tum-cabinet":
-        from eval.realism import render_replica, tum_cabinet_scene
+        from eval.realism import ReplicaViews, tum_cabinet_scene
 
-        scene = tum_cabinet_scene()
+        views = ReplicaViews(frames, tum_cabinet_scene(), backend=args.renderer)
 
         def simulate(model):
-            return render_replica(frames, scene, model, seed=args.seed, backend=args.renderer)
+            return views.apply(model, seed=args.seed)
 
     with progress_bar("calibrate", args.iterations + 1) as update:
         noise, real, sim = calibrate_noise(frames, iterations=args.iterations, seed=args.seed,
