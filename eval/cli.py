@@ -12,6 +12,13 @@ import os
 import sys
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One BLAS thread unless the user asks for more: floorbench's products are tall and thin ((n, 3)
+# by (3, 3)), where OpenBLAS's threads spin rather than help. Measured on the 2-core machine on
+# the exp2 capture: the same map.json, RANSAC 1.29 -> 0.70 s and region growing 1.74 -> 1.15 s
+# of CPU; in the sensor's ray cast one (307200, 3) @ (3, 3) product cost 71-84 ms threaded and
+# 3-6 ms single. Set before numpy is first imported (it reads the variable once); it also
+# reaches sweep and Dask workers started from here.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import importlib  # noqa: E402
 import pkgutil  # noqa: E402
