@@ -77,23 +77,23 @@ class NavObservation(gym.Wrapper):
         self.env.unwrapped.geodesic_range_m = (float(low), float(high))
 
 
-def curriculum_range(step: int, total: int, *, start=(0.0, 2.0), end=(1.0, 6.0),
-                     ramp: float = 0.4) -> tuple[float, float]:
-    """Training episodes' geodesic range (m) after ``step`` of ``total`` steps.
+def curriculum_range(step: int, ramp_steps: int, *, start=(0.0, 2.0),
+                     end=(1.0, 6.0)) -> tuple[float, float]:
+    """Training episodes' geodesic range (m) after ``step`` steps.
 
-    Linear from ``start`` to ``end`` over the first ``ramp`` share of the steps, then ``end``
-    (the fixed episodes' range, 1-6 m).
+    Linear from ``start`` to ``end`` over the first ``ramp_steps`` steps, then ``end`` (the
+    fixed episodes' range, 1-6 m); ``ramp_steps`` 0: ``end`` from the start.
 
     Examples
     --------
-    >>> curriculum_range(0, 100)
+    >>> curriculum_range(0, 40)
     (0.0, 2.0)
-    >>> curriculum_range(20, 100)
+    >>> curriculum_range(20, 40)
     (0.5, 4.0)
-    >>> curriculum_range(90, 100)
+    >>> curriculum_range(90, 40)
     (1.0, 6.0)
     """
-    share = 1.0 if ramp <= 0 else min(1.0, step / (ramp * total))
+    share = 1.0 if ramp_steps <= 0 else min(1.0, step / ramp_steps)
     return tuple(round(a + share * (b - a), 6) for a, b in zip(start, end))
 
 

@@ -70,10 +70,11 @@ def test_training_is_deterministic_per_seed(tiny_runs):
 
 
 def test_curriculum_grows_to_the_fixed_episodes_range():
-    assert curriculum_range(0, 1000) == (0.0, 2.0)
-    assert curriculum_range(200, 1000) == (0.5, 4.0)    # half of the 40 % ramp
-    assert curriculum_range(400, 1000) == (1.0, 6.0)
-    assert curriculum_range(999, 1000) == (1.0, 6.0)
+    assert curriculum_range(0, 400) == (0.0, 2.0)
+    assert curriculum_range(200, 400) == (0.5, 4.0)    # half the ramp: half way
+    assert curriculum_range(400, 400) == (1.0, 6.0)
+    assert curriculum_range(999, 400) == (1.0, 6.0)
+    assert curriculum_range(0, 0) == (1.0, 6.0)
 
 
 def test_nav_observation_adds_the_last_action_and_sets_the_goal_range():

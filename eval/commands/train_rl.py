@@ -3,8 +3,8 @@
 Needs the optional extra ``rl`` (``pip install '.[rl]'``: stable-baselines3 and a CPU torch).
 
 The policy (``--policy small``, the default) is :class:`eval.ppo_nav.SmallNavCNN` in
-stable-baselines3's ``MultiInputPolicy``: small conv stacks on the egocentric ``map`` (and, unless
-``--no-depth``, on the uint8 ``depth``), the point goal as ``(d, cos a, sin a)``, ``last_move``
+stable-baselines3's ``MultiInputPolicy``: small conv stacks on the egocentric ``map`` (and, with
+``--depth``, on the uint8 ``depth``), the point goal as ``(d, cos a, sin a)``, ``last_move``
 and the last action (:class:`eval.ppo_nav.NavObservation`); ``--policy nature`` is sb3's
 NatureCNN on each image. It trains on episodes sampled from seeds (``episodes="sampled"``) with
 a curriculum on the start-goal geodesic distance (0-2 m growing to the fixed episodes' 1-6 m over
@@ -38,8 +38,10 @@ from eval.commands.common import console
 PPO_SETTINGS = {"n_steps": 128, "batch_size": 256, "n_epochs": 4, "learning_rate": 3e-4,
                 "gamma": 0.99, "gae_lambda": 0.95, "ent_coef": 0.01, "clip_range": 0.2}
 #: Training-only settings of the example (the evaluation is always the env's defaults).
-TRAIN_DEFAULTS = {"policy": "small", "depth": True, "curriculum": True, "train_max_steps": 200,
+TRAIN_DEFAULTS = {"policy": "small", "depth": False, "curriculum": True, "train_max_steps": 200,
                   "vec": "dummy"}
+#: Share of ``--steps`` the curriculum takes to reach the fixed episodes' range.
+CURRICULUM_SHARE = 0.4
 #: Reward weights a training env may change (constructor kwargs of ``MappedFloorNavEnv``).
 REWARD_KWARGS = ("success_bonus", "slack", "failed_stop_penalty", "collision_penalty",
                  "refused_penalty")
@@ -119,7 +121,7 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
           resolution=(80, 60), eval_every: int = 50_000, eval_max_steps: int = 500,
           seed: int = 0, progress=None, policy: str = TRAIN_DEFAULTS["policy"],
           depth: bool = TRAIN_DEFAULTS["depth"],
-          curriculum: bool = TRAIN_DEFAULTS["curriculum"],
+          curriculum: bool = TRAIN_DEFAULTS["curriculum"], curriculum_steps: int | None = None,
           train_max_steps: int = TRAIN_DEFAULTS["train_max_steps"],
           vec: str = TRAIN_DEFAULTS["vec"], ppo: dict | None = None,
           reward: dict | None = None, eval_at_start: bool = True) -> dict:
@@ -150,7 +152,10 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
         Give the policy the depth image (else the map, goal, last move and action only).
     curriculum : bool
         Training episodes' geodesic range from 0-2 m to the fixed episodes' 1-6 m over the
-        first 40 % of the steps (:func:`eval.ppo_nav.curriculum_range`); else 1-6 m.
+        first ``curriculum_steps`` steps (:func:`eval.ppo_nav.curriculum_range`); else 1-6 m.
+    curriculum_steps : int, optional
+        Length of the curriculum's ramp (default :data:`CURRICULUM_SHARE` of ``steps``), so a
+        shorter run can follow a longer run's schedule.
     train_max_steps : int
         Time limit of a training episode (the evaluation's is ``eval_max_steps``).
     vec : {"dummy", "subproc"}
@@ -200,7 +205,11 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     env_kwargs = {"resolution": tuple(resolution), "depth_dtype": "uint8"}
-    first_range = curriculum_range(0, steps) if curriculum else (1.0, 6.0)
+    ramp_steps = (round(CURRICULUM_SHARE * steps) if curriculum_steps is None
+                  else int(curriculum_steps))
+    if ramp_steps < 0:
+        raise ValueError(f"curriculum_steps must be >= 0, got {curriculum_steps!r}")
+    first_range = curriculum_range(0, ramp_steps) if curriculum else (1.0, 6.0)
 
     def make(k: int):
         def thunk():
@@ -232,6 +241,7 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
              "envs": envs, "seed": seed, "steps": steps, "ppo": settings,
              "policy": description,
              "train": {"policy": policy, "depth": depth, "curriculum": curriculum,
+                       "curriculum_steps": ramp_steps if curriculum else 0,
                        "train_max_steps": train_max_steps, "vec": vec, "reward": reward},
              "parameters": int(sum(p.numel() for p in model.policy.parameters())),
              "versions": {"stable_baselines3": sb3.__version__, "torch": torch.__version__},
@@ -266,7 +276,7 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
                         {"env_steps": int(self.num_timesteps), "return": float(episode["r"]),
                          "length": int(episode["l"]), "success": bool(info.get("success"))})
             if curriculum:
-                now = curriculum_range(self.num_timesteps, steps)
+                now = curriculum_range(self.num_timesteps, ramp_steps)
                 if now != self._range:
                     self._range = now
                     self.training_env.env_method("set_geodesic_range", *now)
@@ -436,8 +446,9 @@ def run(args) -> int:
                       resolution=(width, height), eval_every=args.eval_every,
                       eval_max_steps=args.eval_max_steps, seed=getattr(args, "seed", 0),
                       progress=None if quiet_bar else update,
-                      policy=args.policy, depth=not args.no_depth,
+                      policy=args.policy, depth=args.depth,
                       curriculum=not args.no_curriculum,
+                      curriculum_steps=args.curriculum_steps,
                       train_max_steps=args.train_max_steps, vec=args.vec, ppo=ppo,
                       reward=reward, eval_at_start=not args.no_initial_eval)
     last = curve["evaluations"][-1]
@@ -484,11 +495,14 @@ def add_parser(sub) -> None:
     g.add_argument("--policy", choices=["small", "nature"], default=TRAIN_DEFAULTS["policy"],
                    help="small: eval.ppo_nav.SmallNavCNN (default); nature: sb3's NatureCNN "
                         "on each image")
-    g.add_argument("--no-depth", action="store_true",
-                   help="policy without the depth image (map, goal, last move and action)")
+    g.add_argument("--depth", action="store_true",
+                   help="give the policy the depth image too (default: the map, the goal, "
+                        "the last move and the last action)")
     g.add_argument("--no-curriculum", action="store_true",
                    help="train on 1-6 m goals from the start (default: 0-2 m growing to 1-6 m "
-                        "over the first 40%% of the steps)")
+                        "over --curriculum-steps)")
+    g.add_argument("--curriculum-steps", type=int, default=None, metavar="N",
+                   help="steps over which the goal range grows (default 40%% of --steps)")
     g.add_argument("--train-max-steps", type=int, default=TRAIN_DEFAULTS["train_max_steps"],
                    help="time limit of a training episode (default %(default)s)")
     g.add_argument("--reward", action="append", default=[], metavar="NAME=VALUE",
