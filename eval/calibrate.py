@@ -63,7 +63,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["RealFrames", "load_frames", "measure_statistics", "plane_replica_frames",
-           "calibrate_noise", "fit_dropout", "real_occluders", "LAGS", "INCIDENCE_BINS_DEG", "RANGE_BINS_M",
+           "calibrate_noise", "fit_dropout", "real_occluders", "DROPOUT_FITS", "LAGS", "INCIDENCE_BINS_DEG", "RANGE_BINS_M",
            "SD_BANDS_M", "FLOOR_BAND_M", "GATE_M", "LAYOUTS", "summary_row_values"]
 
 #: Lags of the autocorrelation, pixels.
@@ -767,8 +767,14 @@ def _length_update(real: list, sim: list, length: float) -> float:
     return float(np.clip(length * math.sqrt(float(np.median(factors))), 0.3, 40.0))
 
 
+#: The dropout models :func:`calibrate_noise` fits: ``logistic`` (incidence and range, 5
+#: parameters) or ``full`` (also the angle's ceiling and the corner fall-off, 8).
+DROPOUT_FITS = ("logistic", "full")
+
+
 def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
-                    start=None, progress=None, simulate=None) -> tuple[object, dict, dict]:
+                    start=None, progress=None, simulate=None,
+                    dropout: str = "logistic") -> tuple[object, dict, dict]:
     """Fit a full issue-18 :class:`kinect_model.noise.KinectNoise` to real frames.
 
     Parameters
@@ -785,6 +791,10 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
         (:func:`plane_replica_frames`) by default. A replica with the scene's objects (e.g.
         :func:`eval.realism.render_replica` of the TUM cabinet) lets shadows and depth edges
         come from the geometry rather than from the dropout's base rate.
+    dropout : {"logistic", "full"}
+        The dropout fitted (:data:`DROPOUT_FITS`): ``full`` adds the angle's ceiling and the
+        corner fall-off (maximum likelihood with the pixels' image radius; then only the base
+        rate follows the simulation).
 
     Returns
     -------
@@ -807,7 +817,10 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
     noise = default_start() if start is None else start
     border = RegistrationBorder(**real["border"], reference_width=frames.spec.width,
                                 reference_height=frames.spec.height)
-    dropout = GradualDropout(**fit_dropout(real["_dropout_samples"]))
+    if dropout not in DROPOUT_FITS:
+        raise ValueError(f"dropout must be one of {DROPOUT_FITS}, got {dropout!r}")
+    samples = real["_dropout_samples"]
+    dropout = GradualDropout(**fit_dropout(samples if dropout == "full" else samples[:3]))
     fitted = _fit_pattern(np.array(real["pattern_blocks_px"], dtype=float), frames.spec)
     noise = replace(noise, border=border, dropout=dropout,
                     pattern=replace(noise.pattern, bowl_px=fitted["bowl_px"],
@@ -846,12 +859,10 @@ def _replica_planes(frames: RealFrames, fitted: list) -> list:
 def default_start():
     """The first guess of the calibration: Nguyen's fit with correlated error, edge-only
     lateral noise, gradual dropout, a zero pattern, no border."""
-    from kinect_model.noise import (CorrelatedAxialNoise, EdgeLateralNoise, FilledShadow,
-                                    FixedPattern, GradualDropout, KinectNoise,
-                                    RegistrationBorder)
+    from kinect_model.noise import (CorrelatedAxialNoise, EdgeLateralNoise, FixedPattern,
+                                    GradualDropout, KinectNoise, RegistrationBorder)
 
-    return KinectNoise(shadow=FilledShadow(), lateral=EdgeLateralNoise(),
-                       dropout=GradualDropout(),
+    return KinectNoise(lateral=EdgeLateralNoise(), dropout=GradualDropout(),
                        axial=CorrelatedAxialNoise(), pattern=FixedPattern(),
                        border=RegistrationBorder())
 
@@ -859,7 +870,7 @@ def default_start():
 def _update(noise, real: dict, sim: dict, history: list):
     """One step of the simulate-measure-update loop; ``history`` collects (offset, height
     error) pairs for the offset's secant step."""
-    from kinect_model.noise import FilledShadow, GradualDropout
+    from kinect_model.noise import GradualDropout
 
     axial = noise.axial
     # the sd the model should have at each depth bin: today's times real / simulated; then
@@ -917,23 +928,14 @@ def _update(noise, real: dict, sim: dict, history: list):
         if ratio is not None:
             dropout = replace(dropout, edge_probability=float(np.clip(
                 dropout.edge_probability * ratio, 0.0, 1.0)))
-    shadow = noise.shadow
-    r_edge, s_edge = real.get("edge_invalid"), sim.get("edge_invalid")
-    if isinstance(shadow, FilledShadow) and r_edge is not None and s_edge is not None:
-        # the edge dropout's other knob, once the random edge loss is nearly gone: one pixel
-        # more (or less) of the projector's shadow read at each of its lit sides
-        if s_edge > r_edge + 0.01 and dropout is not None \
-                and getattr(dropout, "edge_probability", 0.0) < 0.05:
-            shadow = replace(shadow, fill_px=int(shadow.fill_px) + 1)
-        elif s_edge < r_edge - 0.02 and shadow.fill_px > 0:
-            shadow = replace(shadow, fill_px=int(shadow.fill_px) - 1)
-    return replace(noise, axial=axial, pattern=pattern, dropout=dropout, shadow=shadow)
+    return replace(noise, axial=axial, pattern=pattern, dropout=dropout)
 
 
 def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
     """Move the logistic curves' 50 % points so the shares without a reading in the steepest
     bins (incidence 75-80 deg, depth 3.5-4.5 m) match: a Newton step on the share."""
     out = {}
+    full = dropout.corner50 is not None
     r, m = (real.get("invalid_by_incidence") or [None])[0], (sim.get("invalid_by_incidence")
                                                               or [None])[0]
     if r and m and r["invalid"] is not None and m["invalid"] is not None:
@@ -941,6 +943,13 @@ def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
         base = dropout.base_probability + (r["invalid"] - m["invalid"]) / max(
             1e-3, 1.0 - dropout.base_probability)
         out["base_probability"] = float(np.clip(base, 0.0, 0.5))
+    if full:
+        # the curves with the ceiling and the corners are fitted jointly by maximum likelihood
+        # on the real pixels (incidence, range and image radius together); bin-by-bin Newton
+        # steps on the confounded bins pull them apart (with them, on the TUM sample, the
+        # 70-75 deg share reached 35 % against the real 14 %), so only the base rate follows
+        # the simulation
+        return out
     r70 = (real.get("invalid_by_incidence") or [None] * 5)[2]
     if r70 and r70["invalid"] is not None and dropout.incidence50_deg > 72.5:
         # the curve's width from the 70-75 deg bin: L((72.5 - i50) / w) = the share lost
@@ -962,16 +971,6 @@ def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
         slope = max(height * p * (1 - p) / width, 0.02 / width)
         step = (m["invalid"] - r["invalid"]) / slope
         out[field] = float(getattr(dropout, field) + np.clip(step, -3 * width, 3 * width))
-    # the ceiling from the most grazing bin (> 80 deg), where the angle's curve has levelled
-    # off: its share lost to the angle scales with the ceiling (only for a dropout fitted with
-    # a ceiling, i.e. with the corner term)
-    r, m = (real.get("invalid_by_incidence") or [None] * 5)[4], \
-        (sim.get("invalid_by_incidence") or [None] * 5)[4]
-    if dropout.corner50 is not None and r and m and r["invalid"] is not None \
-            and m["invalid"] is not None and m["invalid"] > 0:
-        out["incidence_ceiling"] = float(np.clip(
-            dropout.incidence_ceiling * np.clip(r["invalid"] / m["invalid"], 0.8, 1.25),
-            0.05, 1.0))
     return out
 
 

@@ -1186,16 +1186,18 @@ def noise_from_name(name: str, **params) -> NoiseModel:
     Parameters
     ----------
     name : {"none", "gaussian", "kinect", "axial", "lateral", "quantisation", "shadow", \
-"dropout", "composed", ...} or a preset of :data:`NOISE_PRESETS` ("kinect-v1-real")
+"dropout", "composed", ...}, a preset of :data:`NOISE_PRESETS` ("kinect-v1-real") or the
+        path of a preset file (``*.toml``, as ``floorbench calibrate`` writes)
     **params
         The model's fields, e.g. ``sigma_m=0.004`` for ``"gaussian"``, ``quantisation=None``
         for ``"kinect"``. Nested models may be given as their ``to_dict()``.
     """
-    if isinstance(name, str) and name in NOISE_PRESETS:
+    if isinstance(name, str) and (name in NOISE_PRESETS or name.endswith(".toml")):
         if params:
             raise ValueError(f"noise preset {name!r} takes no parameters, got "
                              f"{sorted(params)}")
-        return noise_from_toml(noise_preset_path(name))
+        # a shipped preset, or a preset file of its own (``floorbench calibrate --out``)
+        return noise_from_toml(noise_preset_path(name) if name in NOISE_PRESETS else name)
     try:
         cls = NOISE_MODELS[name]
     except (KeyError, TypeError):

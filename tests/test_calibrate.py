@@ -216,3 +216,8 @@ def test_real_occluders_are_the_readings_off_the_plane_and_leave_the_dropout_to_
     seen = measure_statistics(real, planes=planes, occluded=masks)
     for a, b in zip(plain["invalid_by_range"], seen["invalid_by_range"]):
         assert a["n"] == b["n"]
+
+
+def test_an_unknown_dropout_fit_is_refused():
+    with pytest.raises(ValueError, match="dropout must be one of"):
+        calibrate_noise(_frames(NoNoise()), iterations=1, dropout="cubic")

@@ -342,3 +342,15 @@ def test_filled_shadow_reads_its_edges_and_zero_fill_is_the_plain_shadow():
     with pytest.raises(ValueError, match="fill_px"):
         FilledShadow(fill_px=-1)
     assert noise_from_dict(FilledShadow(fill_px=2).to_dict()) == FilledShadow(fill_px=2)
+
+
+def test_a_preset_file_of_ones_own_is_a_noise_name(tmp_path):
+    model = KinectNoise(dropout=GradualDropout(corner50=0.9, incidence_ceiling=0.6),
+                        border=RegistrationBorder(left_px=3))
+    path = tmp_path / "mine.toml"
+    path.write_text(noise_to_toml(model, header="mine"))
+    assert noise_from_name(str(path)) == model
+    with pytest.raises(ValueError, match="takes no parameters"):
+        noise_from_name(str(path), shadow=None)
+    with pytest.raises(ValueError, match="missing.toml"):
+        noise_from_name(str(tmp_path / "missing.toml"))

@@ -78,7 +78,8 @@ def run(args) -> int:
 
     with progress_bar("calibrate", args.iterations + 1) as update:
         noise, real, sim = calibrate_noise(frames, iterations=args.iterations, seed=args.seed,
-                                           progress=update, simulate=simulate)
+                                           progress=update, simulate=simulate,
+                                           dropout=args.dropout)
     out = Path(args.out)
     header = _HEADER.format(
         source=Path(args.real_dir).name, n=len(frames.depths),
@@ -114,6 +115,8 @@ def _command_line(args) -> str:
         parts += ["--intrinsics", *(f"{v:g}" for v in args.intrinsics)]
     parts += ["--every", str(args.every), "--iterations", str(args.iterations),
               "--replica", str(args.replica), "--seed", str(args.seed)]
+    if args.dropout != "logistic":
+        parts += ["--dropout", args.dropout]
     return " ".join(parts)
 
 
@@ -161,4 +164,7 @@ def add_parser(sub) -> None:
                         "tum-cabinet for tum_fr3_cabinet, else plane")
     p.add_argument("--renderer", choices=["raycast", "gl"], default="raycast",
                    help="depth backend of the tum-cabinet replica (default raycast)")
+    p.add_argument("--dropout", choices=["logistic", "full"], default="logistic",
+                   help="the dropout fitted: logistic in incidence and range (default), or "
+                        "full: also the angle's ceiling and the image corners' fall-off")
     p.set_defaults(func=run)
