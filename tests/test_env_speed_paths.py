@@ -126,3 +126,28 @@ def test_observed_cells_under_an_overhang_and_behind_a_pillar():
     for pose in poses:
         env._rasterise_observed_truth(pose)
     np.testing.assert_array_equal(env._gt_observed, _reference_observed(env, poses))
+
+
+def test_observed_cells_are_the_cells_of_every_reading():
+    """``_observed`` (the map observation's NOT_FLOOR source) holds exactly the cells of every
+    frame's readings: camera point -> world by the odometry pose -> map frame -> cell."""
+    env = MappedFloorNavEnv("office", resolution=(40, 30))
+    env.reset(seed=1, options={"episode": 1})
+    p = env.pixel_m
+    want = np.zeros(env._shape, dtype=bool)
+
+    def add_frame():
+        depth = env._depth.astype(np.float64)
+        valid = depth > 0
+        points = env.kinect_spec.pixel_rays()[valid] * depth[valid][:, None]   # camera
+        pose = env.sim.sensor_pose(env._est)
+        world = points @ pose.camera_to_world().T + pose.position
+        cells = np.floor(env._world_to_map(world[:, :2]) / p).astype(np.int64) - env._lo
+        want[cells[:, 0], cells[:, 1]] = True
+
+    add_frame()
+    for action in [FORWARD, TURN_LEFT, FORWARD, FORWARD, TURN_RIGHT, TURN_RIGHT, FORWARD]:
+        env.step(action)
+        add_frame()
+    assert want.sum() > 100
+    np.testing.assert_array_equal(env._observed, want)

@@ -396,6 +396,7 @@ class MappedFloorEnv(gym.Env):
         self._needs = self.noise.required_inputs()
         self._fixed: tuple[Episode, ...] | None = None
         self._rays = self.kinect_spec.pixel_rays().reshape(-1, 3)
+        self._rays_t = np.ascontiguousarray(self._rays.T)             # (3, H W)
 
         if action_type == "discrete":
             self.action_space = spaces.Discrete(4)
@@ -688,12 +689,19 @@ class MappedFloorEnv(gym.Env):
             return
         est_pose = self.sim.sensor_pose(self._est)
         m, b = self._map_affine()
-        # camera -> map cells in one affine map, in cell units (float64: float32 moves a few
-        # boundary cells, and the frontier agent's path with them)
+        # camera -> map cells in one affine map, in cell units, applied to the unit-depth ray
+        # of every pixel (one small product) and then scaled by each reading's depth (float64:
+        # float32 moves a few boundary cells, and the frontier agent's path with them)
         a = (m @ est_pose.camera_to_world()[:2]) / self.pixel_m
         offset = (m @ est_pose.position[:2] + b) / self.pixel_m - self._lo
-        points = self._rays.take(index, axis=0) * flat_depth.take(index)[:, None]
-        cells = np.floor(points @ a.T + offset).astype(np.int64)
+        along = a @ self._rays_t                                   # (2, H W)
+        d = flat_depth.take(index).astype(np.float64)
+        cells = np.empty((index.size, 2), dtype=np.int64)
+        for k in (0, 1):
+            value = along[k].take(index)
+            value *= d
+            value += offset[k]
+            cells[:, k] = np.floor(value, out=value)
         nx, ny = self._shape
         low, high = cells.min(axis=0), cells.max(axis=0)
         if low[0] < 0 or low[1] < 0 or high[0] >= nx or high[1] >= ny:   # off the grid
