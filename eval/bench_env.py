@@ -78,6 +78,9 @@ def bench_env(resolutions=((80, 60), (160, 120), (320, 240), (640, 480)), steps:
                 raise ValueError(f"config must be one of {CONFIGS}, got {config!r}")
             env = cls(scene, **kwargs)
             row = replay(env, this_path)
+            if config != "gl":   # which ray caster gave the depth (sim.envs.robot.RobotSim.cast)
+                row["depth_caster"] = ("primitive" if env.sim._primitive_caster is not None
+                                       else "mj_multiRay")
             row.update(resolution=f"{width}x{height}", config=config,
                        path="fixed action cycle" if config == "v0-cycle" else "frontier agent")
             rows.append(row)
@@ -111,7 +114,7 @@ def env_markdown(result: dict, info: dict) -> str:
         "`default`: the v1 defaults (no exact observed floor during steps); `iou`: "
         "`iou_every_step=True`; `gl`: `renderer=\"gl\"`; `v0-cycle`: the old benchmark "
         "(Explore, `mapped_floor_only=False`, a fixed action cycle), which jams the robot "
-        "against a wall.",
+        "against a wall. Ray cast depth: " + _casters(result) + ".",
         "",
         "| resolution | config | steps / CPU s | steps / wall s | collisions | refused | "
         "frames with floor | valid pixels |",
@@ -130,6 +133,13 @@ def env_markdown(result: dict, info: dict) -> str:
     lines += ["", "Goals (steps per CPU second): " + "; ".join(
         f"{key} >= {value}{_verdict(result, key, value)}" for key, value in goals.items()) + "."]
     return "\n".join(lines)
+
+
+def _casters(result: dict) -> str:
+    names = sorted({row["depth_caster"] for row in result["rows"] if "depth_caster" in row})
+    labels = {"primitive": "`sim.envs.raycast.PrimitiveRayCaster` (numpy, boxes, cylinders "
+                           "and the floor)", "mj_multiRay": "`mujoco.mj_multiRay`"}
+    return " and ".join(labels.get(name, name) for name in names) or "none"
 
 
 def _verdict(result: dict, key: str, goal: float) -> str:
