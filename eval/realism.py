@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 import shutil
 from dataclasses import replace
 from pathlib import Path
@@ -323,7 +324,10 @@ def _pipeline(real_path: Path, frames: RealFrames, simulated: dict, out: Path, s
     results["real"] = _pipeline_summary(run_real_tum(out / "pipeline_real", data_dir=real_path,
                                                      seed=seed, n_frames=len(frames.depths)))
     for name, sim_frames in simulated.items():
-        folder = out / f"sim_{name}"
+        # a preset file's path names a model too: one plain folder name for it
+        label = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(name).name if name.endswith(".toml")
+                       else name)
+        folder = out / f"sim_{label}"
         (folder / "depth").mkdir(parents=True, exist_ok=True)
         for k, depth in enumerate(sim_frames.depths):
             raw = np.clip(np.rint(depth * TUM_DEPTH_SCALE), 0, 65535).astype(np.uint16)
@@ -332,7 +336,7 @@ def _pipeline(real_path: Path, frames: RealFrames, simulated: dict, out: Path, s
             write_bytes_atomic(folder / "depth" / f"{k:04d}.png", buffer.getvalue())
         shutil.copyfile(poses, folder / "groundtruth_keyframes.txt")
         say(f"mapping the {name} frames (run real-tum)")
-        results[name] = _pipeline_summary(run_real_tum(out / f"pipeline_{name}",
+        results[name] = _pipeline_summary(run_real_tum(out / f"pipeline_{label}",
                                                        data_dir=folder, seed=seed,
                                                        n_frames=len(frames.depths)))
     return results

@@ -221,3 +221,24 @@ def test_real_occluders_are_the_readings_off_the_plane_and_leave_the_dropout_to_
 def test_an_unknown_dropout_fit_is_refused():
     with pytest.raises(ValueError, match="dropout must be one of"):
         calibrate_noise(_frames(NoNoise()), iterations=1, dropout="cubic")
+
+
+def test_replica_views_give_the_bytes_of_rendering_each_model_afresh():
+    from eval.realism import ReplicaViews, render_replica, tum_cabinet_scene
+    from kinect_model.noise import noise_from_name
+
+    small = KinectSpec.from_intrinsics(80, 60, 66.9, 67.4, 39.9, 30.8, min_range_m=0.35,
+                                       max_range_m=8.0)
+    poses = tuple(_pose(-1.5 + 1.6 * math.cos(a), 0.45 + 1.6 * math.sin(a), 1.1,
+                        math.degrees(a) + 180.0, -40.0, 3.0) for a in (0.0, 1.0))
+    frames = RealFrames(tuple(np.zeros((60, 80)) for _ in poses), small, poses, UP,
+                        ("0", "1"), "synthetic")
+    scene = tum_cabinet_scene()
+    views = ReplicaViews(frames, scene)
+    for name in ("kinect-v1-real", "kinect"):
+        model = noise_from_name(name)
+        fresh = render_replica(frames, scene, model, seed=4)
+        cached = views.apply(model, seed=4)
+        for a, b in zip(fresh.depths, cached.depths):
+            assert a.tobytes() == b.tobytes()
+        assert any((d > 0).mean() > 0.5 for d in cached.depths)      # the floor is seen
