@@ -84,8 +84,9 @@ class WallMatch:
     residual_deg : float, degrees
         ``|angle_deg - prior|`` (wrapped): how far the match is from the odometry's rotation.
     offset_residual_m : float or None, metres
-        ``|D_a - D_b|`` once both planes are in the map frame by the odometry (None without
-        translations); separates parallel walls.
+        ``|D_b - D_a - n_a . (T_b - T_a)|``: how far apart the two planes are at frame a's
+        sensor once both are put into the map frame by the translations given (the odometry's)
+        with frame a's normal (None without translations); separates parallel walls.
     weight : int
         ``min`` of the two planes' consensus sizes (1 when sizes are not given).
     """
@@ -216,13 +217,15 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
     if translation_a is not None and translation_b is not None:
         ta = np.asarray(translation_a, dtype=np.float64)
         tb = np.asarray(translation_b, dtype=np.float64)
-        rot_a, rot_b = rotation_z(rotation_a_deg), rotation_z(rotation_a_deg + prior_deg)
-        na_map = na @ rot_a[:2, :2].T
-        nb_map = nb @ rot_b[:2, :2].T
-        # D_map = D - n_map . T (the plane n . p + D = 0 after p_map = R p + T).
-        d_a = abcd_a[walls_a, 3] / np.linalg.norm(abcd_a[walls_a, :3], axis=1) - na_map @ ta
-        d_b = abcd_b[walls_b, 3] / np.linalg.norm(abcd_b[walls_b, :3], axis=1) - nb_map @ tb
-        offsets = np.abs(d_b[:, None] - d_a[None, :])
+        na_map = na @ rotation_z(rotation_a_deg)[:2, :2].T
+        # D_map = D - n_map . T (the plane n . p + D = 0 after p_map = R p + T), both planes
+        # taken with frame a's normal: the misfit is then measured at frame a's sensor, so an
+        # error of the prior's rotation moves it by the step's length, not by the distance
+        # from the map's origin (issue 19: a 3.9 deg heading error 4 m out put a wall's true
+        # partner 0.29 m off).
+        d_a = abcd_a[walls_a, 3] / np.linalg.norm(abcd_a[walls_a, :3], axis=1)
+        d_b = abcd_b[walls_b, 3] / np.linalg.norm(abcd_b[walls_b, :3], axis=1)
+        offsets = np.abs(d_b[:, None] - d_a[None, :] - (na_map @ (tb - ta))[None, :])
 
     if assignment == "global":
         return _assign_globally(walls_a, walls_b, angle, residual, offsets, gate_deg,

@@ -204,6 +204,9 @@ class PoseStep:
     dropped : int
         Of ``matches``, how many the estimate dropped (short faces alone, or walls left more
         than ``WallParams.max_normal_residual_deg`` off).
+    icp : bool
+        Whether ICP refined the step (the translation; the rotation too when the planes did not
+        fix it, ``rotation_from="icp"``).
     """
 
     rotation_deg: float
@@ -213,6 +216,7 @@ class PoseStep:
     components: list = dataclasses.field(default_factory=list)
     matches: list[WallMatch] = dataclasses.field(default_factory=list)
     dropped: int = 0
+    icp: bool = False
 
 
 def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
@@ -242,14 +246,15 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
             eligible_a=previous.walls, eligible_b=surfaces.walls)
         anchored = [bool(previous.anchors[m.plane_a] and surfaces.anchors[m.plane_b])
                     for m in matches]
-        relative, source, components, dropped = _pose_from_planes(
+        relative, source, components, dropped, refined = _pose_from_planes(
             previous.result, floor.offset, surfaces.planes_levelled, matches, step, params,
             surfaces.icp_points, surfaces.ends, anchored)
         rotation = previous.result.rotation_deg + yaw_deg_of(relative.rotation)
         translation = tuple(float(v) for v in np.asarray(previous.result.translation_m)
                             + rotation_z(previous.result.rotation_deg)[:2, :2]
                             @ relative.translation[:2])
-        return PoseStep(rotation, source, translation, relative, components, matches, dropped)
+        return PoseStep(rotation, source, translation, relative, components, matches, dropped,
+                        refined)
     if params.rotation_source == "planes" and estimated_deg is None:
         rotation = previous.result.rotation_deg + (frame.rotation_deg
                                                    - previous.odometry.rotation_deg)
@@ -325,10 +330,10 @@ def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: n
                       ends: list | None = None, anchored: list | None = None):
     """This frame's pose in the previous used frame's levelled frame from the floor and the
     matched walls, the matched walls' physical segment ends for the translation along parallel
-    walls, the odometry's step for what they leave open; ``(RelativePose, source,
-    components, dropped)`` with ``components`` the translation's directions (levelled frame of
+    walls, the odometry's step for what they leave open, refined by ICP with ``pose_source``
+    icp; ``(RelativePose, source, components, dropped, refined)`` with ``components`` the translation's directions (levelled frame of
     the previous frame) and what fixed each (``"floor"``, ``"walls"``, ``"wall_ends"`` or
-    ``"odometry"``) and ``dropped`` the matches left out; ``anchored`` per match: do both its
+    ``"odometry"``), ``dropped`` the matches left out and ``refined`` whether ICP ran; ``anchored`` per match: do both its
     planes have the extent of a long wall (``WallParams.min_anchor_extent_m``; default all)."""
     matches, dropped = list(matches), 0
     anchored = [True] * len(matches) if anchored is None else list(anchored)
@@ -386,16 +391,23 @@ def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: n
             components.append(([float(v) for v in free], "wall_ends"))
     else:
         components += [([1.0, 0.0, 0.0], "odometry"), ([0.0, 1.0, 0.0], "odometry")]
+    refined = False
     if params.pose_source == "icp" and len(previous.icp_points_levelled) and len(icp_points):
+        # With the floor and a wall fixing the rotation, ICP refines the translation only: on
+        # the points of a few planes its heading drifts back towards the odometry's (issue
+        # 19: 1.8 deg kept on a corridor step the walls fixed to 0.2).
         p = params.pose
         rotation, translation = refine_icp(
             icp_points[:, :3], previous.icp_points_levelled[:, :3],
             previous.icp_points_levelled[:, 3:], relative.rotation, relative.translation,
             iterations=p.icp_iterations, max_distance_m=p.icp_max_distance_m,
-            trim_fraction=p.icp_trim_fraction, free=(False, False, True, True, True, True))
+            trim_fraction=p.icp_trim_fraction,
+            free=(False, False, source != "planes", True, True, True))
         relative = dataclasses.replace(relative, rotation=rotation, translation=translation)
-        source = "icp"
-    return relative, source, components, dropped
+        refined = True
+        if source != "planes":
+            source = "icp"
+    return relative, source, components, dropped, refined
 
 
 def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
@@ -417,14 +429,15 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
     else:
         horizontal = relative.translation_axes_from_planes - 1
         ends = any(source == "wall_ends" for _, source in step.components)
-        translation_from = ("icp" if step.rotation_from == "icp" else
+        translation_from = ("icp" if step.icp else
                             "planes" if horizontal >= 2 else
                             "planes+ends" if horizontal == 1 and ends else
                             "planes+odometry" if horizontal == 1 else "odometry")
-    matches = step.matches if relative is not None else thesis_matches
+    # walls matched and kept: not those the plane pose dropped
+    n_walls = len(step.matches) - step.dropped if relative is not None else len(thesis_matches)
     record = {"source": params.pose_source, "rotation_from": rotation_from,
               "translation_from": translation_from, "previous_file": before.file,
-              "n_walls": len(matches),
+              "n_walls": n_walls,
               "odometry": {"translation_m": [float(v) for v in frame.translation_m],
                            "rotation_deg": float(frame.rotation_deg)},
               "relative_camera": {"rotation": rotation_cam.tolist(),

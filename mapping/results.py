@@ -139,8 +139,9 @@ class FrameResult:
         previous frame's rotation plus the odometry's heading change, issue 19) or
         ``"odometry"`` (the odometry's heading, as read: ``rotation_source="odometry"`` and the
         first frame). With ``pose_source`` planes or icp, the step's rotation chained onto the
-        previous frame's: ``"planes"`` (the floor and a wall fixed it), ``"icp"`` (refined by
-        ICP) or ``"odometry"`` (the planes did not fix it: the odometry's heading change).
+        previous frame's: ``"planes"`` (the floor and a wall fixed it; ICP then refines only
+        the translation), ``"icp"`` (they did not, and ICP refined the odometry's) or
+        ``"odometry"`` (they did not: the odometry's heading change).
         None for a skipped frame.
     rotation_matches : list of dict
         The wall pairs matched with the previous used frame (thesis Tables 4 and 7):

@@ -80,3 +80,24 @@ def test_estimated_angle_and_sign_with_a_28_deg_prior():
     assert {(m.plane_a, m.plane_b) for m in matches} == {(0, 0), (1, 1)}
     assert all(m.residual_deg == pytest.approx(0.3) for m in matches)
     assert match_walls(_walls(0.0), _walls(28.3), prior_deg=20.0, gate_deg=5.0) == []
+
+
+def test_offset_misfit_is_measured_at_the_sensor_not_the_map_origin():
+    # A wall x = 6 (map frame) seen from (4, 4) and, 0.5 m further along x, from (4.5, 4); the
+    # true heading change is 0 but the odometry says 4 deg. Put into the map frame each with
+    # its own normal, the two planes would differ by 4.5 cos 4 + 4 sin 4 - 4.5 = 0.268 m at the
+    # map's origin, beyond a 0.25 m gate; at frame a's sensor they coincide.
+    a = np.array([[-1.0, 0.0, 0.0, 2.0]])          # n . p + d = 0 in frame a: x = 2
+    b = np.array([[-1.0, 0.0, 0.0, 1.5]])          # frame b: x = 1.5
+    matches = match_walls(a, b, prior_deg=4.0, translation_a=[4.0, 4.0],
+                          translation_b=[4.5, 4.0], max_offset_residual_m=0.25,
+                          assignment="global")
+    assert len(matches) == 1
+    assert matches[0].offset_residual_m == pytest.approx(0.0, abs=1e-12)
+    assert matches[0].angle_deg == pytest.approx(0.0, abs=1e-12)
+    assert matches[0].residual_deg == pytest.approx(4.0)
+    # a parallel plane 0.3 m behind is another surface
+    far = np.array([[-1.0, 0.0, 0.0, 1.8]])
+    assert match_walls(a, far, prior_deg=4.0, translation_a=[4.0, 4.0],
+                       translation_b=[4.5, 4.0], max_offset_residual_m=0.25,
+                       assignment="global") == []
