@@ -61,7 +61,7 @@ MUTATIONS = (
              "normal_sum += 0.0",
              ("tests/test_mapping_region_growing.py",)),
     Mutation("plane rotation replaced by the odometry heading", "mapping/pipeline.py",
-             'rotation, rotation_from = previous_rotation_deg + estimated, "planes"',
+             'rotation, rotation_from = previous.rotation_deg + estimated, "planes"',
              'rotation, rotation_from = frame.rotation_deg, "planes"',
              ("tests/test_mapping_pipeline.py", "tests/test_mapping_merge.py")),
     Mutation("decimation to half the faces", "mapping/pipeline.py",
