@@ -579,15 +579,20 @@ def _cells_with_centre_inside(xs: list[np.ndarray], ys: list[np.ndarray], pixel_
         det = e1x * e2y - e1y * e2x
         det[det == 0] = np.nan                                    # degenerate: never inside
         fx, fy = first[0][group], first[1][group]
-        for dx in range(int(k)):
-            for dy in range(int(k)):
-                cx = (fx + dx + 0.5) * p - ax
-                cy = (fy + dy + 0.5) * p - ay
-                u = (cx * e2y - cy * e2x) / det
-                v = (e1x * cy - e1y * cx) / det
-                inside = (u >= 0) & (v >= 0) & (u + v <= 1)
-                found_x.append(fx[inside] + dx)
-                found_y.append(fy[inside] + dy)
+        if k > 1:
+            # every (dx, dy) of the k x k centres at once, one column each (a low-resolution
+            # frame's faces span several pixels; a Python loop over them cost more than the test)
+            dx, dy = np.divmod(np.arange(int(k) * int(k)), int(k))
+            fx, fy = fx[:, None] + dx, fy[:, None] + dy
+            ax, ay, e1x, e1y, e2x, e2y, det = (a[:, None] for a in (ax, ay, e1x, e1y, e2x, e2y,
+                                                                    det))
+        cx = (fx + 0.5) * p - ax
+        cy = (fy + 0.5) * p - ay
+        u = (cx * e2y - cy * e2x) / det
+        v = (e1x * cy - e1y * cx) / det
+        inside = (u >= 0) & (v >= 0) & (u + v <= 1)
+        found_x.append(fx[inside])
+        found_y.append(fy[inside])
     if not found_x:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     return np.concatenate(found_x), np.concatenate(found_y)
