@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mapping.floor import rotation_between
-from mapping.params import WallParams
+from mapping.params import WallParams, _check_positive
 
 __all__ = [
     "RelativePose",
@@ -409,9 +409,7 @@ class SegmentEndParams:
 
     def __post_init__(self) -> None:
         for name in ("distance_m", "gap_m", "band_m", "border_margin", "occlusion_radius"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"SegmentEndParams.{name} must be > 0, got "
-                                 f"{getattr(self, name)!r}")
+            _check_positive(self, name)
         if self.end_rank < 1 or self.min_points < self.end_rank:
             raise ValueError(f"SegmentEndParams needs 1 <= end_rank <= min_points, got "
                              f"{self.end_rank} and {self.min_points}")
