@@ -171,13 +171,14 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
     if floor_plane is not None:
         abcd = floor_plane.abcd if isinstance(floor_plane, Plane) else np.asarray(floor_plane)
         centroids = vertices[faces].mean(axis=1)
-        near_plane = np.abs(centroids @ abcd[:3] + abcd[3]) <= params.max_plane_distance_m
+        centroid_distance = np.abs(centroids @ abcd[:3] + abcd[3])
+        near_plane = centroid_distance <= params.max_plane_distance_m
         if params.noise_band:
             height = vertices @ abcd[:3] + abcd[3]
             band = noise_band_m(vertices, params)
             # A face's centroid averages its corners' noise: held to a fraction of the band,
             # it keeps a 2 cm door sill off the floor out to about 3 m.
-            near_plane &= np.abs(centroids @ abcd[:3] + abcd[3]) <= \
+            near_plane &= centroid_distance <= \
                 params.centroid_band_fraction * noise_band_m(centroids, params)
             in_band = (np.abs(height) <= band)[faces].all(axis=1) & near_plane
     neighbours = face_adjacency(faces)
