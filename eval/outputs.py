@@ -38,7 +38,7 @@ from kinect_model.atomic import (
 )
 
 __all__ = ["CAPTURE_FOLDER", "MAP_FOLDER", "RUN_FOLDER", "REAL_TUM_FOLDER", "SWEEP_FOLDER",
-           "REGRESS_FOLDER", "IN_RANGE_DIR_PREFIX", "OutputError", "add_force_option", "building_dir",
+           "REGRESS_FOLDER", "TRAIN_RL_FOLDER", "IN_RANGE_DIR_PREFIX", "OutputError", "add_force_option", "building_dir",
            "building_run_dir", "check_output_dir", "check_output_file", "is_json_with",
            "is_png", "clean_stale_temporaries", "clean_stale_cell_dirs", "CELL_DIR_PREFIX",
            "terminate_as_interrupt"]
@@ -59,6 +59,11 @@ SWEEP_FOLDER = OutputKind("sweep folder", "sweep.json",
 #: ``floorbench regress --out``: its results.jsonl is started afresh each run.
 REGRESS_FOLDER = OutputKind("regress folder", "results.jsonl",
                             ("results.jsonl", "results.csv", ".lock"))
+#: ``floorbench train-rl --out``: written in place at every evaluation (a run can be stopped
+#: early), so checked once before training and never swapped; curve.json is written first.
+TRAIN_RL_FOLDER = OutputKind("train-rl folder", "curve.json",
+                             ("curve.json", "summary.json", "curve.csv", "curve.png",
+                              "model.zip"))
 
 #: Sweep cells work in ``$TMPDIR/floorbench-cell-HASH-PID-XXXX``.
 CELL_DIR_PREFIX = "floorbench-cell-"

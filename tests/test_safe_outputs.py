@@ -312,3 +312,18 @@ def test_nav_eval_out_never_overwrites_a_file_it_did_not_write(tmp_path, capsys)
                         "--max-steps", "2", "--resolution", "80x60", "--out", theirs, "--force")
     assert code == 0, err
     assert json.loads(theirs.read_text())["agent"] == "random"
+
+
+def test_train_rl_refuses_a_folder_of_the_users_files_before_training(tmp_path, capsys):
+    folder = tmp_path / "results"
+    folder.mkdir()
+    (folder / "curve.csv").write_text("my,own\n1,2\n")
+    (folder / "thesis.pdf").write_bytes(b"%PDF")
+    line = one_line(capsys, "train-rl", "--steps", "10", "--out", folder)
+    assert "results" in line and "train-rl folder" in line and "--force" in line
+    assert (folder / "curve.csv").read_text() == "my,own\n1,2\n"
+    assert sorted(p.name for p in folder.iterdir()) == ["curve.csv", "thesis.pdf"]
+    # an earlier train-rl folder with a file train-rl never writes is refused too
+    (folder / "curve.json").write_text("{}")
+    line = one_line(capsys, "train-rl", "--steps", "10", "--out", folder)
+    assert "thesis.pdf" in line

@@ -439,6 +439,10 @@ def run(args) -> int:
     ppo = {"n_steps": args.n_steps, "batch_size": args.batch_size, "gamma": args.gamma,
            "ent_coef": args.ent_coef, "learning_rate": args.lr}
     reward = dict(_reward_arg(text) for text in args.reward)
+    from eval.outputs import TRAIN_RL_FOLDER, check_output_dir
+
+    # written in place at each evaluation: a folder of the user's files is refused up front
+    check_output_dir(args.out, TRAIN_RL_FOLDER, force=args.force)
     _require_rl()
     quiet_bar = getattr(args, "no_progress", False)
     with progress_bar(f"PPO on {args.scene}", args.steps, enabled=not quiet_bar) as update:
@@ -480,7 +484,9 @@ def add_parser(sub) -> None:
                "there.")
     p.add_argument("--steps", type=int, default=100_000,
                    help="environment steps to train, summed over the envs (default 100000)")
-    p.add_argument("--out", default="train_rl", help="output folder (default train_rl)")
+    p.add_argument("--out", default="train_rl",
+                   help="output folder (default train_rl); an earlier train-rl folder is "
+                        "overwritten, any other non-empty folder refused without --force")
     p.add_argument("--scene", default="office", help="built-in scene (default office)")
     p.add_argument("--envs", type=int, default=8, help="training environments (default 8)")
     p.add_argument("--vec", choices=["dummy", "subproc"], default=TRAIN_DEFAULTS["vec"],
@@ -522,4 +528,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-initial-eval", action="store_true",
                    help="skip the evaluation of the untrained policy")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from eval.outputs import add_force_option
+
+    add_force_option(p)
     p.set_defaults(func=run)
