@@ -85,6 +85,10 @@ class DepthRenderer:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers!r}")
         self._caster = RayCaster(self.model, self.data, spec, static_copies=workers - 1)
+        # a scene of boxes, planes and cylinders: the same readings by exact faces, cheaper
+        from sim.envs.raycast import face_caster_for
+
+        self._faces = face_caster_for(self.model, self.data, spec)
 
     def render(self, pose: Pose) -> np.ndarray:
         """Depth image seen from ``pose``.
@@ -166,7 +170,12 @@ class DepthRenderer:
 
     def _cast(self, pose: Pose, *, with_normals: bool):
         _check_pose(pose)
-        depth, normals, _ = self._caster.cast(pose, with_normals=with_normals)
+        cast = None
+        if self._faces is not None:
+            cast = self._faces.cast(pose, with_normals=with_normals)
+        if cast is None:            # a mesh in the scene, or the sensor inside a box
+            cast = self._caster.cast(pose, with_normals=with_normals)
+        depth, normals, _ = cast
         return depth, normals
 
 

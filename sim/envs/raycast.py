@@ -252,3 +252,345 @@ def _ray_cylinder(origin, dirs, radius, half):
         ok = (disc >= 0) & (a > _MINVAL) & (t >= 0) & (np.abs(oz + t * dz) <= half)
         np.minimum(best, np.where(ok, t, np.inf), out=best)
     return best
+
+
+# --------------------------------------------------------------------------------------------
+# The capture's depth camera: exact planar faces (issue 18)
+
+_MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
+
+
+def face_caster_for(model, data, spec: KinectSpec):
+    """A :class:`FaceCaster` of a scene's compiled model, or None when it cannot cast it.
+
+    Castable: static geoms (body 0) that are boxes and finite or infinite planes, in any
+    orientation, and cylinders; geoms ``mj_multiRay`` skips (alpha 0) are skipped. None for a
+    mesh or any other geom type, a moving body, or a camera whose pixel rays are not separable
+    (``rays[v, u] = (x[u], y[v], -1)``, the pinhole's). ``data`` must be forwarded.
+    """
+    rays = spec.pixel_rays()
+    ray_x, ray_y = rays[0, :, 0], rays[:, 0, 1]
+    if not (np.array_equal(rays[..., 0], np.broadcast_to(ray_x, rays.shape[:2]))
+            and np.array_equal(rays[..., 1], np.broadcast_to(ray_y[:, None], rays.shape[:2]))
+            and np.all(rays[..., 2] == -1.0)):
+        return None
+    faces, boxes, cylinders = [], [], []
+    for g in range(model.ngeom):
+        matid = int(model.geom_matid[g])
+        alpha = model.mat_rgba[matid, 3] if matid >= 0 else model.geom_rgba[g, 3]
+        if alpha == 0:
+            continue                                    # mj_multiRay skips it too
+        if int(model.geom_bodyid[g]) != 0:
+            return None
+        kind = int(model.geom_type[g])
+        mat = np.array(data.geom_xmat[g], dtype=np.float64).reshape(3, 3)
+        pos = np.array(data.geom_xpos[g], dtype=np.float64)
+        size = np.array(model.geom_size[g], dtype=np.float64)
+        if kind == _BOX:
+            boxes.append((pos, mat, size))
+            for axis in range(3):
+                j, k = [a for a in range(3) if a != axis]
+                for side in (-1.0, 1.0):
+                    local = [0.0, 0.0, 0.0]
+                    local[axis] = side
+                    faces.append((g, _mat_vec(mat, local), pos + side * size[axis] * mat[:, axis],
+                                  mat[:, j].copy(), size[j], mat[:, k].copy(), size[k]))
+        elif kind == _PLANE:
+            faces.append((g, mat[:, 2].copy(), pos, mat[:, 0].copy(), size[0],
+                          mat[:, 1].copy(), size[1]))
+        elif kind == _CYLINDER:
+            cylinders.append((g, pos, mat, size[:2].copy()))
+        else:
+            return None
+    return FaceCaster(spec, faces, boxes, cylinders, model=model, data=data)
+
+
+def _mat_vec(mat: np.ndarray, vec) -> np.ndarray:
+    """``mat @ vec`` summed as MuJoCo's ``mju_mulMatVec3`` does (row by row, left to right)."""
+    return np.array([(mat[r, 0] * vec[0] + mat[r, 1] * vec[1]) + mat[r, 2] * vec[2]
+                     for r in range(3)])
+
+
+class FaceCaster:
+    """Depth, normals and hit geoms by exact ray casts of planar faces and cylinders.
+
+    What :class:`sim.render.DepthRenderer` casts for a scene made of boxes, planes and
+    cylinders (every built-in scene without a polygon obstacle or an outline opening), the same
+    readings as ``mujoco.mj_multiRay`` (see ``tests/test_render_faces.py``: float32 depth equal,
+    normals within 1e-9), cheaper:
+
+    - a box is its six faces and a plane its one; a face can be hit only from its front
+      (the camera outside its plane), and only by the rays of the image rectangle its
+      rectangle projects to (clipped in front of the camera);
+    - for the pinhole's separable rays ``(x[u], y[v], -1)`` a face ``n . p = c`` is met at the
+      depth ``(c - n . o) / (m . (x[u], y[v], -1))`` with ``m = R^T n``, and the point's
+      coordinates along the face's two edges are likewise the depth times an outer sum of a
+      row and a column vector, so each face costs a few array operations over its rectangle;
+    - a face's normal is its geom's axis (as ``mj_multiRay`` gives it, turned into the camera
+      frame as :class:`sim.render.RayCaster` turns it); cylinders are cast with MuJoCo's
+      closed form (``ray_cylinder``) over the rays of their bounding box's rectangle.
+
+    Where two faces are hit at the same depth the first geom (in model order) is kept, as
+    ``mj_multiRay`` does. :meth:`cast` returns None for a pose inside or on a box (the caller
+    then casts with ``mj_multiRay``).
+
+    Parameters
+    ----------
+    spec : KinectSpec
+    faces : list of (geom id, normal (3,), centre (3,), edge axis 1 (3,), half-length 1,
+        edge axis 2 (3,), half-length 2)
+        World frame; a half-length of 0 is unbounded (a plane's ``size`` 0). In geom order.
+    boxes : list of (centre (3,), rotation (3, 3), half-sizes (3,))
+    cylinders : list of (geom id, centre (3,), rotation (3, 3), (radius, half-height))
+    """
+
+    def __init__(self, spec: KinectSpec, faces, boxes, cylinders, *, model=None,
+                 data=None) -> None:
+        self.spec = spec
+        self._model, self._data = model, data
+        rays = spec.pixel_rays()
+        self._ray_x = np.ascontiguousarray(rays[0, :, 0])           # (W,)
+        self._ray_y = np.ascontiguousarray(rays[:, 0, 1])           # (H,)
+        self._faces = [(int(g), np.asarray(n, float), np.asarray(c, float),
+                        np.asarray(t1, float), float(h1), np.asarray(t2, float), float(h2))
+                       for g, n, c, t1, h1, t2, h2 in faces]
+        self._boxes = [(np.asarray(p, float), np.asarray(m, float), np.asarray(s, float))
+                       for p, m, s in boxes]
+        self._cylinders = [(int(g), np.asarray(p, float), np.asarray(m, float),
+                            np.asarray(s, float)) for g, p, m, s in cylinders]
+        self._geoms = [g for g, *_ in self._faces] + [g for g, *_ in self._cylinders]
+        # faces in the plane of an earlier geom's face (touching boxes, wall pieces in line):
+        # where both are met at the same depth, which one mj_multiRay keeps depends on its
+        # rounding, so those rays are cast by mj_multiRay (with model and data given)
+        self._shares_plane = set()
+        for f, (g, normal, centre, *_) in enumerate(self._faces):
+            for g2, normal2, centre2, *_ in self._faces[:f]:
+                if (g2 != g and np.allclose(normal, normal2, rtol=0, atol=1e-9)
+                        and abs(float(normal @ (centre - centre2))) < 1e-9):
+                    self._shares_plane.add(f)
+                    break
+        # world normals of the faces; the last row (index -1 = nothing hit) is zero
+        self._face_normals = np.zeros((len(self._faces) + 1, 3))
+        for f, (_, normal, *_rest) in enumerate(self._faces):
+            self._face_normals[f] = normal
+        self._ray_length = np.linalg.norm(rays, axis=2)             # (H, W), for cylinders
+        self._cutoff = float(spec.max_range_m * self._ray_length.max() * 1.01)
+        self._unit_rays = rays / self._ray_length[..., None]
+        # cylinders' bounding boxes' corners, world (C, 8, 3)
+        self._cylinder_corners = [
+            pos + (_SIGNS * (size[0], size[0], size[1])) @ mat.T
+            for _, pos, mat, size in self._cylinders]
+
+    def cast(self, pose, *, with_normals: bool = False):
+        """Depth from ``pose`` (as :meth:`sim.render.RayCaster.cast`), or None for a pose
+        inside or on a box.
+
+        Returns
+        -------
+        depth : (H, W) float32, metres along the optical axis, 0 = no reading
+        normals : (H, W, 3) float64 unit vectors, camera frame (zero where no reading), or None
+        geomid : (H, W) int32
+            The geom each reading hit, ``-1`` where there is no reading.
+        """
+        from sim.render import _rotate_rows
+
+        rotation = pose.camera_to_world()
+        origin = pose.position
+        for pos, mat, size in self._boxes:               # inside or on a box: not handled
+            local = (origin - pos) @ mat
+            if np.all(np.abs(local) <= size):
+                return None
+        spec = self.spec
+        height, width = spec.height, spec.width
+        best = np.full((height, width), np.inf)
+        label = np.full((height, width), -1, dtype=np.int32)   # face index, cylinders after
+        tied = np.zeros((height, width), dtype=bool) if self._model is not None else None
+        ray_x, ray_y = self._ray_x, self._ray_y
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for f, (_, normal, centre, edge1, half1, edge2, half2) in enumerate(self._faces):
+                rel = origin - centre
+                front = float(normal @ rel)              # > 0: the camera is in front of it
+                if not front > 0:
+                    continue
+                window = self._face_window(rotation, origin, centre, edge1, half1, edge2,
+                                           half2)
+                if window is None:
+                    continue
+                v0, v1, u0, u1 = window
+                xs, ys = ray_x[u0:u1], ray_y[v0:v1, None]
+                m = rotation.T @ normal
+                depth = m[0] * xs + (m[1] * ys - m[2])          # m . ray, (h, w)
+                np.divide(-front, depth, out=depth)             # depth where the ray meets it
+                hit = depth > 0
+                best_window = best[v0:v1, u0:u1]
+                for edge, half in ((edge1, half1), (edge2, half2)):
+                    if half <= 0:                                # unbounded (a plane)
+                        continue
+                    q = rotation.T @ edge
+                    offset = float(edge @ rel)
+                    along = q[0] * xs + (q[1] * ys - q[2])
+                    along *= depth                               # edge coordinate - offset
+                    hit &= along <= half - offset
+                    hit &= along >= -half - offset
+                if tied is not None and f in self._shares_plane:
+                    tied[v0:v1, u0:u1] |= hit & (np.abs(depth - best_window) <= 1e-9 * depth)
+                hit &= depth < best_window
+                np.copyto(best_window, depth, where=hit)
+                np.copyto(label[v0:v1, u0:u1], f, where=hit)
+            cylinder_normals = []
+            for c, (_, pos, mat, size) in enumerate(self._cylinders):
+                found = self._cast_cylinder(c, pos, mat, size, rotation, origin, best, label,
+                                            with_normals)
+                if found is not None:
+                    cylinder_normals.append((c, found))
+        low, high = spec.min_range_m, spec.max_range_m
+        valid = (best >= low) & (best <= high)
+        depth = np.where(valid, best, 0.0).astype(np.float32)
+        label[~valid] = -1
+        geoms = np.array(self._geoms + [-1], dtype=np.int32)
+        geomid = geoms.take(label)
+        normals = None
+        if with_normals:
+            table = np.zeros((len(self._geoms) + 1, 3))
+            n_faces = len(self._faces)
+            table[:n_faces] = _rotate_rows(self._face_normals[:n_faces], rotation.T)
+            face_label = np.where(label < n_faces, label, -1)
+            normals = table.take(np.where(face_label < 0, len(table) - 1, face_label), axis=0)
+            for c, (where, world) in cylinder_normals:
+                pick = where & (label == n_faces + c)
+                normals[pick] = _rotate_rows(world[pick[where]], rotation.T)
+        if tied is not None and tied.any():
+            self._cast_exactly(np.flatnonzero(tied), rotation, origin, depth, normals, geomid)
+        return depth, normals, geomid
+
+    def _cast_exactly(self, index, rotation, origin, depth, normals, geomid) -> None:
+        """Cast the pixels ``index`` (flat) with ``mj_multiRay`` as
+        :meth:`sim.render.RayCaster.cast` does and write its readings into the outputs."""
+        from sim.render import _rotate_rows
+
+        n = index.size
+        unit = self._unit_rays.reshape(-1, 3).take(index, axis=0)
+        vec = _rotate_rows(unit, rotation).reshape(-1)
+        hit = np.empty(n, dtype=np.int32)
+        dist = np.empty(n)
+        normal = np.empty(3 * n) if normals is not None else None
+        mujoco.mj_multiRay(self._model, self._data, origin, vec, None, 1, -1, hit, dist, normal,
+                           n, self._cutoff)
+        along = dist / self._ray_length.reshape(-1).take(index)
+        valid = (hit >= 0) & (along >= self.spec.min_range_m) & (along <= self.spec.max_range_m)
+        depth.reshape(-1)[index] = np.where(valid, along, 0.0)
+        geomid.reshape(-1)[index] = np.where(valid, hit, -1)
+        if normals is not None:
+            turned = _rotate_rows(normal.reshape(-1, 3), rotation.T)
+            turned[~valid] = 0.0
+            normals.reshape(-1, 3)[index] = turned
+
+    def _face_window(self, rotation, origin, centre, edge1, half1, edge2, half2):
+        """``(v0, v1, u0, u1)``: the image rectangle whose rays may meet the face (its
+        rectangle clipped to ``_NEAR_M`` in front of the camera), or None."""
+        spec = self.spec
+        if half1 <= 0 or half2 <= 0:                     # an unbounded plane: every pixel
+            return 0, spec.height, 0, spec.width
+        corners = [centre + s1 * half1 * edge1 + s2 * half2 * edge2
+                   for s1, s2 in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+        cam = [(p - origin) @ rotation for p in corners]  # camera frame (z backwards)
+        points = []
+        for a, b in zip(cam, cam[1:] + cam[:1]):           # the polygon clipped to depth >= near
+            da, db = -a[2], -b[2]
+            if da >= _NEAR_M:
+                points.append(a)
+            if (da - _NEAR_M) * (db - _NEAR_M) < 0:
+                s = (_NEAR_M - da) / (db - da)
+                points.append(a + s * (b - a))
+        if not points:
+            return None
+        points = np.array(points)
+        d = -points[:, 2]
+        u = spec.cx + spec.fx * points[:, 0] / d
+        v = spec.cy - spec.fy * points[:, 1] / d
+        u0, u1 = max(0, math.floor(u.min()) - 1), min(spec.width, math.ceil(u.max()) + 2)
+        v0, v1 = max(0, math.floor(v.min()) - 1), min(spec.height, math.ceil(v.max()) + 2)
+        if u0 >= u1 or v0 >= v1:
+            return None
+        return v0, v1, u0, u1
+
+    def _cast_cylinder(self, c, pos, mat, size, rotation, origin, best, label, with_normals):
+        """MuJoCo's ``ray_cylinder`` over the rays of the cylinder's window; updates ``best``
+        and ``label`` in place; returns ``(window mask (H, W), world normals (n, 3))`` of
+        the rays it hit, or None."""
+        from sim.render import _rotate_rows
+
+        spec = self.spec
+        cam = (self._cylinder_corners[c] - origin) @ rotation
+        depth = -cam[:, 2]
+        da, db = depth[_EDGES[:, 0]], depth[_EDGES[:, 1]]
+        crossing = (da - _NEAR_M) * (db - _NEAR_M) < 0
+        s = np.where(crossing, (_NEAR_M - da) / np.where(crossing, db - da, 1.0), 0.0)
+        a, b = cam[_EDGES[:, 0]], cam[_EDGES[:, 1]]
+        points = np.concatenate([cam[depth >= _NEAR_M], (a + s[:, None] * (b - a))[crossing]])
+        if len(points) == 0:
+            return None
+        d = -points[:, 2]
+        u = spec.cx + spec.fx * points[:, 0] / d
+        v = spec.cy - spec.fy * points[:, 1] / d
+        u0, u1 = max(0, math.floor(u.min()) - 1), min(spec.width, math.ceil(u.max()) + 2)
+        v0, v1 = max(0, math.floor(v.min()) - 1), min(spec.height, math.ceil(v.max()) + 2)
+        if u0 >= u1 or v0 >= v1:
+            return None
+        shape = (v1 - v0, u1 - u0)
+        vec = _rotate_rows(self._unit_rays[v0:v1, u0:u1].reshape(-1, 3), rotation)
+        # ray_map: the origin and the directions in the cylinder's frame
+        dif = origin - pos
+        lp = [mat[0, i] * dif[0] + mat[1, i] * dif[1] + mat[2, i] * dif[2] for i in range(3)]
+        lv = [mat[0, i] * vec[:, 0] + mat[1, i] * vec[:, 1] + mat[2, i] * vec[:, 2]
+              for i in range(3)]
+        radius, half = size
+        x = np.full(lv[0].shape, -1.0)
+        kind = np.zeros(lv[0].shape, dtype=np.int8)          # -1 bottom, 0 round, 1 top
+        flat = np.abs(lv[2]) > _MINVAL
+        for side in (-1, 1):
+            sol = (side * half - lp[2]) / lv[2]
+            p0 = lp[0] + sol * lv[0]
+            p1 = lp[1] + sol * lv[1]
+            ok = flat & (sol >= 0) & (p0 * p0 + p1 * p1 <= radius * radius)
+            ok &= (x < 0) | (sol < x)
+            x = np.where(ok, sol, x)
+            kind = np.where(ok, side, kind)
+        qa = lv[0] * lv[0] + lv[1] * lv[1]
+        qb = lv[0] * lp[0] + lv[1] * lp[1]
+        qc = lp[0] * lp[0] + lp[1] * lp[1] - radius * radius
+        det = qb * qb - qa * qc
+        real = (det >= 0) & (qa >= _MINVAL)
+        root = np.sqrt(np.where(real, det, 0.0))
+        x0, x1 = (-qb - root) / qa, (-qb + root) / qa
+        sol = np.where(x0 >= 0, x0, np.where(x1 >= 0, x1, -1.0))
+        ok = real & (sol >= 0) & (np.abs(lp[2] + sol * lv[2]) <= half)
+        ok &= (x < 0) | (sol < x)
+        x = np.where(ok, sol, x)
+        kind = np.where(ok, 0, kind)
+        along = x / self._ray_length[v0:v1, u0:u1].reshape(-1)
+        best_window = best[v0:v1, u0:u1].reshape(-1)
+        hit = (x >= 0) & (along < best_window)
+        if not hit.any():
+            return None
+        best[v0:v1, u0:u1] = np.where(hit, along, best_window).reshape(shape)
+        label_window = label[v0:v1, u0:u1]
+        label_window[hit.reshape(shape)] = len(self._faces) + c
+        if not with_normals:
+            return None
+        where = np.zeros(best.shape, dtype=bool)
+        where[v0:v1, u0:u1] = hit.reshape(shape)
+        xs, k = x[hit], kind[hit]
+        local = np.zeros((xs.size, 3))
+        local[:, 0] = lp[0] + lv[0][hit] * xs
+        local[:, 1] = lp[1] + lv[1][hit] * xs
+        norm = np.sqrt(local[:, 0] * local[:, 0] + local[:, 1] * local[:, 1])
+        local[:, 0] *= 1.0 / norm
+        local[:, 1] *= 1.0 / norm
+        caps = k != 0
+        local[caps] = 0.0
+        local[caps, 2] = k[caps]
+        world = np.empty_like(local)
+        for r in range(3):
+            world[:, r] = (mat[r, 0] * local[:, 0] + mat[r, 1] * local[:, 1]) + mat[r, 2] * local[:, 2]
+        return where, world
