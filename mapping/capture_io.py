@@ -16,12 +16,14 @@ import stat
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from kinect_model.atomic import json_loads_bounded
 from kinect_model.errors import CaptureError
 
 __all__ = ["MANIFEST_NAME", "SUPPORTED_SCHEMA_VERSIONS", "CAPTURE_KINDS", "FrameInput",
            "read_capture", "read_manifest", "validate_manifest", "points_beyond_range",
-           "drop_points_beyond_range", "RANGE_TOLERANCE"]
+           "drop_points_beyond_range", "RANGE_TOLERANCE", "ROLL_LIMIT_DEG", "unroll_rotation"]
 
 #: ``kind`` of a capture as floorbench writes it: rendered by ``sim`` or imported from a real
 #: sensor (other tools may name their own; scoring needs ``"simulated"``).
@@ -32,6 +34,8 @@ RANGE_TOLERANCE = 0.1
 
 MANIFEST_NAME = "capture.json"
 SUPPORTED_SCHEMA_VERSIONS = (1,)
+#: Largest |roll_deg| a manifest may record (a half turn either way covers every attitude).
+ROLL_LIMIT_DEG = 180.0
 
 
 @dataclass(frozen=True)
@@ -55,6 +59,13 @@ class FrameInput:
     height_m : float or None, metres
         Optional ``frames[k].height_m``: the sensor's height above the floor, for the same
         fallback.
+    roll_deg : float, degrees
+        Optional ``frames[k].roll_deg`` (0 when missing, as in every manifest written before
+        roll existed): the sensor's roll about its optical axis, positive turns the camera's
+        right side up (:class:`scenes.model.Pose`). A rolled frame is mapped as the frame of
+        the same sensor unrolled (:meth:`unroll`), so that levelling by the floor normal's
+        minimal rotation (thesis 2.5) keeps the optical axis's heading, the heading the
+        odometry gives.
     """
 
     file: str
@@ -63,6 +74,37 @@ class FrameInput:
     rotation_deg: float
     tilt_deg: float | None = None
     height_m: float | None = None
+    roll_deg: float = 0.0
+
+    def unroll(self, vertices: np.ndarray) -> np.ndarray:
+        """The frame's vertices in the camera frame of the same sensor with no roll.
+
+        Parameters
+        ----------
+        vertices : (n, 3) float, metres, this frame's camera frame
+
+        Returns
+        -------
+        (n, 3) float64, metres
+            ``vertices @ unroll_rotation(roll_deg).T``: turned about the optical axis (z) by
+            the recorded roll. With no roll, ``vertices`` itself (the same object, the same
+            bytes, so unrolled captures map exactly as before).
+        """
+        if self.roll_deg == 0.0:
+            return vertices
+        return np.asarray(vertices, dtype=np.float64) @ unroll_rotation(self.roll_deg).T
+
+
+def unroll_rotation(roll_deg: float) -> np.ndarray:
+    """Rotation from a rolled sensor's camera frame to the unrolled one's, (3, 3) float64.
+
+    A sensor rolled by ``roll_deg`` about its optical axis (its right axis turned towards its
+    up axis, :meth:`scenes.model.Pose.camera_to_world`) sees a point at ``p`` in its camera
+    frame where the unrolled sensor sees it at ``unroll_rotation(roll_deg) @ p``: a turn of
+    ``+roll_deg`` about the camera's z axis.
+    """
+    c, s = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _is_number(value: object) -> bool:
@@ -176,6 +218,10 @@ def validate_manifest(data: object, where: str = MANIFEST_NAME, *,
                 raise CaptureError(f"{where}: frames[{k}].true_pose.{field_name} must be a "
                                    f"finite number (|v| <= {_MAX_COORDINATE:g}), got "
                                    f"{value!r:.60}")
+        roll = pose.get("roll_deg")          # optional: a missing roll is 0
+        if roll is not None and (not _is_number(roll) or abs(roll) > ROLL_LIMIT_DEG):
+            raise CaptureError(f"{where}: frames[{k}].true_pose.roll_deg must be a finite "
+                               f"number within +-{ROLL_LIMIT_DEG:g} degrees, got {roll!r:.60}")
 
 
 #: Poses and odometry beyond this (metres or degrees) are not a floor capture.
@@ -282,7 +328,9 @@ def _read_frame(entry: object, where: str, folder: Path, root: Path) -> FrameInp
                            f"(|v| <= {_MAX_COORDINATE:g}), got {rotation!r:.60}")
     optional = {}
     for name, check, requirement in (("tilt_deg", lambda v: -90 < v < 90, "in (-90, 90)"),
-                                     ("height_m", lambda v: v > 0, "> 0")):
+                                     ("height_m", lambda v: v > 0, "> 0"),
+                                     ("roll_deg", lambda v: abs(v) <= ROLL_LIMIT_DEG,
+                                      f"within +-{ROLL_LIMIT_DEG:g}")):
         value = entry.get(name)
         if value is None:
             continue

@@ -82,7 +82,7 @@ def _check_scene(scene: object) -> Scene:
 def _check_pose(pose: object, name: str = "pose") -> Pose:
     if not isinstance(pose, Pose):
         raise TypeError(f"{name} must be a Pose, got {type(pose).__name__}")
-    values = (pose.x, pose.y, pose.yaw_deg, pose.height_m, pose.tilt_deg)
+    values = (pose.x, pose.y, pose.yaw_deg, pose.height_m, pose.tilt_deg, pose.roll_deg)
     if not all(math.isfinite(float(v)) for v in values):
         raise ValueError(f"{name} must have finite coordinates, got {pose!r}")
     if pose.height_m <= 0.0:

@@ -16,7 +16,7 @@ The JSON format (metres and degrees)::
                     "height_m": 0.74}],
      "outline_openings": [{"edge": 1, "offset_m": 2.0, "width_m": 0.9, "height_m": 2.0}],
      "trajectories": [{"name": "table5", "poses": [
-         {"x": .., "y": .., "yaw_deg": .., "height_m": .., "tilt_deg": ..}]}]}
+         {"x": .., "y": .., "yaw_deg": .., "height_m": .., "tilt_deg": .., "roll_deg": ..}]}]}
 
 Required: ``name``, ``outline``, ``wall_height_m``; every obstacle's ``type`` and ``height_m``,
 a box's ``center`` and ``size``, a cylinder's ``center`` and ``radius_m``, a polygon's
@@ -27,7 +27,15 @@ a box's ``center`` and ``size``, a cylinder's ``center`` and ``radius_m``, a pol
 obstacle's ``name`` ("<type>-<i>") and a box's ``yaw_deg`` (0), a wall's ``name``
 ("wall-<j>"), ``thickness_m`` (the scene's ``wall_thickness_m``), ``height_m`` (the scene's
 ``wall_height_m``) and ``openings`` ([]), an opening's ``height_m`` (2.0, at most the wall's),
-a pose's ``yaw_deg`` and ``tilt_deg`` (0). Unknown fields are errors (they are usually typos).
+a pose's ``yaw_deg``, ``tilt_deg`` and ``roll_deg`` (0). Unknown fields are errors (they are
+usually typos).
+
+Sensor attitude: a pose's ``tilt_deg`` (positive looks up) may be anything within +-89 degrees
+(:data:`kinect_model.spec.HANDHELD_TILT_LIMIT_DEG`; the Kinect's motor gives +-27, a hand-held
+or rig-mounted sensor looks 40-50 degrees down, as in the TUM sequences), and ``roll_deg``
+(about the optical axis, positive turns the camera's right side up) anything within +-180
+(:class:`~scenes.model.Pose`). :func:`scene_to_dict` writes ``roll_deg`` only when it is not 0,
+so scenes without roll write the same bytes as before roll existed.
 An interior wall's ``openings`` are measured along the wall from ``start``: ``offset_m`` to
 the near edge, ``width_m`` wide; the wall above an opening lower than the wall is its lintel.
 Files without ``walls`` or with box obstacles only (the format before interior walls) load
@@ -67,7 +75,7 @@ from shapely.validation import explain_validity
 
 from kinect_model.atomic import json_loads_bounded, write_bytes_atomic
 from kinect_model.errors import SceneError
-from kinect_model.spec import TILT_LIMIT_DEG
+from kinect_model.spec import HANDHELD_TILT_LIMIT_DEG
 from scenes.furniture import FURNITURE, furniture
 from scenes.geometry import interior_wall_pieces
 from scenes.model import (
@@ -97,7 +105,9 @@ _OPENING_KEYS = {"offset_m", "width_m", "height_m"}
 #: Smallest overlap area (m^2) that counts as two solids intersecting (touching is allowed).
 _OVERLAP_M2 = 1e-9
 _TRAJECTORY_KEYS = {"name", "poses"}
-_POSE_KEYS = {"x", "y", "yaw_deg", "height_m", "tilt_deg"}
+_POSE_KEYS = {"x", "y", "yaw_deg", "height_m", "tilt_deg", "roll_deg"}
+#: Largest |roll_deg| of a scene-file pose: a half turn either way covers every attitude.
+ROLL_LIMIT_DEG = 180.0
 
 _MISSING = object()
 
@@ -178,8 +188,11 @@ def _wall_to_dict(wall: InteriorWall, scene: Scene) -> dict:
 
 
 def _pose_to_dict(pose: Pose) -> dict:
-    return {"x": float(pose.x), "y": float(pose.y), "yaw_deg": float(pose.yaw_deg),
-            "height_m": float(pose.height_m), "tilt_deg": float(pose.tilt_deg)}
+    out = {"x": float(pose.x), "y": float(pose.y), "yaw_deg": float(pose.yaw_deg),
+           "height_m": float(pose.height_m), "tilt_deg": float(pose.tilt_deg)}
+    if pose.roll_deg != 0.0:        # unrolled poses keep their bytes of before roll existed
+        out["roll_deg"] = float(pose.roll_deg)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -289,8 +302,8 @@ def scene_from_dict(data: Any, *, source: str = "<dict>") -> Scene:
         radius, height or wall thickness; an obstacle or interior wall not inside the room; an
         obstacle overlapping an interior wall; an opening beyond its wall's length, taller than
         the wall or overlapping another; a duplicate wall, obstacle or trajectory name; a pose
-        outside the room, inside an obstacle, a wall or a lintel, with ``|tilt_deg| > 27`` or a
-        height not in ``(0, wall_height_m)``.
+        outside the room, inside an obstacle, a wall or a lintel, with ``|tilt_deg| > 89``,
+        ``|roll_deg| > 180`` or a height not in ``(0, wall_height_m)``.
     """
     r = _Reader(str(source))
     data = r.obj(data, "", _SCENE_KEYS)
@@ -555,12 +568,17 @@ def _read_pose(r: _Reader, value: Any, path: str, room: Polygon, obstacles: list
     yaw = r.number(r.get(obj, "yaw_deg", path, 0.0), f"{path}.yaw_deg")
     height = r.number(r.get(obj, "height_m", path), f"{path}.height_m")
     tilt = r.number(r.get(obj, "tilt_deg", path, 0.0), f"{path}.tilt_deg")
+    roll = r.number(r.get(obj, "roll_deg", path, 0.0), f"{path}.roll_deg")
     if not 0.0 < height < wall_height:
         raise r.fail(f"{path}.height_m", f"must be in (0, wall_height_m={_num(wall_height)}), "
                                          f"got {_num(height)}")
-    if abs(tilt) > TILT_LIMIT_DEG:
-        raise r.fail(f"{path}.tilt_deg", f"must be within +-{_num(TILT_LIMIT_DEG)} degrees "
-                                         f"(the Kinect motor's range), got {_num(tilt)}")
+    if abs(tilt) > HANDHELD_TILT_LIMIT_DEG:
+        raise r.fail(f"{path}.tilt_deg", f"must be within +-{_num(HANDHELD_TILT_LIMIT_DEG)} "
+                                         "degrees (short of straight up or down, where the "
+                                         f"heading is undefined), got {_num(tilt)}")
+    if abs(roll) > ROLL_LIMIT_DEG:
+        raise r.fail(f"{path}.roll_deg", f"must be within +-{_num(ROLL_LIMIT_DEG)} degrees "
+                                         f"(a half turn either way), got {_num(roll)}")
     point = Point(x, y)
     if not room.contains(point):
         raise r.fail(path, f"position ({_num(x)}, {_num(y)}) must be inside the room outline")
@@ -574,7 +592,7 @@ def _read_pose(r: _Reader, value: Any, path: str, room: Polygon, obstacles: list
             what = "wall" if block.z0 == 0.0 else "the lintel of wall"
             raise r.fail(path, f"position ({_num(x)}, {_num(y)}) at height_m {_num(height)} is "
                                f"inside {what} {wall_name!r} ({wall_path})")
-    return Pose(x=x, y=y, yaw_deg=yaw, height_m=height, tilt_deg=tilt)
+    return Pose(x=x, y=y, yaw_deg=yaw, height_m=height, tilt_deg=tilt, roll_deg=roll)
 
 
 def _check_unique(r: _Reader, names: list[str], path: str, field: str) -> None:

@@ -250,15 +250,19 @@ class Pose:
     height_m : float
         Height of the sensor's optical centre above the floor.
     tilt_deg : float
-        The Kinect motor's tilt, degrees: positive looks up, negative down (spec: within +-27;
-        the renderer and scene files hold that range, ``camera_to_world`` and the ground truth
-        take any tilt short of straight up or down).
+        Elevation of the optical axis, degrees: positive looks up, negative down. The Kinect's
+        motor gives +-27; a hand-held or rig-mounted sensor looks 40-50 down (the TUM
+        sequences). Scene files and the renderers take any tilt within +-89 (short of straight
+        up or down, :data:`kinect_model.spec.HANDHELD_TILT_LIMIT_DEG`); ``camera_to_world`` and
+        the ground truth take any tilt.
     roll_deg : float
         Rotation about the optical axis, degrees, after yaw and tilt: positive turns the
         camera's right side up (the image turns clockwise). 0 (the default) is the Kinect on
         its motor, and gives the same rotation, bit for bit, as before roll existed. A
         hand-held sensor is rolled a few degrees (issue 18); :func:`scenes.ground_truth.
         view_footprint` and the renderers use :meth:`camera_to_world`, so both follow it.
+        Scene files take ``roll_deg`` within +-180; a capture records it in
+        ``frames[k].true_pose.roll_deg`` (written only when it is not 0).
     """
 
     x: float

@@ -19,7 +19,7 @@ from kinect_model.fusion import FusionParams, fusion_mesh
 from kinect_model.mesh import organized_mesh, write_grid_ply
 from kinect_model.noise import NoiseModel, NoNoise
 from kinect_model.ply import write_ply
-from kinect_model.spec import KinectSpec
+from kinect_model.spec import TILT_LIMIT_DEG, KinectSpec
 from scenes.ground_truth import ground_truth_geojson
 from scenes.io import scene_to_dict
 from scenes.model import Scene, odometry_of
@@ -80,6 +80,20 @@ def frame_mesh(depth: np.ndarray, spec: KinectSpec, *, mesh: str = "grid",
     raise ValueError(f"mesh must be one of {MESH_MODES}, got {mesh!r}")
 
 
+def _true_pose_entry(pose) -> dict:
+    """``frames[k].true_pose`` of a scene pose: position (metres) and attitude (degrees).
+
+    ``roll_deg`` is written only when it is not 0, so a capture whose poses are not rolled has
+    the bytes it had before roll existed; a reader takes a missing ``roll_deg`` as 0
+    (:func:`mapping.capture_io.validate_manifest`).
+    """
+    entry = {"x": pose.x, "y": pose.y, "z": pose.height_m, "yaw_deg": pose.yaw_deg,
+             "tilt_deg": pose.tilt_deg}
+    if pose.roll_deg != 0.0:
+        entry["roll_deg"] = pose.roll_deg
+    return entry
+
+
 def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec = KinectSpec(),
                   trajectory: str | None = None, noise=None, seed: int = 0,
                   encoding: Literal["binary_little_endian", "binary_big_endian",
@@ -125,6 +139,10 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
         frames'). ``frames[k].odometry`` is then the noisy odometry the mapper reads,
         ``frames[k].true_odometry`` the exact one, and ``odometry_noise`` in capture.json the
         model (null without noise; ``true_odometry`` equals ``odometry`` then).
+        ``frames[k].true_pose`` holds the pose (``roll_deg`` only when not 0). A trajectory
+        with a pose rolled or tilted beyond the motor's +-27 degrees (hand-held, rig) also
+        records every frame's attitude as mapping reads it: ``frames[k].tilt_deg``,
+        ``roll_deg`` and ``height_m`` (:class:`mapping.capture_io.FrameInput`).
     inputs : iterable of path
         The files the capture is made from (the scene file): ``out_dir`` may not be, hold or
         lie inside one, even with ``force``.
@@ -169,6 +187,12 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
     if mesh == "fusion":
         mesh_info["fusion"] = fusion.to_dict()
 
+    # A hand-held or rig capture (a pose rolled or tilted beyond the motor's range) records
+    # each frame's attitude as the importer does a real one's, which mapping reads
+    # (mapping.capture_io.FrameInput: the roll is turned out before levelling, the tilt and
+    # height level a frame with no floor plane); a motor capture keeps its bytes of before.
+    handheld = any(p.roll_deg != 0.0 or abs(p.tilt_deg) > TILT_LIMIT_DEG for p in traj.poses)
+
     with building_dir(out_dir) as tmp:
         (tmp / "frames").mkdir()
         frames, n_vertices, n_faces = [], [], []
@@ -189,9 +213,11 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
                 "file": name,
                 "odometry": odometry[k],
                 "true_odometry": true_odometry[k],
-                "true_pose": {"x": pose.x, "y": pose.y, "z": pose.height_m,
-                              "yaw_deg": pose.yaw_deg, "tilt_deg": pose.tilt_deg},
+                "true_pose": _true_pose_entry(pose),
             })
+            if handheld:
+                frames[-1].update(tilt_deg=pose.tilt_deg, roll_deg=pose.roll_deg,
+                                  height_m=pose.height_m)
             if progress is not None:
                 progress(k + 1, len(traj.poses))
         manifest = {

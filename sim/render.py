@@ -503,13 +503,18 @@ def _check_pose(pose: Pose) -> None:
             raise ValueError(f"pose.height_m must be > 0 (above the floor), got "
                              f"{pose.height_m!r}")
         return
+    # A scene pose may be hand-held or on a rig (issue 18): any tilt short of straight up or
+    # down and any roll (scenes.model.Pose checks roll_deg); the motor's +-27 deg is the
+    # robot's limit (sim.envs.robot), not the renderer's.
+    from kinect_model.spec import HANDHELD_TILT_LIMIT_DEG
+
     values = {"x": pose.x, "y": pose.y, "yaw_deg": pose.yaw_deg, "height_m": pose.height_m,
-              "tilt_deg": pose.tilt_deg}
+              "tilt_deg": pose.tilt_deg, "roll_deg": getattr(pose, "roll_deg", 0.0)}
     for name, value in values.items():
         if not math.isfinite(value):
             raise ValueError(f"pose.{name} must be finite, got {value!r}")
-    if abs(pose.tilt_deg) > TILT_LIMIT_DEG:
-        raise ValueError(f"pose.tilt_deg must be within +-{TILT_LIMIT_DEG:g} degrees (the "
-                         f"Kinect motor's range), got {pose.tilt_deg!r}")
+    if abs(pose.tilt_deg) > HANDHELD_TILT_LIMIT_DEG:
+        raise ValueError(f"pose.tilt_deg must be within +-{HANDHELD_TILT_LIMIT_DEG:g} degrees "
+                         f"(short of straight up or down), got {pose.tilt_deg!r}")
     if pose.height_m <= 0:
         raise ValueError(f"pose.height_m must be > 0 (above the floor), got {pose.height_m!r}")

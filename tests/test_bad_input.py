@@ -64,7 +64,7 @@ def test_a_single_frame_maps(tmp_path):
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"tilt_deg": 40}, r"trajectories\[0\]\.poses\[0\]\.tilt_deg must be within \+-27"),
+    ({"tilt_deg": 95}, r"trajectories\[0\]\.poses\[0\]\.tilt_deg must be within \+-89"),
     ({"x": 2.0, "y": 1.5}, r"inside obstacle 'desk'"),
 ])
 def test_impossible_poses_are_refused_naming_the_field(tmp_path, change, message):

@@ -97,9 +97,10 @@ def test_normals_in_the_camera_frame(room):
     assert np.all(normals[near == 0] == 0.0)
 
 
-@pytest.mark.parametrize("tilt", [27.5, -30.0])
-def test_tilt_beyond_the_motor_range_is_refused(room, tilt):
-    with pytest.raises(ValueError, match=r"pose.tilt_deg must be within \+-27"):
+@pytest.mark.parametrize("tilt", [89.5, -95.0])
+def test_tilt_past_straight_up_or_down_is_refused(room, tilt):
+    # a scene pose may be hand-held (issue 18): +-27 is the motor's range, not the renderer's
+    with pytest.raises(ValueError, match=r"pose.tilt_deg must be within \+-89"):
         room.render(Pose(0.0, 0.0, tilt_deg=tilt))
 
 

@@ -215,8 +215,9 @@ INVALID = [
     (("wall_thickness_m",), -0.1, r"wall_thickness_m must be > 0, got -0.1"),
     (POSE + ("height_m",), 0, r"poses\[1\]\.height_m must be in \(0, wall_height_m=2\.5\), got 0"),
     (POSE + ("height_m",), 2.5, r"poses\[1\]\.height_m must be in \(0, wall_height_m=2\.5\)"),
-    (POSE + ("tilt_deg",), 27.5, r"poses\[1\]\.tilt_deg must be within \+-27 degrees.*27\.5"),
-    (POSE + ("tilt_deg",), -30, r"poses\[1\]\.tilt_deg must be within \+-27 degrees.*-30"),
+    (POSE + ("tilt_deg",), 89.5, r"poses\[1\]\.tilt_deg must be within \+-89 degrees.*89\.5"),
+    (POSE + ("tilt_deg",), -95, r"poses\[1\]\.tilt_deg must be within \+-89 degrees.*-95"),
+    (POSE + ("roll_deg",), 181, r"poses\[1\]\.roll_deg must be within \+-180 degrees.*181"),
     # placement
     (BOX + ("center",), [3.8, 2], r"obstacles\[0\] \('desk'\) must lie inside the room outline"),
     (POSE + ("x",), 5.0, r"poses\[1\] position \(5, 1\) must be inside the room outline"),
