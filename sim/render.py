@@ -47,6 +47,12 @@ _ON_FACE_M = 1e-5
 _MAX_CLEAR_FACES = 96
 #: Image rows per band of the clear test (its temporaries stay in the CPU cache).
 _CLEAR_BAND_ROWS = 32
+#: The shadow windows (``RayCaster._shadow_window``) use a box's part at least this far in front
+#: of the camera (metres of depth).
+_NEAR_M = 1e-3
+#: A bounding box's corners (bit 0: +x, bit 1: +y, bit 2: +z) and its 12 edges.
+_BOX_SIGNS = np.array([[1.0 if k & bit else -1.0 for bit in (1, 2, 4)] for k in range(8)])
+_BOX_EDGES = np.array([(a, a | bit) for bit in (1, 2, 4) for a in range(8) if not a & bit])
 
 
 class DepthRenderer:
@@ -224,6 +230,11 @@ class RayCaster:
                      and np.array_equal(grid[..., 1], np.broadcast_to(ray_y, grid.shape[:2]))
                      and np.all(grid[..., 2] == -1.0))
         self._ray_planes = (ray_x, ray_y) if separable else None
+        # a projector segment's points less than _NEAR_M deep lie this close to the projector
+        # (depth grows along it at least 1 / (longest ray + baseline / min range) per metre);
+        # doubled for safety
+        self._shadow_reach = 2.0 * _NEAR_M * (float(self._ray_length.max())
+                                              + spec.baseline_m / spec.min_range_m)
         n = rays.shape[0]
         self._geomid = np.empty(n, dtype=np.int32)
         self._dist = np.empty(n, dtype=np.float64)
@@ -309,65 +320,118 @@ class RayCaster:
                         depth: np.ndarray) -> np.ndarray | None:
         """(H, W) bool: readings whose projector ray provably hits no geom before the point.
 
-        Every geom lies inside its bounding box (``geom_aabb``, in the geom's frame). Where the
-        projector is more than :data:`_CLEAR_MARGIN_M` outside one of the box's face planes
-        and the reading's point is outside that plane too, or at most :data:`_ON_FACE_M`
-        inside it (a point on the geom's own face), the segment projector -> point enters that
-        side at most ``_ON_FACE_M / _CLEAR_MARGIN_M`` (0.05 %) of its length before the point:
-        a hit there is not "blocked" (which needs 0.1 % of the length plus ``tolerance_m``
-        before the point), so the cast's answer, lit, is known. A reading is clear when this
-        holds for every geom the rays can hit. Point-to-plane distances are linear in depth
-        along a pixel's ray, so each face costs four array operations over the image.
+        Two proofs, per geom:
 
-        None when there is no such face for some geom (the projector inside or within the
-        margin of its box), when the scene has too many faces to test
+        - *Outside its shadow window.* A point ``P`` whose projector segment meets the geom at
+          ``Y`` is ``Q + s (Y - Q)`` with ``s >= 1`` (``Q`` the projector, ``spec.baseline_m``
+          along the camera's +x): it is seen on ``Y``'s image row, between ``Y``'s column and
+          ``fx b / depth(Y)`` columns to its left. So a geom can shadow only the readings of
+          its bounding box's image rectangle widened on the left by ``fx b / zmin`` (``zmin``
+          the box's least depth in front of the camera); a box wholly behind the camera plane,
+          or within :data:`_NEAR_M` of depth, cannot reach a projector segment farther than
+          ``_shadow_reach`` from the projector. A geom whose box is nearer than that is tested
+          over the whole image.
+        - *A separating face.* Every geom lies inside its bounding box (``geom_aabb``, in the
+          geom's frame). Where the projector is more than :data:`_CLEAR_MARGIN_M` outside one
+          of the box's face planes and the reading's point is outside that plane too, or at
+          most :data:`_ON_FACE_M` inside it (a point on the geom's own face), the segment
+          projector -> point enters that side at most ``_ON_FACE_M / _CLEAR_MARGIN_M``
+          (0.05 %) of its length before the point: a hit there is not "blocked" (which needs
+          0.1 % of the length plus ``tolerance_m`` before the point), so the cast's answer,
+          lit, is known. Point-to-plane distances are linear in depth along a pixel's ray, so
+          each face costs four array operations over the geom's window.
+
+        A reading is clear when, for every geom the rays can hit, one proof holds; the cast of
+        the others gives the same answer as casting all.
+
+        None when some geom within reach of the image has no such face (the projector inside or
+        within the margin of its box), when the scene has too many faces to test
         (:data:`_MAX_CLEAR_FACES`), or for a camera whose rays are not separable.
         """
-        model, data = self.model, self.data
+        model, data, spec = self.model, self.data, self.spec
         position = pose.position
-        faces = []                       # per geom: [(normal (3,) world, offset), ...]
+        height, width = depth.shape
+        tests = []                       # per geom: ([(m, bound), ...], (v0, v1, u0, u1))
         for g in range(model.ngeom):
             if int(model.geom_bodyid[g]) == self.exclude_body:
                 continue
             frame = data.geom_xmat[g].reshape(3, 3)
             aabb = model.geom_aabb[g]
             centre = data.geom_xpos[g] + frame @ aabb[:3]
+            window = self._shadow_window(frame, centre, aabb[3:], rotation, position,
+                                         projector)
+            if window is None:
+                continue                                 # it shadows no reading
             usable = []
             for axis in range(3):
                 for sign in (1.0, -1.0):
                     normal = sign * frame[:, axis]
                     offset = float(normal @ centre) + float(aabb[3 + axis])
                     if float(normal @ projector) - offset > _CLEAR_MARGIN_M:
-                        usable.append((normal, offset))
+                        # a face n . y = offset: n . (position + R (d ray)) - offset >=
+                        # -_ON_FACE_M  <=>  d (m . ray) >= offset - n . position - _ON_FACE_M,
+                        # m = R.T n
+                        usable.append((rotation.T @ normal,
+                                       offset - float(normal @ position) - _ON_FACE_M))
             if not usable:
                 return None
-            faces.append(usable)
-        if sum(len(f) for f in faces) > _MAX_CLEAR_FACES or self._ray_planes is None:
+            tests.append((usable, window))
+        if sum(len(f) for f, _ in tests) > _MAX_CLEAR_FACES or self._ray_planes is None:
             return None
         ray_x, ray_y = self._ray_planes                # (W,) and (H, 1); the ray's z is -1
-        height, width = depth.shape
         clear = np.ones((height, width), dtype=bool)
         scratch = np.empty((_CLEAR_BAND_ROWS, width), dtype=np.float64)
         outside = np.empty((_CLEAR_BAND_ROWS, width), dtype=bool)
         either = np.empty((_CLEAR_BAND_ROWS, width), dtype=bool)
-        # a face n . y = offset: n . (position + R (d ray)) - offset >= -_ON_FACE_M
-        #   <=>  d (m . ray) >= offset - n . position - _ON_FACE_M,  m = R.T n
-        tests = [[(rotation.T @ normal, offset - float(normal @ position) - _ON_FACE_M)
-                  for normal, offset in usable] for usable in faces]
         for r0 in range(0, height, _CLEAR_BAND_ROWS):
             r1 = min(r0 + _CLEAR_BAND_ROWS, height)
-            n = r1 - r0
-            band, a, out, any_out = depth[r0:r1], scratch[:n], outside[:n], either[:n]
-            for geom_tests in tests:
+            for geom_tests, (v0, v1, u0, u1) in tests:
+                a0, a1 = max(r0, v0), min(r1, v1)
+                if a0 >= a1:
+                    continue
+                n, w = a1 - a0, u1 - u0
+                band = depth[a0:a1, u0:u1]
+                a, out, any_out = scratch[:n, :w], outside[:n, :w], either[:n, :w]
+                xs, ys = ray_x[u0:u1], ray_y[a0:a1]
                 for k, (m, bound) in enumerate(geom_tests):
-                    np.add(m[0] * ray_x, m[1] * ray_y[r0:r1] - m[2], out=a)
+                    np.add(m[0] * xs, m[1] * ys - m[2], out=a)
                     a *= band
                     np.greater_equal(a, bound, out=out if k else any_out)
                     if k:
                         any_out |= out
-                clear[r0:r1] &= any_out
+                clear[a0:a1, u0:u1] &= any_out
         return clear
 
+    def _shadow_window(self, frame, centre, half, rotation, position, projector):
+        """``(v0, v1, u0, u1)``: the image rectangle of readings a geom's bounding box (centre,
+        frame and half-sizes, world) may shadow from the projector (see
+        :meth:`_clear_of_geoms`), the whole image for a box within ``_shadow_reach`` of the
+        projector, or None when it can shadow none."""
+        spec = self.spec
+        local = np.abs(frame.T @ (projector - centre)) - half
+        if float(np.linalg.norm(np.maximum(local, 0.0))) <= self._shadow_reach:
+            return 0, spec.height, 0, spec.width
+        corners = centre + (_BOX_SIGNS * half) @ frame.T                   # (8, 3) world
+        cam = (corners - position) @ rotation                              # camera frame
+        z = -cam[:, 2]
+        za, zb = z[_BOX_EDGES[:, 0]], z[_BOX_EDGES[:, 1]]
+        crossing = (za - _NEAR_M) * (zb - _NEAR_M) < 0
+        t = np.where(crossing, (_NEAR_M - za) / np.where(crossing, zb - za, 1.0), 0.0)
+        a, b = cam[_BOX_EDGES[:, 0]], cam[_BOX_EDGES[:, 1]]
+        points = np.concatenate([cam[z >= _NEAR_M], (a + t[:, None] * (b - a))[crossing]])
+        if len(points) == 0:
+            return None
+        d = -points[:, 2]
+        u = spec.cx + spec.fx * points[:, 0] / d
+        v = spec.cy - spec.fy * points[:, 1] / d
+        shift = spec.fx * spec.baseline_m / max(float(d.min()), _NEAR_M)
+        u0 = max(0, math.floor(u.min() - shift) - 2)
+        u1 = min(spec.width, math.ceil(u.max()) + 2)
+        v0 = max(0, math.floor(v.min()) - 2)
+        v1 = min(spec.height, math.ceil(v.max()) + 2)
+        if u0 >= u1 or v0 >= v1:
+            return None
+        return v0, v1, u0, u1
 
     def _multi_ray(self, origin: np.ndarray, vec: np.ndarray, geomid: np.ndarray,
                    dist: np.ndarray, normal: np.ndarray | None, cutoff: float) -> None:

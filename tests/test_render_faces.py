@@ -112,3 +112,31 @@ def test_a_sensor_inside_a_box_is_cast_by_mj_multiray():
     want_depth, want_normals, _ = renderer._caster.cast(inside, with_normals=True)
     np.testing.assert_array_equal(depth, want_depth)
     np.testing.assert_array_equal(normals, want_normals)
+
+
+@pytest.mark.parametrize("scene_name", ["classroom", "two_rooms", "office"])
+def test_the_projectors_clear_test_gives_the_cast_of_every_ray(scene_name, monkeypatch):
+    # readings proven lit (outside every geom's shadow window, or behind a separating face)
+    # are not cast; the answer must be that of casting every reading's projector ray
+    from sim.render import RayCaster
+
+    spec = KINECT_V1.with_resolution(160, 120)
+    scene = get_scene(scene_name)
+    renderer = DepthRenderer(scene, spec, workers=1)
+    poses = list(scene.trajectory(None).poses[:4]) + _random_poses(scene, 6, seed=11)
+    frames = [(pose, renderer.render(pose)) for pose in poses]
+    got = [renderer.projector_visibility(pose, depth) for pose, depth in frames]
+    proven = readings = 0
+    for pose, depth in frames:
+        rotation = pose.camera_to_world()
+        projector = pose.position + rotation[:, 0] * spec.baseline_m
+        clear = renderer._caster._clear_of_geoms(pose, rotation, projector, depth)
+        if clear is not None:
+            proven += int(np.count_nonzero(clear & (depth > 0)))
+        readings += int(np.count_nonzero(depth > 0))
+    monkeypatch.setattr(RayCaster, "_clear_of_geoms", lambda *args, **kwargs: None)
+    want = [renderer.projector_visibility(pose, depth) for pose, depth in frames]
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a, b)
+    assert sum(int(np.count_nonzero(~b & (d > 0))) for b, (_, d) in zip(want, frames)) > 0
+    assert proven > 0.7 * readings           # most readings need no ray
