@@ -10,6 +10,12 @@ processes: the whole process for the classroom's 7-pose trajectory, and the same
 - ``process_wall_s``: what the user waits for 7 frames; ``frames_per_s = 7 / process_wall_s``;
 - ``per_frame_s = (wall(7 poses) - wall(1 pose)) / 6``: what one more frame costs a capture (the
   figure to hold against the stage table's total);
+- ``per_frame_cpu_s``: the same difference of the processes' CPU time (user + system, all
+  threads). On a shared machine the wall-clock difference of a few processes is noisy: the
+  1-pose processes' walls spread over more than the six frames cost (session 4's gl row gave
+  3.08 / 3.81 / 3.38 s, so a "46 ms" frame against the stage table's 150), while their CPU
+  times agree within a few per cent; the CPU difference is the figure that matches the stage
+  table's CPU column;
 - ``startup_s = wall(1 pose) - per_frame_s``: the fixed cost of a capture process.
 
 Configurations run one after the other within each repeat (interleaved), so a change in the
@@ -86,8 +92,9 @@ def bench_capture_processes(tmp: str | os.PathLike, runs: int = 3, *, scene: str
     -------
     dict
         ``{"scene", "n_frames", "runs", "rows": [{"config", "args", "process_wall_s",
-        "process_cpu_s", "one_pose_wall_s", "per_frame_s", "startup_s", "frames_per_s",
-        "all_process_wall_s", "all_one_pose_wall_s"}, ...]}``, seconds.
+        "process_cpu_s", "one_pose_wall_s", "one_pose_cpu_s", "per_frame_s",
+        "per_frame_cpu_s", "startup_s", "frames_per_s", "all_process_wall_s",
+        "all_one_pose_wall_s"}, ...]}``, seconds.
     """
     from scenes.builtin import get_scene
 
@@ -99,23 +106,29 @@ def bench_capture_processes(tmp: str | os.PathLike, runs: int = 3, *, scene: str
     one_pose = tmp / f"{scene}_one_pose.json"
     _one_pose_scene(scene, one_pose)
     configs = [(label, tuple(extra)) for label, extra in configs if label not in skip]
-    times = {label: {"full": [], "full_cpu": [], "one": []} for label, _ in configs}
+    times = {label: {"full": [], "full_cpu": [], "one": [], "one_cpu": []}
+             for label, _ in configs}
     for _ in range(runs):
         for k, (label, extra) in enumerate(configs):
             wall, cpu = _timed_capture([scene, *extra], tmp / f"capture_{k}", cwd)
             times[label]["full"].append(wall)
             times[label]["full_cpu"].append(cpu)
-            wall, _ = _timed_capture(["--scene-file", str(one_pose), *extra],
-                                     tmp / f"capture_one_{k}", cwd)
+            wall, cpu = _timed_capture(["--scene-file", str(one_pose), *extra],
+                                       tmp / f"capture_one_{k}", cwd)
             times[label]["one"].append(wall)
+            times[label]["one_cpu"].append(cpu)
     rows = []
     for label, extra in configs:
         full = statistics.median(times[label]["full"])
         one = statistics.median(times[label]["one"])
+        full_cpu = statistics.median(times[label]["full_cpu"])
+        one_cpu = statistics.median(times[label]["one_cpu"])
         per_frame = (full - one) / (n_frames - 1) if n_frames > 1 else float("nan")
+        per_frame_cpu = (full_cpu - one_cpu) / (n_frames - 1) if n_frames > 1 else float("nan")
         rows.append({"config": label, "args": list(extra), "process_wall_s": full,
-                     "process_cpu_s": statistics.median(times[label]["full_cpu"]),
+                     "process_cpu_s": full_cpu, "one_pose_cpu_s": one_cpu,
                      "one_pose_wall_s": one, "per_frame_s": per_frame,
+                     "per_frame_cpu_s": per_frame_cpu,
                      "startup_s": one - per_frame, "frames_per_s": n_frames / full,
                      "all_process_wall_s": times[label]["full"],
                      "all_one_pose_wall_s": times[label]["one"]})
@@ -129,13 +142,18 @@ def capture_markdown(result: dict) -> list[str]:
         (f"The user's path: whole `floorbench capture {result['scene']} --out DIR [options]` "
          f"processes ({n} poses), median of {result['runs']} processes per row, the rows "
          f"interleaved; one more frame = (process for {n} poses - the same process for a "
-         f"1-pose copy of the trajectory) / {n - 1}."),
+         f"1-pose copy of the trajectory) / {n - 1}, in wall time and (in brackets) in the "
+         "processes' CPU time: on a shared machine the wall-time difference of a few processes "
+         "is noisy, the CPU one is the figure to hold against the stage table's CPU total."),
         "",
-        "| capture options | process wall s | frames / s | one more frame ms | startup s |",
+        ("| capture options | process wall s | frames / s | one more frame ms (CPU ms) | "
+         "startup s |"),
         "|---|---|---|---|---|",
     ]
     for row in result["rows"]:
+        cpu = row.get("per_frame_cpu_s")
+        cpu_text = f" ({1000 * cpu:.0f})" if cpu is not None else ""
         lines.append(f"| {row['config']} | {row['process_wall_s']:.2f} | "
-                     f"{row['frames_per_s']:.2f} | {1000 * row['per_frame_s']:.0f} | "
+                     f"{row['frames_per_s']:.2f} | {1000 * row['per_frame_s']:.0f}{cpu_text} | "
                      f"{row['startup_s']:.2f} |")
     return lines

@@ -348,7 +348,7 @@ class RayCaster:
         within the margin of its box), when the scene has too many faces to test
         (:data:`_MAX_CLEAR_FACES`), or for a camera whose rays are not separable.
         """
-        model, data, spec = self.model, self.data, self.spec
+        model, data = self.model, self.data
         position = pose.position
         height, width = depth.shape
         tests = []                       # per geom: ([(m, bound), ...], (v0, v1, u0, u1))

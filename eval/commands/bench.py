@@ -41,6 +41,8 @@ from eval.commands.common import console
 from kinect_model.errors import FloorbenchError
 
 SUITES = ("sensor", "mapping", "env")
+#: What the bench writes at the top of a new markdown file (and recognises it by).
+_BENCH_HEADER = "Written by `floorbench bench`"
 
 
 def machine_info() -> dict:
@@ -72,7 +74,9 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
                  noise_name: str = "kinect", capture_runs: int = 0) -> dict:
     """Time the sensor path of one frame per depth backend; returns the JSON-ready result.
 
-    The backends' runs are interleaved (raycast, gl, raycast, ...) so a change in the machine's
+    Run ``i`` renders the classroom trajectory's pose ``i mod 7`` with the noise seeded as
+    ``write_capture`` seeds that frame, so the stages are those of a capture's frames. The
+    backends' runs are interleaved (raycast, gl, raycast, ...) so a change in the machine's
     load hits both alike. Every run writes a new PLY file, as a capture does. A backend that
     cannot run here (``gl`` without an OpenGL context) is recorded as skipped with the reason.
     The top-level ``median_s``, ``ply_bytes``, ... are the first backend's (raycast).
@@ -90,7 +94,8 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
     from sim.render import make_renderer
 
     scene = get_scene("classroom")
-    pose = scene.trajectory(None).poses[0]
+    # the capture's frames in turn, each with the capture's seed (write_capture: [seed, k])
+    poses = scene.trajectory(None).poses
     noise = noise_from_name(noise_name)      # "kinect", or the calibrated "kinect-v1-real"
     renderers, skipped = {}, {}
     for backend in backends:
@@ -104,11 +109,16 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
     cpu_stages = {b: {k: [] for k in SENSOR_STAGES} for b in renderers}    # all threads' CPU
     outputs = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for backend, renderer in renderers.items():     # warm-up (first GL frame, caches,
-            depth, normals = renderer.render_with_normals(pose)     # the noise's imports)
-            noise.apply(depth, np.random.default_rng(seed), spec=KINECT_V1, normals=normals,
-                        projector_visible=renderer.projector_visibility(pose, depth))
+        # warm-up: a capture process pays its first frame's one-off costs (the first GL frame,
+        # the noise's imports) once, in its startup (the user-path table's last column)
+        for backend, renderer in renderers.items():
+            depth, normals = renderer.render_with_normals(poses[0])
+            noise.apply(depth, np.random.default_rng([seed, 0]), spec=KINECT_V1,
+                        normals=normals,
+                        projector_visible=renderer.projector_visibility(poses[0], depth))
         for i in range(repeats):
+            k = i % len(poses)
+            pose = poses[k]
             for backend, renderer in renderers.items():
                 path = Path(tmp) / f"{backend}_{i}.ply"
                 t0, c0 = time.perf_counter(), time.process_time()
@@ -116,7 +126,7 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
                 t1, c1 = time.perf_counter(), time.process_time()
                 visible = renderer.projector_visibility(pose, depth)
                 t2, c2 = time.perf_counter(), time.process_time()
-                noisy = noise.apply(depth, np.random.default_rng(seed), spec=KINECT_V1,
+                noisy = noise.apply(depth, np.random.default_rng([seed, k]), spec=KINECT_V1,
                                     normals=normals, projector_visible=visible)
                 t3, c3 = time.perf_counter(), time.process_time()
                 n_vertices, n_faces = write_grid_ply(path, noisy, KINECT_V1)
@@ -166,7 +176,8 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
     top = per_backend[first]
     return {
         "suite": "sensor",
-        "what": f"one 640x480 classroom frame, {noise_name} noise, pose -> grid PLY on disk",
+        "what": (f"one 640x480 classroom frame ({len(poses)} capture poses in turn, each with "
+                 f"the capture's seed), {noise_name} noise, pose -> grid PLY on disk"),
         "noise": noise_name,
         "repeats": repeats,
         "backends": per_backend,
@@ -289,9 +300,45 @@ def _replace_section(text: str, suite: str, body: str) -> str:
     if pattern.search(text):
         return pattern.sub(lambda _: block, text)
     if not text.strip():
-        text = ("# Benchmarks\n\nWritten by `floorbench bench`; each suite owns its section. "
+        text = (f"# Benchmarks\n\n{_BENCH_HEADER}; each suite owns its section. "
                 "These are measurements, not timed tests.\n")
     return text.rstrip("\n") + "\n\n" + block + "\n"
+
+
+def is_bench_markdown(path) -> bool:
+    """Whether a file is one ``floorbench bench`` wrote (or may write into): empty, or holding
+    a suite's section marker or the header the bench writes."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return (not text.strip() or _BENCH_HEADER in text
+            or re.search(rf"^<!-- bench:(?:{'|'.join(SUITES)}) -->$", text, re.MULTILINE)
+            is not None)
+
+
+def is_bench_json(path) -> bool:
+    """Whether a file is ``floorbench bench``'s JSON: an object of suites' results."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    return (isinstance(data, dict) and bool(data) and set(data) <= set(SUITES)
+            and all(isinstance(v, dict) for v in data.values()))
+
+
+def check_bench_outputs(out, json_out, *, force: bool = False) -> tuple[Path, Path]:
+    """The output rule for ``--out`` and ``--json`` (:func:`eval.outputs.check_output_file`):
+    an existing file is rewritten only if it is an earlier bench output (the bench keeps the
+    other suites' sections in it), or with ``--force``; checked before any suite runs."""
+    from eval.outputs import check_output_file
+
+    md_path = check_output_file(out, force=force, what="--out", is_previous=is_bench_markdown)
+    json_path = check_output_file(json_out, force=force, what="--json",
+                                  is_previous=is_bench_json)
+    if md_path.resolve() == json_path.resolve():
+        raise ValueError(f"--out and --json are the same file {str(md_path)!r}: give two names")
+    return md_path, json_path
 
 
 def run(args) -> int:
@@ -302,8 +349,11 @@ def run(args) -> int:
     info = {"command": "floorbench " + " ".join(sys.argv[1:]) if sys.argv[1:] else
             "floorbench bench --suite sensor",
             "date": datetime.date.today().isoformat(), "machine": machine_info()}
-    md_path, json_path = Path(args.out), Path(args.json)
-    results = json.loads(json_path.read_text()) if json_path.is_file() else {}
+    md_path, json_path = check_bench_outputs(args.out, args.json,
+                                             force=getattr(args, "force", False))
+    results = {}
+    if json_path.is_file() and is_bench_json(json_path):
+        results = json.loads(json_path.read_text())     # keep the other suites' results
     text = md_path.read_text() if md_path.is_file() else ""
     for suite in args.suite:
         if suite == "env":
@@ -341,6 +391,8 @@ def run(args) -> int:
 
 
 def add_parser(sub) -> None:
+    from eval.outputs import add_force_option
+
     p = sub.add_parser("bench", help="run benchmarks and write BENCHMARKS.md",
                        description="Run benchmark suites and write their results into a "
                                    "section of BENCHMARKS.md and into a JSON file.")
@@ -358,6 +410,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="BENCHMARKS.md", help="markdown file (default BENCHMARKS.md)")
     p.add_argument("--json", default="benchmarks.json",
                    help="JSON results (default benchmarks.json)")
+    add_force_option(p)
     p.set_defaults(func=_run_with_default_suites)
 
 
