@@ -3,38 +3,43 @@
 The sensor suite's stage table times one frame inside a warm process. A user runs
 ``floorbench capture classroom --out DIR`` (no noise, ray cast: the defaults) or adds
 ``--noise kinect-v1-real`` and ``--renderer gl``; each such process also pays for starting Python
-and MuJoCo, building the renderer, the ground truth and the manifest. This module times those
-processes: the whole process for the classroom's 7-pose trajectory, and the same process for a
-1-pose copy of it (``--scene-file``), so that
+and MuJoCo, building the renderer, the first frame's one-off costs (the noise's imports, the first
+GL frame), the ground truth and the manifest. This module times those processes for the
+classroom's 7-pose trajectory:
 
-- ``process_wall_s``: what the user waits for 7 frames; ``frames_per_s = 7 / process_wall_s``;
-- ``per_frame_s = (wall(7 poses) - wall(1 pose)) / 6``: what one more frame costs a capture (the
-  figure to hold against the stage table's total);
-- ``per_frame_cpu_s``: the same difference of the processes' CPU time (user + system, all
-  threads). On a shared machine the wall-clock difference of a few processes is noisy: the
-  1-pose processes' walls spread over more than the six frames cost (session 4's gl row gave
-  3.08 / 3.81 / 3.38 s, so a "46 ms" frame against the stage table's 150), while their CPU
-  times agree within a few per cent; the CPU difference is the figure that matches the stage
-  table's CPU column;
-- ``startup_s = wall(1 pose) - per_frame_s``: the fixed cost of a capture process.
+- ``process_wall_s`` (``process_cpu_s``): what the user waits for 7 frames (user + system CPU,
+  all threads); ``frames_per_s = 7 / process_wall_s``;
+- ``per_frame_s`` (``per_frame_cpu_s``): what one more frame costs inside the user's process:
+  the child runs the CLI's own ``main`` with :func:`sim.capture.write_grid_ply` wrapped to note
+  the clock (wall and process CPU) as each frame's PLY is written, and a frame's cost is the
+  time from the previous frame's PLY to its own (frames 2 to 7: render, noise, mesh, PLY,
+  progress bar); the median over the frames, then over the processes;
+- ``startup_s = process_wall_s - 7 per_frame_s``: the fixed cost of a capture process.
+
+Session 4 took "one more frame" as the difference of two processes' walls (7 poses minus a 1-pose
+copy, over 6): on a shared machine the walls of three processes spread over more than six frames
+cost (its gl row: 1-pose processes of 3.08 / 3.81 / 3.38 s), which gave 46 ms against the stage
+table's 150; the frames' own clocks do not depend on what the rest of the process did.
 
 Configurations run one after the other within each repeat (interleaved), so a change in the
 machine's load hits all alike. ``cwd`` selects the code: the bench passes this checkout's root;
-an A/B against an older commit passes that worktree's root.
+an A/B against an older commit passes that worktree's root (whose ``floorbench capture`` is run).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["CAPTURE_CONFIGS", "bench_capture_processes"]
+__all__ = ["CAPTURE_CONFIGS", "bench_capture_processes", "capture_markdown"]
 
 #: (label, extra ``floorbench capture`` arguments): the defaults, then issue 18's full model on
 #: each depth backend.
@@ -46,27 +51,43 @@ CAPTURE_CONFIGS = (
 
 _ROOT = Path(__file__).resolve().parent.parent
 
+#: The child: ``floorbench capture ARGS`` through the CLI's ``main``, noting (wall, CPU) after
+#: each frame's PLY into the JSON file named by argv[1].
+_CHILD = """
+import json, sys, time
+import sim.capture
+_write, _stamps = sim.capture.write_grid_ply, []
+def _noted(*args, **kwargs):
+    result = _write(*args, **kwargs)
+    _stamps.append((time.perf_counter(), time.process_time()))
+    return result
+sim.capture.write_grid_ply = _noted
+from eval.cli import main
+code = main(sys.argv[2:])
+with open(sys.argv[1], "w") as handle:
+    json.dump(_stamps, handle)
+sys.exit(code)
+"""
 
-def _one_pose_scene(scene_name: str, path: Path) -> None:
-    from scenes.builtin import get_scene
-    from scenes.io import scene_to_dict
 
-    data = scene_to_dict(get_scene(scene_name))
-    trajectory = data["trajectories"][0]
-    trajectory["poses"] = trajectory["poses"][:1]
-    data["trajectories"] = [trajectory]
-    path.write_text(json.dumps(data))
-
-
-def _timed_capture(args: list[str], out: Path, cwd: Path) -> tuple[float, float]:
-    """Wall and CPU seconds (user + system) of one ``floorbench capture`` child process."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "eval.cli", "capture", *args, "--out", str(out),
-                    "--force"], check=True, capture_output=True, cwd=cwd)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, ((after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime))
+def _timed_capture(args: list[str], out: Path, cwd: Path) -> tuple[float, float, list]:
+    """Wall and CPU seconds (user + system) of one ``floorbench capture`` child process, and
+    its frames' ``(wall, CPU)`` clock readings as each PLY was written."""
+    with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as handle:
+        stamps_path = Path(handle.name)
+    try:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", _CHILD, str(stamps_path), "capture", *args,
+                        "--out", str(out), "--force"], check=True, capture_output=True,
+                       cwd=cwd)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        stamps = json.loads(stamps_path.read_text())
+    finally:
+        stamps_path.unlink(missing_ok=True)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    return wall, cpu, stamps
 
 
 def bench_capture_processes(tmp: str | os.PathLike, runs: int = 3, *, scene: str = "classroom",
@@ -79,9 +100,9 @@ def bench_capture_processes(tmp: str | os.PathLike, runs: int = 3, *, scene: str
     tmp : path
         A scratch folder (captures are written and replaced there).
     runs : int, >= 1
-        Processes per configuration and trajectory length; the medians are reported.
+        Processes per configuration; the medians are reported.
     scene : str
-        Built-in scene; its first trajectory.
+        Built-in scene; its first trajectory (at least 2 poses).
     configs : sequence of (label, tuple of str)
     cwd : path, optional
         Root of the checkout whose code runs (this one by default).
@@ -92,9 +113,8 @@ def bench_capture_processes(tmp: str | os.PathLike, runs: int = 3, *, scene: str
     -------
     dict
         ``{"scene", "n_frames", "runs", "rows": [{"config", "args", "process_wall_s",
-        "process_cpu_s", "one_pose_wall_s", "one_pose_cpu_s", "per_frame_s",
-        "per_frame_cpu_s", "startup_s", "frames_per_s", "all_process_wall_s",
-        "all_one_pose_wall_s"}, ...]}``, seconds.
+        "process_cpu_s", "per_frame_s", "per_frame_cpu_s", "startup_s", "frames_per_s",
+        "all_process_wall_s", "all_per_frame_s"}, ...]}``, seconds.
     """
     from scenes.builtin import get_scene
 
@@ -103,35 +123,35 @@ def bench_capture_processes(tmp: str | os.PathLike, runs: int = 3, *, scene: str
     tmp = Path(tmp)
     cwd = Path(cwd) if cwd is not None else _ROOT
     n_frames = len(get_scene(scene).trajectory(None).poses)
-    one_pose = tmp / f"{scene}_one_pose.json"
-    _one_pose_scene(scene, one_pose)
+    if n_frames < 2:
+        raise ValueError(f"scene {scene!r}'s trajectory has {n_frames} pose; one more frame "
+                         "needs at least 2")
     configs = [(label, tuple(extra)) for label, extra in configs if label not in skip]
-    times = {label: {"full": [], "full_cpu": [], "one": [], "one_cpu": []}
+    times = {label: {"wall": [], "cpu": [], "frame": [], "frame_cpu": []}
              for label, _ in configs}
     for _ in range(runs):
         for k, (label, extra) in enumerate(configs):
-            wall, cpu = _timed_capture([scene, *extra], tmp / f"capture_{k}", cwd)
-            times[label]["full"].append(wall)
-            times[label]["full_cpu"].append(cpu)
-            wall, cpu = _timed_capture(["--scene-file", str(one_pose), *extra],
-                                       tmp / f"capture_one_{k}", cwd)
-            times[label]["one"].append(wall)
-            times[label]["one_cpu"].append(cpu)
+            wall, cpu, stamps = _timed_capture([scene, *extra], tmp / f"capture_{k}", cwd)
+            if len(stamps) != n_frames:
+                raise RuntimeError(f"bench: the capture wrote {len(stamps)} frame PLYs through "
+                                   f"sim.capture.write_grid_ply, expected {n_frames}")
+            steps = [(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(stamps)]
+            times[label]["wall"].append(wall)
+            times[label]["cpu"].append(cpu)
+            times[label]["frame"].append(statistics.median(s[0] for s in steps))
+            times[label]["frame_cpu"].append(statistics.median(s[1] for s in steps))
     rows = []
     for label, extra in configs:
-        full = statistics.median(times[label]["full"])
-        one = statistics.median(times[label]["one"])
-        full_cpu = statistics.median(times[label]["full_cpu"])
-        one_cpu = statistics.median(times[label]["one_cpu"])
-        per_frame = (full - one) / (n_frames - 1) if n_frames > 1 else float("nan")
-        per_frame_cpu = (full_cpu - one_cpu) / (n_frames - 1) if n_frames > 1 else float("nan")
-        rows.append({"config": label, "args": list(extra), "process_wall_s": full,
-                     "process_cpu_s": full_cpu, "one_pose_cpu_s": one_cpu,
-                     "one_pose_wall_s": one, "per_frame_s": per_frame,
-                     "per_frame_cpu_s": per_frame_cpu,
-                     "startup_s": one - per_frame, "frames_per_s": n_frames / full,
-                     "all_process_wall_s": times[label]["full"],
-                     "all_one_pose_wall_s": times[label]["one"]})
+        wall = statistics.median(times[label]["wall"])
+        per_frame = statistics.median(times[label]["frame"])
+        rows.append({"config": label, "args": list(extra), "process_wall_s": wall,
+                     "process_cpu_s": statistics.median(times[label]["cpu"]),
+                     "per_frame_s": per_frame,
+                     "per_frame_cpu_s": statistics.median(times[label]["frame_cpu"]),
+                     "startup_s": wall - n_frames * per_frame,
+                     "frames_per_s": n_frames / wall,
+                     "all_process_wall_s": times[label]["wall"],
+                     "all_per_frame_s": times[label]["frame"]})
     return {"scene": scene, "n_frames": n_frames, "runs": runs, "rows": rows}
 
 
@@ -141,19 +161,19 @@ def capture_markdown(result: dict) -> list[str]:
     lines = [
         (f"The user's path: whole `floorbench capture {result['scene']} --out DIR [options]` "
          f"processes ({n} poses), median of {result['runs']} processes per row, the rows "
-         f"interleaved; one more frame = (process for {n} poses - the same process for a "
-         f"1-pose copy of the trajectory) / {n - 1}, in wall time and (in brackets) in the "
-         "processes' CPU time: on a shared machine the wall-time difference of a few processes "
-         "is noisy, the CPU one is the figure to hold against the stage table's CPU total."),
+         "interleaved. One more frame: inside each process, the time from one frame's PLY "
+         f"written to the next's (frames 2 to {n}; median over the frames, then the "
+         "processes), wall and (in brackets) the process's CPU; startup = process wall - "
+         f"{n} frames."),
         "",
-        ("| capture options | process wall s | frames / s | one more frame ms (CPU ms) | "
-         "startup s |"),
+        ("| capture options | process wall s (CPU s) | frames / s | one more frame ms "
+         "(CPU ms) | startup s |"),
         "|---|---|---|---|---|",
     ]
     for row in result["rows"]:
         cpu = row.get("per_frame_cpu_s")
         cpu_text = f" ({1000 * cpu:.0f})" if cpu is not None else ""
-        lines.append(f"| {row['config']} | {row['process_wall_s']:.2f} | "
-                     f"{row['frames_per_s']:.2f} | {1000 * row['per_frame_s']:.0f}{cpu_text} | "
-                     f"{row['startup_s']:.2f} |")
+        lines.append(f"| {row['config']} | {row['process_wall_s']:.2f} "
+                     f"({row['process_cpu_s']:.2f}) | {row['frames_per_s']:.2f} | "
+                     f"{1000 * row['per_frame_s']:.0f}{cpu_text} | {row['startup_s']:.2f} |")
     return lines

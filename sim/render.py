@@ -5,6 +5,11 @@ No OpenGL is needed (the optional OpenGL backend, the same interface, is
 distance to the first surface is turned into depth along the optical axis, and readings outside
 the sensor's range become 0, as the Kinect reports them.
 
+Scenes are cast by :class:`sim.envs.raycast.FaceCaster` instead where they can be: boxes,
+planes and cylinders by exact faces, the rays near a mesh (a polygon obstacle, an outline
+opening's floor slab) by ``mj_multiRay``; the same float32 depth, normals and hit geoms bit for
+bit, at a ninth to a quarter of the CPU (issue 18).
+
 For the structured-light effects of :mod:`kinect_model.noise` the renderer also gives the
 surface normals (``render_with_normals``) and, by a second ray cast from the IR projector
 ``spec.baseline_m`` to the camera's right, which surface points the projector lights
@@ -91,7 +96,8 @@ class DepthRenderer:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers!r}")
         self._caster = RayCaster(self.model, self.data, spec, static_copies=workers - 1)
-        # a scene of boxes, planes and cylinders: the same readings by exact faces, cheaper
+        # boxes, planes and cylinders by exact faces (meshes by mj_multiRay): the same
+        # readings, cheaper
         from sim.envs.raycast import face_caster_for
 
         self._faces = face_caster_for(self.model, self.data, spec)
@@ -179,7 +185,7 @@ class DepthRenderer:
         cast = None
         if self._faces is not None:
             cast = self._faces.cast(pose, with_normals=with_normals)
-        if cast is None:            # a mesh in the scene, or the sensor inside a box
+        if cast is None:            # the sensor inside a box, a frame mostly under meshes
             cast = self._caster.cast(pose, with_normals=with_normals)
         depth, normals, _ = cast
         return depth, normals

@@ -83,3 +83,20 @@ def test_force_lets_the_bench_replace_another_file(tmp_path):
     with pytest.raises(OutputError, match="refusing to overwrite"):
         check_bench_outputs(notes, tmp_path / "b.json")
     assert check_bench_outputs(notes, data, force=True) == (notes, data)
+
+
+def test_the_user_path_times_each_frame_inside_a_real_capture_process(tmp_path):
+    # the corner's 3 poses at 80x60: the CLI's own capture, its frames' clocks noted as each PLY
+    # is written (one more frame = frame 2 -> 3 and 1 -> 2), the capture folder complete
+    from eval.bench_capture import bench_capture_processes, capture_markdown
+
+    result = bench_capture_processes(tmp_path, 1, scene="corner",
+                                     configs=(("small", ("--resolution", "80x60")),))
+    assert result["n_frames"] == 3 and result["runs"] == 1
+    (row,) = result["rows"]
+    assert 0 < row["per_frame_s"] < row["process_wall_s"]
+    assert row["per_frame_cpu_s"] > 0 and row["process_cpu_s"] > 0
+    assert row["startup_s"] == pytest.approx(row["process_wall_s"] - 3 * row["per_frame_s"])
+    assert len(list((tmp_path / "capture_0" / "frames").glob("*.ply"))) == 3
+    lines = capture_markdown(result)
+    assert lines[-1].startswith("| small | ") and lines[-1].count("|") == 6

@@ -1,13 +1,15 @@
 """The depth camera's exact faces give mj_multiRay's readings bit for bit (issue 18).
 
 :class:`sim.envs.raycast.FaceCaster` serves :class:`sim.render.DepthRenderer` for scenes made of
-boxes, planes and cylinders; it must give the same float32 depth, the same normals and the same
-hit geoms as :class:`sim.render.RayCaster` (``mujoco.mj_multiRay``), so captures keep their
-bytes. Scenes with a mesh, and a sensor inside a box, are cast by ``mj_multiRay``.
+boxes, planes and cylinders (the rays near a mesh cast by ``mj_multiRay``); it must give the same
+float32 depth, the same normals and the same hit geoms as :class:`sim.render.RayCaster`
+(``mujoco.mj_multiRay``), so captures keep their bytes. A sensor inside a box, and a frame mostly
+under a mesh, are cast by ``mj_multiRay`` alone.
 """
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 import shapely
@@ -18,7 +20,6 @@ from scenes.builtin import get_scene
 from scenes.ground_truth import free_floor
 from scenes.io import scene_from_dict
 from scenes.model import Pose
-from sim.envs.raycast import face_caster_for
 from sim.render import DepthRenderer, HandheldPose
 
 
@@ -43,16 +44,21 @@ def _random_poses(scene, n, seed):
     return poses
 
 
-def _assert_same_readings(renderer, poses):
-    readings = 0
+def _assert_same_readings(renderer, poses, *, fallbacks_allowed=0):
+    """The faces' readings (or, where they decline a frame, the renderer's) are
+    mj_multiRay's; returns how many readings were compared."""
+    readings = fallbacks = 0
     for pose in poses:
         want = renderer._caster.cast(pose, with_normals=True)     # mj_multiRay
         got = renderer._faces.cast(pose, with_normals=True)
-        assert got is not None
+        if got is None:
+            fallbacks += 1
+            got = (*renderer.render_with_normals(pose), want[2])
         for name, a, b in zip(("depth", "normals", "geomid"), got, want):
             assert a.dtype == b.dtype and a.shape == b.shape, name
             np.testing.assert_array_equal(a, b, err_msg=name)
         readings += int(np.count_nonzero(want[0]))
+    assert fallbacks <= fallbacks_allowed
     return readings
 
 
@@ -86,13 +92,33 @@ def test_a_frontal_wall_has_its_distance_everywhere_and_faces_the_camera():
                                rtol=0, atol=1e-12)
 
 
-def test_a_scene_with_a_mesh_is_cast_by_mj_multiray():
-    scene = get_scene("office")                      # an L-desk: a polygon obstacle, a mesh
+@pytest.mark.parametrize("scene_name", ["office", "l_room"])
+def test_the_rays_near_a_mesh_are_mj_multirays(scene_name):
+    # an L-desk / a triangular prism (polygon obstacles: meshes); the rays of their boxes'
+    # rectangles are cast by mj_multiRay, the rest by faces
+    spec = KINECT_V1.with_resolution(160, 120)
+    scene = get_scene(scene_name)
+    renderer = DepthRenderer(scene, spec, workers=1)
+    assert int(mujoco.mjtGeom.mjGEOM_MESH) in set(renderer.model.geom_type.tolist())
+    assert renderer._faces is not None
+    poses = list(scene.trajectory(None).poses) + _random_poses(scene, 6, seed=5)
+    # a frame with more than half the image under the mesh's box is cast by mj_multiRay alone
+    _assert_same_readings(renderer, poses, fallbacks_allowed=len(poses) // 2)
+
+
+def test_a_frame_mostly_under_a_mesh_is_cast_by_mj_multiray():
+    # an outline opening: the floor is a slab mesh under the whole image
+    data = {"name": "open-room", "outline": [[0, 0], [4, 0], [4, 4], [0, 4]],
+            "outline_openings": [{"edge": 1, "offset_m": 1.5, "width_m": 1.0,
+                                  "height_m": 2.0}],
+            "wall_height_m": 2.5, "wall_thickness_m": 0.1, "obstacles": [],
+            "trajectories": [{"name": "t", "poses": [
+                {"x": 1.0, "y": 2.0, "yaw_deg": 0.0, "height_m": 1.0, "tilt_deg": -20.0}]}]}
+    scene = scene_from_dict(data)
     spec = KINECT_V1.with_resolution(80, 60)
     renderer = DepthRenderer(scene, spec, workers=1)
-    assert face_caster_for(renderer.model, renderer.data, spec) is None
-    assert renderer._faces is None
     pose = scene.trajectory(None).poses[0]
+    assert renderer._faces is not None and renderer._faces.cast(pose) is None
     np.testing.assert_array_equal(renderer.render(pose), renderer._caster.cast(pose)[0])
 
 

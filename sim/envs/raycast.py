@@ -1,4 +1,13 @@
-"""The navigation robot's depth camera: exact ray casts of planes, boxes and upright cylinders.
+"""Exact ray casts of planes, boxes and cylinders, cheaper than ``mj_multiRay`` (issues 18, 20).
+
+Two casters:
+
+- :class:`FaceCaster` (:func:`face_caster_for`): the capture's depth camera,
+  :class:`sim.render.DepthRenderer`, for scenes of boxes, planes and cylinders in any
+  orientation: depth, normals and hit geoms bit for bit as ``mj_multiRay`` gives them
+  (``tests/test_render_faces.py``), about a ninth of its CPU at 640x480;
+- :class:`PrimitiveRayCaster` (:func:`primitive_caster_for`): the navigation robot's depth camera,
+  depth and hit geoms only, described below.
 
 The robot's world (:func:`sim.envs.robot.robot_mjcf`) is a finite floor plane, walls and
 obstacles as boxes, upright cylinders and, for non-convex footprints that are not rectilinear,
@@ -258,14 +267,18 @@ def _ray_cylinder(origin, dirs, radius, half):
 # The capture's depth camera: exact planar faces (issue 18)
 
 _MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
+#: More of the image than this under meshes' bounding boxes, and the frame is cast by
+#: mj_multiRay alone (its threads; the faces would save little).
+_MESH_SHARE_LIMIT = 0.5
 
 
 def face_caster_for(model, data, spec: KinectSpec):
     """A :class:`FaceCaster` of a scene's compiled model, or None when it cannot cast it.
 
     Castable: static geoms (body 0) that are boxes and finite or infinite planes, in any
-    orientation, and cylinders; geoms ``mj_multiRay`` skips (alpha 0) are skipped. None for a
-    mesh or any other geom type, a moving body, or a camera whose pixel rays are not separable
+    orientation, cylinders, and meshes (whose bounding box's image rectangle is left to
+    ``mj_multiRay``); geoms ``mj_multiRay`` skips (alpha 0) are skipped. None for any other geom
+    type, a moving body, or a camera whose pixel rays are not separable
     (``rays[v, u] = (x[u], y[v], -1)``, the pinhole's). ``data`` must be forwarded.
     """
     rays = spec.pixel_rays()
@@ -274,7 +287,7 @@ def face_caster_for(model, data, spec: KinectSpec):
             and np.array_equal(rays[..., 1], np.broadcast_to(ray_y[:, None], rays.shape[:2]))
             and np.all(rays[..., 2] == -1.0)):
         return None
-    faces, boxes, cylinders = [], [], []
+    faces, boxes, cylinders, meshes = [], [], [], []
     for g in range(model.ngeom):
         matid = int(model.geom_matid[g])
         alpha = model.mat_rgba[matid, 3] if matid >= 0 else model.geom_rgba[g, 3]
@@ -300,9 +313,14 @@ def face_caster_for(model, data, spec: KinectSpec):
                           mat[:, 1].copy(), size[1]))
         elif kind == _CYLINDER:
             cylinders.append((g, pos, mat, size[:2].copy()))
+        elif kind == _MESH:
+            # inside its bounding box (geom_aabb, in the geom's frame): the rays of that box's
+            # image rectangle are cast by mj_multiRay against every geom
+            aabb = np.array(model.geom_aabb[g], dtype=np.float64)
+            meshes.append((pos + mat @ aabb[:3], mat, aabb[3:].copy()))
         else:
             return None
-    return FaceCaster(spec, faces, boxes, cylinders, model=model, data=data)
+    return FaceCaster(spec, faces, boxes, cylinders, model=model, data=data, meshes=meshes)
 
 
 def _mat_vec(mat: np.ndarray, vec) -> np.ndarray:
@@ -330,9 +348,12 @@ class FaceCaster:
       frame as :class:`sim.render.RayCaster` turns it); cylinders are cast with MuJoCo's
       closed form (``ray_cylinder``) over the rays of their bounding box's rectangle.
 
-    Where two faces are hit at the same depth the first geom (in model order) is kept, as
-    ``mj_multiRay`` does. :meth:`cast` returns None for a pose inside or on a box (the caller
-    then casts with ``mj_multiRay``).
+    Two kinds of rays are left to ``mj_multiRay`` (cast against every geom, so their readings
+    are its own): where a face is met at the depth of an earlier geom's face in the same plane
+    (which of the two it keeps depends on its rounding), and the rays of a mesh's bounding
+    box's image rectangle (a polygon obstacle, an outline opening's floor slab). :meth:`cast`
+    returns None for a pose inside or on a box, or with more than :data:`_MESH_SHARE_LIMIT` of
+    the image under meshes' boxes (the caller then casts every ray with ``mj_multiRay``).
 
     Parameters
     ----------
@@ -342,12 +363,22 @@ class FaceCaster:
         World frame; a half-length of 0 is unbounded (a plane's ``size`` 0). In geom order.
     boxes : list of (centre (3,), rotation (3, 3), half-sizes (3,))
     cylinders : list of (geom id, centre (3,), rotation (3, 3), (radius, half-height))
+    model, data : mujoco.MjModel, mujoco.MjData, optional
+        For the rays left to ``mj_multiRay`` (without them, ties are not resolved as
+        ``mj_multiRay`` resolves them, and meshes are not allowed).
+    meshes : list of (centre (3,), rotation (3, 3), half-sizes (3,))
+        The meshes' bounding boxes, world.
     """
 
     def __init__(self, spec: KinectSpec, faces, boxes, cylinders, *, model=None,
-                 data=None) -> None:
+                 data=None, meshes=()) -> None:
         self.spec = spec
         self._model, self._data = model, data
+        if meshes and model is None:
+            raise ValueError("a FaceCaster with meshes needs the model and data")
+        # (centre, rotation, half-sizes) of each mesh's bounding box, world: its corners
+        self._mesh_corners = [np.asarray(c, float) + (_SIGNS * np.asarray(h, float))
+                              @ np.asarray(m, float).T for c, m, h in meshes]
         rays = spec.pixel_rays()
         self._ray_x = np.ascontiguousarray(rays[0, :, 0])           # (W,)
         self._ray_y = np.ascontiguousarray(rays[:, 0, 1])           # (H,)
@@ -383,7 +414,7 @@ class FaceCaster:
 
     def cast(self, pose, *, with_normals: bool = False):
         """Depth from ``pose`` (as :meth:`sim.render.RayCaster.cast`), or None for a pose
-        inside or on a box.
+        inside or on a box or a frame mostly under meshes' boxes (see the class docstring).
 
         Returns
         -------
@@ -405,6 +436,13 @@ class FaceCaster:
         best = np.full((height, width), np.inf)
         label = np.full((height, width), -1, dtype=np.int32)   # face index, cylinders after
         tied = np.zeros((height, width), dtype=bool) if self._model is not None else None
+        for corners in self._mesh_corners:      # left to mj_multiRay (the mesh's faces)
+            window = self._box_window(corners, rotation, origin)
+            if window is not None:
+                v0, v1, u0, u1 = window
+                tied[v0:v1, u0:u1] = True
+        if self._mesh_corners and np.count_nonzero(tied) > _MESH_SHARE_LIMIT * tied.size:
+            return None                 # mostly mesh (a floor slab): mj_multiRay casts it all
         ray_x, ray_y = self._ray_x, self._ray_y
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for f, (_, normal, centre, edge1, half1, edge2, half2) in enumerate(self._faces):
@@ -514,14 +552,11 @@ class FaceCaster:
             return None
         return v0, v1, u0, u1
 
-    def _cast_cylinder(self, c, pos, mat, size, rotation, origin, best, label, with_normals):
-        """MuJoCo's ``ray_cylinder`` over the rays of the cylinder's window; updates ``best``
-        and ``label`` in place; returns ``(window mask (H, W), world normals (n, 3))`` of
-        the rays it hit, or None."""
-        from sim.render import _rotate_rows
-
+    def _box_window(self, corners, rotation, origin):
+        """``(v0, v1, u0, u1)``: the image rectangle of a box's corners (8, 3), world (its part
+        at least ``_NEAR_M`` in front of the camera), or None."""
         spec = self.spec
-        cam = (self._cylinder_corners[c] - origin) @ rotation
+        cam = (corners - origin) @ rotation
         depth = -cam[:, 2]
         da, db = depth[_EDGES[:, 0]], depth[_EDGES[:, 1]]
         crossing = (da - _NEAR_M) * (db - _NEAR_M) < 0
@@ -537,6 +572,18 @@ class FaceCaster:
         v0, v1 = max(0, math.floor(v.min()) - 1), min(spec.height, math.ceil(v.max()) + 2)
         if u0 >= u1 or v0 >= v1:
             return None
+        return v0, v1, u0, u1
+
+    def _cast_cylinder(self, c, pos, mat, size, rotation, origin, best, label, with_normals):
+        """MuJoCo's ``ray_cylinder`` over the rays of the cylinder's window; updates ``best``
+        and ``label`` in place; returns ``(window mask (H, W), world normals (n, 3))`` of
+        the rays it hit, or None."""
+        from sim.render import _rotate_rows
+
+        window = self._box_window(self._cylinder_corners[c], rotation, origin)
+        if window is None:
+            return None
+        v0, v1, u0, u1 = window
         shape = (v1 - v0, u1 - u0)
         vec = _rotate_rows(self._unit_rays[v0:v1, u0:u1].reshape(-1, 3), rotation)
         # ray_map: the origin and the directions in the cylinder's frame
