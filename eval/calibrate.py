@@ -31,6 +31,17 @@ Measured (keys of the returned dict):
 ``normal_error_deg`` / ``height_error_cm``
     With poses: the angle of the fitted floor's normal to the world up, and the plane's distance
     from the sensor minus the pose's height (median, max / mean, worst).
+``disparity_plane_px``
+    With poses: per frame, the plane ``offset + tilt_x x + tilt_y y`` fitted to the plane
+    pixels' disparity residual against the floor the pose puts there (``x``, ``y`` about -1 to
+    1 across the image); the mean and sd over the frames of each coefficient, pixels
+    (:class:`kinect_model.noise.FrameTilt`). Not one of the issue's statistics: it is what the
+    per-frame tilt starts from.
+``normal_error_camera_deg``
+    With poses: the fitted floor normal's error along the camera's x and y axes (mean and sd
+    over the frames, degrees), the sd of the height error, and the gains of the per-frame
+    tilt on them (degrees, cm per pixel of disparity): the per-frame tilt's mean is fitted
+    to the mean errors.
 ``within_1p5cm_2p5_3p5``
     Share of the plane pixels at depth 2.5-3.5 m within 1.5 cm of their frame's plane.
 ``sd_mm``
@@ -348,6 +359,51 @@ def _edge_zone(depth: np.ndarray) -> np.ndarray:
     return np.isfinite(low) & (high > 1.1 * low)
 
 
+def _tilt_jacobian(normal: np.ndarray, height_m: float, fb: float, spec) -> np.ndarray:
+    """How a disparity offset ``c`` and tilts ``tilt_x``, ``tilt_y`` (pixels;
+    :class:`kinect_model.noise.FrameTilt`) move a floor's fitted height (cm) and its normal's
+    x and y components (degrees, camera frame), (3, 3): rows height, normal x, normal y;
+    columns ``c``, ``tilt_x``, ``tilt_y``.
+
+    The floor ``n . X + D = 0`` (``n`` unit, towards the sensor, ``D`` the camera's height)
+    has disparity ``-f b (n . r) / D`` at the ray ``r = (x', y', 1)``; adding ``e g . r``
+    (``g`` = ``e_z`` for the offset, ``e_x`` for ``tilt_x`` with ``e = tilt_x (fx / (W / 2))
+    D / (f b)``, ``e_y`` likewise) gives the plane of normal ``n - e g`` (unnormalised), so to
+    first order the normal moves by ``-e (g - (g . n) n)`` and the height by ``D e (g . n)``.
+    """
+    scales = (height_m / fb, spec.fx / (spec.width / 2.0) * height_m / fb,
+              spec.fy / (spec.height / 2.0) * height_m / fb)
+    jacobian = np.zeros((3, 3))
+    for column, (axis, scale) in enumerate(zip((2, 0, 1), scales)):
+        g = np.zeros(3)
+        g[axis] = 1.0
+        along = float(g @ normal)
+        turn = -scale * (g - along * normal)
+        jacobian[:, column] = (100.0 * height_m * scale * along, math.degrees(turn[0]),
+                               math.degrees(turn[1]))
+    return jacobian
+
+
+def _disparity_plane(depth: np.ndarray, on_plane: np.ndarray, true_abcd: np.ndarray,
+                     rays: np.ndarray, fb: float, spec) -> tuple[float, float, float] | None:
+    """The plane ``offset + tilt_x x + tilt_y y`` (pixels; ``x = (u - cx) / (W / 2)``,
+    ``y = (v - cy) / (H / 2)``) least-squares fitted to the disparity residual ``f b / z -
+    f b / z_true`` of the plane pixels, ``z_true`` the depth of the plane the pose puts there
+    (:class:`kinect_model.noise.FrameTilt`'s parameters, per frame), or None with fewer than
+    500 pixels."""
+    z_true = _plane_depth(true_abcd, rays)
+    ok = on_plane & (z_true > 0)
+    if ok.sum() < 500:
+        return None
+    v, u = np.nonzero(ok)
+    x = (u - spec.cx) / (spec.width / 2.0)
+    y = (v - spec.cy) / (spec.height / 2.0)
+    residual = fb / depth[ok] - fb / z_true[ok]
+    design = np.column_stack([np.ones(x.size), x, y])
+    coefficients, *_ = np.linalg.lstsq(design, residual, rcond=None)
+    return tuple(float(c) for c in coefficients)
+
+
 # --------------------------------------------------------------------------------------------
 # The statistics
 
@@ -403,6 +459,7 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
     rho2 = image_radius2(spec)
     highpass = []
     normal_errors, height_errors, fitted = [], [], []
+    disparity_planes, camera_errors, jacobians = [], [], []
     edge_total = edge_invalid = 0
     levels = []
     max_lag = 8
@@ -451,6 +508,18 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
             up = frames.world_up
             normal_errors.append(math.degrees(math.acos(min(1.0, abs(float(normal_world @ up))))))
             height_errors.append(100.0 * (abcd[3] - float(t @ up)))
+            true_normal = rotation.T @ up                      # optical frame, to the sensor
+            coefficients = _disparity_plane(depth, on_plane, np.array(
+                [*true_normal, float(t @ up)]), rays, fb, spec)
+            if coefficients is not None:
+                disparity_planes.append(coefficients)
+            # the fitted normal's error along the camera's x and y (radians, small angles):
+            # what a disparity tilt along the image's x and y turns the floor by
+            towards = abcd[:3] if abcd[3] >= 0 else -abcd[:3]
+            camera_errors.append((float(towards[0] - true_normal[0]),
+                                  float(towards[1] - true_normal[1]), float(t @ up),
+                                  *(float(v) for v in true_normal)))
+            jacobians.append(_tilt_jacobian(true_normal, float(t @ up), fb, spec))
 
     out: dict = {"n_frames": len(frames.depths), "n_frames_with_plane":
                  sum(p is not None for p in fitted), "planes": fitted, "border": widths,
@@ -538,6 +607,25 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
         out["height_error_cm"] = {"mean": float(np.mean(height_errors)),
                                   "worst": float(np.max(np.abs(height_errors))),
                                   "per_frame": [float(v) for v in height_errors]}
+    if len(disparity_planes) >= 3:
+        planes_px = np.array(disparity_planes)
+        out["disparity_plane_px"] = {
+            key: {"mean": float(planes_px[:, i].mean()), "sd": float(planes_px[:, i].std())}
+            for i, key in enumerate(("offset", "tilt_x", "tilt_y"))}
+        out["disparity_plane_px"]["per_frame"] = [[float(v) for v in row] for row in planes_px]
+    if len(camera_errors) >= 3:
+        errors = np.array(camera_errors)
+        heights = np.array(height_errors)
+        jacobian = np.mean(jacobians, axis=0)
+        out["normal_error_camera_deg"] = {
+            "x": {"mean": math.degrees(errors[:, 0].mean()),
+                  "sd": math.degrees(errors[:, 0].std())},
+            "y": {"mean": math.degrees(errors[:, 1].mean()),
+                  "sd": math.degrees(errors[:, 1].std())},
+            "height_cm_sd": float(heights.std()),
+            "jacobian": [[float(v) for v in row] for row in jacobian],
+            "gain_deg_per_px": {
+                "x": float(jacobian[1, 1]), "y": float(jacobian[2, 2]),                "offset_cm": float(jacobian[0, 0])}}
     out["curves"] = {
         "sd_vs_depth": sd_curve,
         "autocorrelation_rows": auto["rows"], "autocorrelation_columns": auto["columns"],
@@ -825,6 +913,14 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
     noise = replace(noise, border=border, dropout=dropout,
                     pattern=replace(noise.pattern, bowl_px=fitted["bowl_px"],
                                     band_px=max(fitted["band_px"], 0.0)))
+    if noise.tilt is not None and "disparity_plane_px" in real:
+        # the per-frame tilt's first guess: the real frames' own spread (then the simulation
+        # takes out what the other parts add to it) about no mean tilt (the pattern's bowl
+        # tilts the floor's part of the image too; the rounds fit the mean with the offset)
+        measured = real["disparity_plane_px"]
+        noise = replace(noise, tilt=replace(
+            noise.tilt, offset_sd_px=measured["offset"]["sd"],
+            tilt_x_sd_px=measured["tilt_x"]["sd"], tilt_y_sd_px=measured["tilt_y"]["sd"]))
     if simulate is None:
         def simulate(model):
             return plane_replica_frames(frames, planes, model, seed=seed)
@@ -858,13 +954,13 @@ def _replica_planes(frames: RealFrames, fitted: list) -> list:
 
 def default_start():
     """The first guess of the calibration: Nguyen's fit with correlated error, edge-only
-    lateral noise, gradual dropout, a zero pattern, no border."""
+    lateral noise, gradual dropout, a zero pattern, no per-frame tilt, no border."""
     from kinect_model.noise import (CorrelatedAxialNoise, EdgeLateralNoise, FixedPattern,
-                                    GradualDropout, KinectNoise, RegistrationBorder)
+                                    FrameTilt, GradualDropout, KinectNoise, RegistrationBorder)
 
     return KinectNoise(lateral=EdgeLateralNoise(), dropout=GradualDropout(),
                        axial=CorrelatedAxialNoise(), pattern=FixedPattern(),
-                       border=RegistrationBorder())
+                       border=RegistrationBorder(), tilt=FrameTilt())
 
 
 def _update(noise, real: dict, sim: dict, history: list):
@@ -902,7 +998,17 @@ def _update(noise, real: dict, sim: dict, history: list):
         r_pattern = float(np.clip(r_pattern, 0.5, 2.0))
         pattern = replace(pattern, bowl_px=pattern.bowl_px * r_pattern,
                           band_px=pattern.band_px * r_pattern)
-    if "height_error_cm" in real and "height_error_cm" in sim:
+    tilt = noise.tilt
+    joint = tilt is not None and all(key in stats for key in ("normal_error_camera_deg",
+                                                              "disparity_plane_px")
+                                     for stats in (real, sim))
+    if joint:
+        offset_step, tilt_x_step, tilt_y_step = _offset_and_tilt_step(real, sim)
+        pattern = replace(pattern, offset_px=float(pattern.offset_px + offset_step))
+        tilt = replace(tilt, tilt_x_px=float(tilt.tilt_x_px + tilt_x_step),
+                       tilt_y_px=float(tilt.tilt_y_px + tilt_y_step),
+                       **_tilt_update(tilt, real, sim))
+    elif "height_error_cm" in real and "height_error_cm" in sim:
         error = (sim["height_error_cm"]["mean"] - real["height_error_cm"]["mean"]) / 100.0
         history.append((pattern.offset_px, sim["height_error_cm"]["mean"]))
         if len(history) >= 2 and abs(history[-1][0] - history[-2][0]) > 1e-6:
@@ -928,7 +1034,46 @@ def _update(noise, real: dict, sim: dict, history: list):
         if ratio is not None:
             dropout = replace(dropout, edge_probability=float(np.clip(
                 dropout.edge_probability * ratio, 0.0, 1.0)))
-    return replace(noise, axial=axial, pattern=pattern, dropout=dropout)
+    return replace(noise, axial=axial, pattern=pattern, dropout=dropout, tilt=tilt)
+
+
+def _tilt_update(tilt, real: dict, sim: dict) -> dict:
+    """The per-frame tilt's spread (:func:`measure_statistics`'s ``disparity_plane_px`` of the
+    real and the simulated frames), fitted in the sensor's own terms: each variance (the
+    offset's, the tilts') moves by the real less the simulated variance of the per-frame
+    disparity plane (the other parts' share of the simulated spread, e.g. the fit's own
+    scatter under correlated noise, stays), floored at 0.
+
+    The floor normal's own frame-to-frame spread is not fitted: on the TUM sample it asks for
+    about twice the disparity tilt the real frames show, with height errors the real frames do
+    not have, so part of it is the motion capture's (README, issue 18). The means are fitted
+    with the pattern's offset (:func:`_offset_and_tilt_step`).
+    """
+    out = {}
+    for key, field in (("offset", "offset_sd_px"), ("tilt_x", "tilt_x_sd_px"),
+                       ("tilt_y", "tilt_y_sd_px")):
+        variance = (getattr(tilt, field) ** 2 + real["disparity_plane_px"][key]["sd"] ** 2
+                    - sim["disparity_plane_px"][key]["sd"] ** 2)
+        out[field] = float(math.sqrt(max(variance, 0.0)))
+    return out
+
+
+#: The share of the Newton step :func:`_offset_and_tilt_step` takes.
+_JOINT_STEP = 1.0
+
+
+def _offset_and_tilt_step(real: dict, sim: dict) -> np.ndarray:
+    """The step of the pattern's disparity offset and the mean tilts (pixels) that moves the
+    simulated floor's mean height error and mean normal error along the camera's x and y to
+    the real ones, by the geometry's Jacobian (:func:`_tilt_jacobian`): the three move
+    together (a tilt along y moves the height, the offset turns the normal), so one Newton
+    step for all three, half a step so the pattern's and the dropout's changes of the same
+    round do not make it overshoot."""
+    r, m = real["normal_error_camera_deg"], sim["normal_error_camera_deg"]
+    misfit = np.array([real["height_error_cm"]["mean"] - sim["height_error_cm"]["mean"],
+                       r["x"]["mean"] - m["x"]["mean"], r["y"]["mean"] - m["y"]["mean"]])
+    step = np.linalg.solve(np.array(r["jacobian"]), misfit)
+    return np.clip(_JOINT_STEP * step, -0.5, 0.5)
 
 
 def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
@@ -966,11 +1111,15 @@ def _dropout_shift(dropout, real: dict, sim: dict) -> dict:
         r, m = (real.get(key) or [None] * 5)[index], (sim.get(key) or [None] * 5)[index]
         if r is None or m is None or r["invalid"] is None or m["invalid"] is None:
             continue
-        p = 1.0 / (1.0 + math.exp(-(centre - getattr(dropout, field)) / width))
+        # the logistic through tanh: no overflow for a 50 % point far from the bin
+        p = 0.5 * (1.0 + math.tanh(0.5 * (centre - getattr(dropout, field)) / width))
         # d share / d centre (at most; the ceiling scales the curve's height)
         slope = max(height * p * (1 - p) / width, 0.02 / width)
         step = (m["invalid"] - r["invalid"]) / slope
-        out[field] = float(getattr(dropout, field) + np.clip(step, -3 * width, 3 * width))
+        # within the model's bounds (a bin the curve barely reaches gives a flat slope)
+        out[field] = float(np.clip(getattr(dropout, field) + np.clip(step, -3 * width,
+                                                                     3 * width),
+                                   0.0, 180.0 if field == "incidence50_deg" else 1e3))
     return out
 
 

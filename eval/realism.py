@@ -35,9 +35,20 @@ from eval.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
 from eval.calibrate import (RealFrames, _replica_planes, load_frames, measure_statistics,
                             plane_replica_frames, real_occluders, summary_row_values)
 
-__all__ = ["TUM_CABINET", "REPLICAS", "tum_cabinet_scene", "ReplicaViews", "render_replica",
+__all__ = ["TUM_CABINET", "REPLICAS", "REALISM_FOLDER", "tum_cabinet_scene", "ReplicaViews", "render_replica",
            "run_realism",
            "check_targets", "report_markdown"]
+
+def _realism_kind():
+    from eval.outputs import OutputKind
+
+    return OutputKind("realism folder", "realism.json",
+                      ("realism.json", "realism.md", "realism.png", "pipeline_*/*", "sim_*/*"))
+
+
+#: What a realism folder holds (the output rule, :mod:`eval.outputs`): ``--out`` is replaced
+#: only if it is one (or with ``--force``), never if it holds the real frames.
+REALISM_FOLDER = _realism_kind()
 
 #: The replicas :func:`run_realism` knows (``auto``: ``tum-cabinet`` for a folder named
 #: ``tum_fr3_cabinet``, else ``plane``).
@@ -218,7 +229,7 @@ def run_realism(real_dir: str | Path, out_dir: str | Path, *,
                 noises: tuple[str, ...] = ("kinect-v1-real", "kinect"),
                 replica: str = "auto", seed: int = 0, backend: str = "raycast",
                 pipeline: bool = False, tolerance: float | None = None,
-                load_options: dict | None = None, progress=None) -> dict:
+                load_options: dict | None = None, progress=None, force: bool = False) -> dict:
     """Measure real and simulated frames side by side; write the table and the figure.
 
     Parameters
@@ -241,6 +252,10 @@ def run_realism(real_dir: str | Path, out_dir: str | Path, *,
         Keywords of :func:`eval.calibrate.load_frames` (``layout``, ``depth_scale``, ...).
     progress : callable(str), optional
         Told what is being done.
+    force : bool
+        Replace ``out_dir`` even if it is not an earlier realism folder (``realism.json`` and
+        only the files this writes). ``real_dir`` is never replaced, and the folder is built
+        beside ``out_dir`` and swapped in whole (:func:`eval.outputs.building_run_dir`).
 
     Returns
     -------
@@ -255,8 +270,13 @@ def run_realism(real_dir: str | Path, out_dir: str | Path, *,
     if not noises:
         raise ValueError("noises must name at least one noise model")
     models = {name: noise_from_name(name) for name in noises}
+    from eval.outputs import building_run_dir, check_output_dir
+
     say = progress or (lambda text: None)
     real_path = Path(real_dir)
+    target = Path(out_dir)
+    # refused before any work: never the real frames' folder, never a folder of other files
+    check_output_dir(target, REALISM_FOLDER, inputs=(real_path,), force=force)
     frames = load_frames(real_path, **(load_options or {}))
     cabinet = real_path.resolve().name == "tum_fr3_cabinet"
     if replica == "auto":
@@ -264,8 +284,14 @@ def run_realism(real_dir: str | Path, out_dir: str | Path, *,
     if replica == "tum-cabinet" and (frames.poses is None or frames.world_up is None):
         raise ValueError(f"{real_path}: the tum-cabinet replica needs poses with a known up")
     tolerance = (0.2 if cabinet else 0.3) if tolerance is None else float(tolerance)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with building_run_dir(target, REALISM_FOLDER, inputs=(real_path,), force=force) as out:
+        return _run_realism(frames, real_path, out, target, models, noises, replica, seed,
+                            backend, pipeline, tolerance, say)
+
+
+def _run_realism(frames, real_path, out, target, models, noises, replica, seed, backend,
+                 pipeline, tolerance, say) -> dict:
+    """:func:`run_realism`'s work, written into ``out`` (swapped in at ``target``)."""
     say(f"measuring {len(frames.depths)} real frames")
     real = measure_statistics(frames, rng=seed)
     planes = _replica_planes(frames, real["planes"])
@@ -294,7 +320,7 @@ def run_realism(real_dir: str | Path, out_dir: str | Path, *,
         "tolerance": tolerance, "noises": list(noises),
         "real": _public(real), "sim": {n: _public(s) for n, s in sims.items()},
         "targets": {n: check_targets(real, s, tolerance=tolerance) for n, s in sims.items()},
-        "figure": str(out / "realism.png"),
+        "figure": str(target / "realism.png"),
     }
     if pipeline:
         summary["pipeline"] = _pipeline(real_path, frames, simulated, out, seed, say)

@@ -55,7 +55,7 @@ from kinect_model.spec import KINECT_V1, KinectSpec
 __all__ = ["NoiseModel", "NoNoise", "GaussianNoise", "AxialNoise", "LateralNoise",
            "DisparityQuantisation", "ProjectorShadow", "Dropout", "ComposedNoise", "KinectNoise",
            "CorrelatedAxialNoise", "EdgeLateralNoise", "GradualDropout", "FixedPattern",
-           "FilledShadow",
+           "FilledShadow", "FrameTilt",
            "RegistrationBorder", "correlated_field", "fixed_pattern_px", "image_radius2",
            "incidence_angle", "axial_sigma", "lateral_sigma_px", "quantisation_step",
            "noise_from_name", "noise_from_dict", "NOISE_MODELS", "NOISE_PRESETS",
@@ -600,20 +600,34 @@ def depth_edges(depth: np.ndarray, jump_ratio: float) -> np.ndarray:
     -------
     edge : (H, W) bool, False where ``depth == 0``
     """
-    depth = np.asarray(depth, dtype=np.float64)
-    # each pair of 4-neighbours once: |a - b| is the same seen from either side, the threshold
-    # is the centre's (outside the image the neighbour is the pixel itself: never an edge)
-    missing = depth <= 0
-    limit = jump_ratio * depth
-    edge = np.zeros(depth.shape, dtype=bool)
-    for axis in (0, 1):
-        head = (slice(None, -1), slice(None)) if axis == 0 else (slice(None), slice(None, -1))
-        tail = (slice(1, None), slice(None)) if axis == 0 else (slice(None), slice(1, None))
-        jump = np.abs(depth[tail] - depth[head])
-        edge[head] |= missing[tail] | (jump > limit[head])
-        edge[tail] |= missing[head] | (jump > limit[tail])
-    edge &= depth > 0
-    return edge
+    depth = np.ascontiguousarray(depth, dtype=np.float64)
+    height, width = depth.shape
+    # each pair of 4-neighbours once, on the flattened image (contiguous, several times faster
+    # than 2-D slices): |a - b| is the same seen from either side, the threshold is the
+    # centre's; outside the image the neighbour is the pixel itself (never an edge), and the
+    # last pixel of a row is no neighbour of the next row's first
+    flat = depth.ravel()
+    missing = flat <= 0
+    limit = flat * jump_ratio
+    edge = np.zeros(flat.size, dtype=bool)
+    jump = np.empty(flat.size)
+    big = np.empty(flat.size, dtype=bool)
+    for step, along_row in ((width, False), (1, True)):   # the pixel below, to the right
+        n = flat.size - step
+        if n <= 0:
+            continue
+        gap, flag = jump[:n], big[:n]
+        np.subtract(flat[step:], flat[:n], out=gap)
+        np.abs(gap, out=gap)
+        for centre, other in ((slice(0, n), slice(step, None)), (slice(step, None),
+                                                                  slice(0, n))):
+            np.greater(gap, limit[centre], out=flag)
+            flag |= missing[other]
+            if along_row:
+                flag[width - 1::width] = False
+            edge[centre] |= flag
+    edge &= ~missing
+    return edge.reshape(height, width)
 
 
 # --------------------------------------------------------------------------------------------
@@ -641,20 +655,35 @@ def correlated_field(white: np.ndarray, row_length_px: float,
     -------
     field : (H, W) float64
     """
-    from scipy.signal import lfilter
-
     field = np.array(white, dtype=np.float64)
-    for transpose, length in ((False, row_length_px), (True, column_length_px)):
-        if length <= 0:
-            continue
-        a = math.exp(-1.0 / length)
-        gain = math.sqrt(1.0 - a * a)
-        # filter along the last axis of a contiguous array (the fast direction)
-        work = np.ascontiguousarray(field.T) if transpose else field
-        work[:, 0] /= gain                 # the first sample already has the stationary variance
-        work = lfilter([gain], [1.0, -a], work, axis=1)
-        field = np.ascontiguousarray(work.T) if transpose else work
+    if row_length_px > 0:
+        # along a row: the recursion runs over the columns, the first axis of the transpose
+        work = np.ascontiguousarray(field.T)
+        _ar1_along_first_axis(work, row_length_px)
+        field = np.ascontiguousarray(work.T)
+    if column_length_px > 0:
+        _ar1_along_first_axis(field, column_length_px)
     return field
+
+
+def _ar1_along_first_axis(work: np.ndarray, length: float) -> None:
+    """In place, the stationary first-order recursion ``y[0] = x[0]``, ``y[n] = a y[n-1] +
+    g x[n]`` (``a = exp(-1 / length)``, ``g = sqrt(1 - a^2)``) along axis 0 of a C-contiguous
+    (N, M) float64 array, every column at once.
+
+    The same arithmetic, in the same order, as ``scipy.signal.lfilter([g], [1, -a])`` on the
+    first sample divided by ``g`` (so the bytes are those of the lfilter version this
+    replaces), without importing ``scipy.signal`` (about 1.3 s on first use); one vector
+    operation of length M per step, N steps.
+    """
+    a = math.exp(-1.0 / length)
+    gain = math.sqrt(1.0 - a * a)
+    work[0] /= gain                   # the first sample already has the stationary variance
+    work *= gain
+    previous = np.empty(work.shape[1])
+    for n in range(1, work.shape[0]):
+        np.multiply(work[n - 1], a, out=previous)
+        work[n] += previous
 
 
 @dataclass(frozen=True)
@@ -711,10 +740,25 @@ class CorrelatedAxialNoise(AxialNoise):
     def effective_sigma(self, z: np.ndarray, theta: np.ndarray, spec: KinectSpec) -> np.ndarray:
         """The error's standard deviation (metres) this model adds at depth ``z`` (metres) and
         incidence ``theta`` (radians): ``scale * sigma_z``, less the quantisation's share."""
-        sigma = self.scale * self.sigma(z, theta)
+        sigma = self.sigma(z, theta)
+        if sigma.ndim == 0:
+            sigma = self.scale * sigma
+            if self.deduct_quantisation:
+                step = quantisation_step(z, spec, step_px=self.step_px)
+                sigma = np.sqrt(np.maximum(sigma * sigma - step * step / 12.0, 0.0))
+            return sigma
+        # in place: sqrt(max((scale sigma)^2 - (z^2 step / (f b))^2 / 12, 0))
+        if self.scale != 1.0:
+            sigma *= self.scale
         if self.deduct_quantisation:
-            step = quantisation_step(z, spec, step_px=self.step_px)
-            sigma = np.sqrt(np.maximum(sigma * sigma - step * step / 12.0, 0.0))
+            np.square(sigma, out=sigma)
+            step = np.square(z)
+            step *= self.step_px / (spec.fx * spec.baseline_m)
+            np.square(step, out=step)
+            step /= 12.0
+            sigma -= step
+            np.maximum(sigma, 0.0, out=sigma)
+            np.sqrt(sigma, out=sigma)
         return sigma
 
     def _perturb(self, depth, valid, rng, frame):
@@ -726,9 +770,9 @@ class CorrelatedAxialNoise(AxialNoise):
             error *= math.sqrt(1.0 - self.white_share)
             error += math.sqrt(self.white_share) * rng.standard_normal(depth.shape)
         error *= self.effective_sigma(depth, frame.theta, frame.spec)
-        noisy = depth + error
-        noisy[~valid] = 0.0
-        return noisy
+        error += depth
+        error[~valid] = 0.0
+        return error
 
 
 @dataclass(frozen=True)
@@ -740,6 +784,10 @@ class EdgeLateralNoise(LateralNoise):
     moves the edges of surfaces. Here a pixel reads its neighbour only when a depth edge
     (:func:`depth_edges`: a jump above ``edge_jump_ratio`` of the depth, or a missing neighbour)
     lies within ``reach_px`` pixels. Needs ``normals``.
+
+    Two uniforms are drawn for every pixel (the stream does not depend on the scene) and made
+    standard normal by Box-Muller where an edge is near (until session 5: two normal draws
+    per pixel; the same law, other bytes).
 
     Parameters
     ----------
@@ -762,7 +810,10 @@ class EdgeLateralNoise(LateralNoise):
 
     def _perturb(self, depth, valid, rng, frame):
         height, width = depth.shape
-        draw = rng.standard_normal((2, height, width))       # as LateralNoise: every pixel
+        # two uniforms per pixel, whatever the scene (the stream does not depend on it), made
+        # standard normal by Box-Muller only where an edge is near: a normal draw for every
+        # pixel cost 3/4 of this model's time
+        draw = rng.random((2, height, width))
         edge = depth_edges(depth, self.edge_jump_ratio)
         # missing readings next to a reading are edges too (a silhouette's far side)
         edge |= ~valid & _dilate(valid, 1)
@@ -770,13 +821,32 @@ class EdgeLateralNoise(LateralNoise):
         rows, cols = np.nonzero(near)
         if rows.size == 0:
             return depth
-        theta = frame.theta[rows, cols] if frame.normals is not None else np.zeros(rows.size)
+        radius = np.sqrt(-2.0 * np.log1p(-draw[0, rows, cols]))     # 1 - u in (0, 1]
+        angle = (2.0 * math.pi) * draw[1, rows, cols]
+        theta = (_incidence_at(frame, rows, cols) if frame.normals is not None
+                 else np.zeros(rows.size))
         sigma = self.sigma_px(np.where(valid[rows, cols], theta, 0.0))
-        src_rows = np.clip(rows + np.rint(sigma * draw[0, rows, cols]), 0, height - 1)
-        src_cols = np.clip(cols + np.rint(sigma * draw[1, rows, cols]), 0, width - 1)
+        sigma *= radius
+        src_rows = np.clip(rows + np.rint(sigma * np.cos(angle)), 0, height - 1)
+        src_cols = np.clip(cols + np.rint(sigma * np.sin(angle)), 0, width - 1)
         out = depth.copy()
         out[rows, cols] = depth[src_rows.astype(np.intp), src_cols.astype(np.intp)]
         return out
+
+
+def _incidence_at(frame: _Frame, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The incidence angle (radians) at the pixels ``(rows, cols)`` only, (n,) float64: the
+    frame's whole image if it was computed already, else these pixels' own (the same formula
+    as :func:`incidence_angle`)."""
+    if frame._theta is not None:
+        return frame._theta[rows, cols]
+    rx, ry, rz, ray_length = _ray_components(frame.spec)
+    normals = frame.normals[rows, cols]
+    length = np.sqrt(np.einsum("ij,ij->i", normals, normals)) * ray_length[rows, cols]
+    dot = np.abs(normals[:, 0] * rx[rows, cols] + normals[:, 1] * ry[rows, cols]
+                 + normals[:, 2] * rz[rows, cols])
+    cos = np.divide(dot, length, out=np.zeros_like(dot), where=length > 0)
+    return np.arccos(np.clip(cos, 0.0, 1.0))
 
 
 def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
@@ -798,9 +868,20 @@ def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
 
 
 def _logistic(x: np.ndarray) -> np.ndarray:
-    from scipy.special import expit
+    """``1 / (1 + exp(-x))``, float64 (a new array), 0 without a warning where ``exp(-x)``
+    overflows; numpy only (``scipy.special`` costs about 0.3 s to import)."""
+    out = np.negative(np.asarray(x, dtype=np.float64))
+    with np.errstate(over="ignore"):
+        if out.ndim == 0:
+            return 1.0 / (1.0 + np.exp(out))
+        np.exp(out, out=out)
+    out += 1.0
+    return np.reciprocal(out, out=out)
 
-    return expit(x)
+
+#: ``1 + exp(-x)`` is exactly 1.0 in float64 from here up (``exp(-37) < 2^-53``), so the
+#: logistic is exactly 1 and a factor of it can be left out.
+_LOGISTIC_ONE = 37.0
 
 
 @dataclass(frozen=True)
@@ -822,6 +903,11 @@ class GradualDropout(Dropout):
     (0-4 % in the middle, 27 % beyond ``rho2`` 0.6 on the TUM floor below 60 deg). The corner
     term is off with ``corner50 = None`` (the default), the ceiling with 1; both then give the
     same draws and the same bytes as before they existed.
+
+    One uniform per pixel decides a reading's fate: it is kept when the draw is below the
+    product of the gradual chance and, at a depth edge, ``1 - edge_probability`` (the two
+    losses are independent). Until session 5 each loss had its own draw: the same law, other
+    bytes.
 
     Parameters
     ----------
@@ -879,27 +965,44 @@ class GradualDropout(Dropout):
         argument. ``rho2`` is needed only with ``corner50`` set."""
         theta = np.asarray(theta, dtype=np.float64)
         z = np.asarray(z, dtype=np.float64)
-        argument = ((math.radians(self.incidence50_deg) - theta)
-                    * (180.0 / math.pi / self.incidence_width_deg))
+        argument = np.subtract(math.radians(self.incidence50_deg), theta)
+        argument *= 180.0 / math.pi / self.incidence_width_deg
         if self.incidence_ceiling == 1.0:
             keep = _logistic(argument)
         else:
-            keep = 1.0 - self.incidence_ceiling * _logistic(-argument)
-        keep *= _logistic((self.range50_m - z) / self.range_width_m)
+            keep = _logistic(-argument)
+            keep *= -self.incidence_ceiling
+            keep += 1.0
+        # the range's factor is exactly 1 when every depth is far enough below range50_m
+        # (the shipped preset: 50 % at 28 m, every reading within 8 m)
+        if z.size and (self.range50_m - float(z.max())) / self.range_width_m < _LOGISTIC_ONE:
+            argument = np.subtract(self.range50_m, z)
+            argument /= self.range_width_m
+            keep = keep * _logistic(argument)
         if self.corner50 is not None:
             if rho2 is None:
                 raise ValueError("keep_probability needs rho2 when corner50 is set")
-            keep *= _logistic((self.corner50 - np.asarray(rho2, dtype=np.float64))
-                              / self.corner_width)
-        keep *= 1.0 - self.base_probability
+            keep = keep * _logistic((self.corner50 - np.asarray(rho2, dtype=np.float64))
+                                    / self.corner_width)
+        if self.base_probability:
+            keep = keep * (1.0 - self.base_probability)
         return keep
 
     def _perturb(self, depth, valid, rng, frame):
-        kept = Dropout._perturb(self, depth, valid, rng, frame)
+        # one uniform per pixel decides both losses: the edge's (edge_probability) and the
+        # gradual one's are independent, so a reading is kept with the product of the two
+        # chances (the same law as one draw for each, at half the draws)
         draw = rng.random(depth.shape)
         rho2 = None if self.corner50 is None else image_radius2(frame.spec)
-        keep = draw < self.keep_probability(depth, frame.theta, rho2)
-        return np.where(keep, kept, 0.0)
+        keep = self.keep_probability(depth, frame.theta, rho2)
+        if self.edge_probability > 0:
+            edge = depth_edges(depth, self.edge_jump_ratio)
+            keep[edge] *= 1.0 - self.edge_probability
+        kept = np.less(draw, keep, out=np.empty(depth.shape, dtype=bool))
+        kept &= valid
+        if self.max_incidence_deg is not None:
+            kept &= frame.theta <= math.radians(self.max_incidence_deg)
+        return np.where(kept, depth, 0.0)
 
 
 def image_radius2(spec: KinectSpec) -> np.ndarray:
@@ -1010,6 +1113,90 @@ class FixedPattern(NoiseModel):
         return np.where(ok, fb / np.where(ok, disparity, 1.0), 0.0)
 
 
+@functools.lru_cache(maxsize=8)
+def _image_xy(width: int, height: int, cx: float, cy: float) -> tuple[np.ndarray, np.ndarray]:
+    """``x = (u - cx) / (W / 2)`` (1, W) and ``y = (v - cy) / (H / 2)`` (H, 1), read-only:
+    about -1 to 1 across the image."""
+    x = ((np.arange(width, dtype=np.float64) - cx) / (width / 2.0))[None, :]
+    y = ((np.arange(height, dtype=np.float64) - cy) / (height / 2.0))[:, None]
+    x.flags.writeable = False
+    y.flags.writeable = False
+    return x, y
+
+
+@dataclass(frozen=True)
+class FrameTilt(NoiseModel):
+    """A disparity offset and tilt that change from frame to frame (issue 18).
+
+    Real frames' floor, measured against motion capture, is not off by the same small
+    rotation in every frame: fitted per frame, the disparity residual of the TUM sample's floor
+    (``d - f b / z_true``, against the floor the pose puts there) is a plane over the image
+    whose tilt has a mean of (0.11, 0.27) px and a frame-to-frame sd of 0.13-0.14 px at the
+    image's edge, and whose offset varies by 0.25 px, nearly independently from one keyframe to
+    the next (lag-1 correlation 0.0-0.2; ``floorbench calibrate``, session 5). A constant
+    :class:`FixedPattern` cannot give that spread. Part of it may be the ground truth's, not the sensor's: a constant tilt is what an error of
+    the motion capture's camera calibration gives too, and a per-frame one what a time offset
+    between the capture and the camera does on a handheld sensor; within one sequence they
+    cannot be told apart from a sensor's tilt (README, issue 18).
+
+    Each frame adds ``offset + tilt_x * x + tilt_y * y`` to the disparity ``f b / z``, with
+    ``x = (u - cx) / (W / 2)``, ``y = (v - cy) / (H / 2)`` (about -1 to 1 across the image) and
+    ``(offset, tilt_x, tilt_y) = (offset_sd_px n0, tilt_x_px + tilt_x_sd_px n1, tilt_y_px +
+    tilt_y_sd_px n2)``, ``n`` three standard normal draws from the frame's ``rng`` (always
+    three, whatever the scene or the parameters). The same seed gives the same frame; frames
+    drawn with their own seeds (``default_rng([seed, k])``) get independent tilts.
+
+    Parameters
+    ----------
+    offset_sd_px : float, pixels, >= 0
+        sd of the per-frame disparity offset (a depth-scale change: ``dz = -z^2 dd / (f b)``).
+    tilt_x_px, tilt_y_px : float, pixels
+        Mean disparity change at the image's right (bottom) edge relative to its centre.
+    tilt_x_sd_px, tilt_y_sd_px : float, pixels, >= 0
+        Their frame-to-frame sd.
+    focal_px, baseline_m : float, optional
+        ``f`` and ``b``; the spec's by default.
+    """
+
+    name: ClassVar[str] = "frame-tilt"
+    offset_sd_px: float = 0.0
+    tilt_x_px: float = 0.0
+    tilt_y_px: float = 0.0
+    tilt_x_sd_px: float = 0.0
+    tilt_y_sd_px: float = 0.0
+    focal_px: float | None = None
+    baseline_m: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("offset_sd_px", "tilt_x_sd_px", "tilt_y_sd_px"):
+            _check_number(name, getattr(self, name))
+        for name in ("tilt_x_px", "tilt_y_px"):
+            _check_number(name, getattr(self, name), low=-math.inf)
+        _check_fb_overrides(self)
+
+    def draw(self, rng) -> tuple[float, float, float]:
+        """``(offset, tilt_x, tilt_y)`` of one frame, pixels (three normal draws)."""
+        n = np.random.default_rng(rng).standard_normal(3)
+        return (self.offset_sd_px * float(n[0]),
+                self.tilt_x_px + self.tilt_x_sd_px * float(n[1]),
+                self.tilt_y_px + self.tilt_y_sd_px * float(n[2]))
+
+    def _perturb(self, depth, valid, rng, frame):
+        spec = frame.spec
+        if depth.shape != (spec.height, spec.width):
+            raise ValueError(f"depth must have shape ({spec.height}, {spec.width}) for noise "
+                             f"{self.name!r}, got {depth.shape}")
+        offset, tilt_x, tilt_y = self.draw(rng)
+        fb = _focal_times_baseline(spec, self.focal_px, self.baseline_m)
+        x, y = _image_xy(spec.width, spec.height, float(spec.cx), float(spec.cy))
+        disparity = np.divide(fb, depth, out=np.ones_like(depth), where=valid)
+        disparity += tilt_x * x
+        disparity += tilt_y * y + offset
+        ok = valid & (disparity > 0)
+        out = np.divide(fb, disparity, out=np.zeros_like(depth), where=ok)
+        return out
+
+
 @dataclass(frozen=True)
 class RegistrationBorder(NoiseModel):
     """The band along the image edges that never has a reading (depth-to-colour registration
@@ -1102,8 +1289,8 @@ class ComposedNoise(NoiseModel):
 
 @dataclass(frozen=True)
 class KinectNoise(NoiseModel):
-    """The Kinect v1: shadow, lateral noise, dropout, axial noise, fixed pattern, quantisation,
-    registration border, in that order.
+    """The Kinect v1: shadow, lateral noise, dropout, axial noise, fixed pattern, per-frame tilt,
+    quantisation, registration border, in that order.
 
     The order follows the measurement: the projector's shadow and the decoded pattern's
     position come first, then missing readings, then the depth error and the device's fixed
@@ -1123,6 +1310,8 @@ class KinectNoise(NoiseModel):
     quantisation : DisparityQuantisation or None
     pattern : FixedPattern or None
     border : RegistrationBorder or None
+    tilt : FrameTilt or None
+        The per-frame disparity offset and tilt (session 5; off in the ``kinect`` preset).
     """
 
     name: ClassVar[str] = "kinect"
@@ -1133,11 +1322,12 @@ class KinectNoise(NoiseModel):
     quantisation: DisparityQuantisation | None = DisparityQuantisation()
     pattern: FixedPattern | None = None
     border: RegistrationBorder | None = None
+    tilt: FrameTilt | None = None
 
     _PARTS: ClassVar[dict] = {}  # filled below: field -> class
     #: Parts added by issue 18; off (None) in the ``kinect`` preset and then left out of
     #: ``to_dict`` (so the old preset's capture.json is unchanged).
-    _OPTIONAL: ClassVar[tuple[str, ...]] = ("pattern", "border")
+    _OPTIONAL: ClassVar[tuple[str, ...]] = ("pattern", "border", "tilt")
 
     def __post_init__(self) -> None:
         for name, cls in self._PARTS.items():
@@ -1168,7 +1358,7 @@ class KinectNoise(NoiseModel):
 # the order parts are applied in: the pattern acts on the decoded disparity before it is
 # quantised; the border is cut last
 KinectNoise._PARTS.update(shadow=ProjectorShadow, lateral=LateralNoise, dropout=Dropout,
-                          axial=AxialNoise, pattern=FixedPattern,
+                          axial=AxialNoise, pattern=FixedPattern, tilt=FrameTilt,
                           quantisation=DisparityQuantisation, border=RegistrationBorder)
 
 
@@ -1177,7 +1367,7 @@ NOISE_MODELS: dict[str, type[NoiseModel]] = {
     cls.name: cls for cls in (NoNoise, GaussianNoise, KinectNoise, AxialNoise, LateralNoise,
                               DisparityQuantisation, ProjectorShadow, Dropout, ComposedNoise,
                               CorrelatedAxialNoise, EdgeLateralNoise, GradualDropout,
-                              FixedPattern, RegistrationBorder, FilledShadow)}
+                              FixedPattern, RegistrationBorder, FilledShadow, FrameTilt)}
 
 
 def noise_from_name(name: str, **params) -> NoiseModel:

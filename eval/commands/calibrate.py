@@ -6,6 +6,7 @@ import datetime
 from pathlib import Path
 
 from eval.commands.common import console, progress_bar
+from eval.outputs import add_force_option, check_output_file, is_json_with
 
 #: What the preset file's header says about how it was made.
 _HEADER = """Kinect v1 noise preset calibrated on real depth frames by `floorbench calibrate`.
@@ -16,6 +17,34 @@ plane fitting (mapping.ransac), then the model was fitted by simulating each fra
 replica ({replica}) at the frame's real pose and updating the parameters from the ratio of
 real to simulated statistics; border and dropout were fitted directly first. [calibration] lists the
 real and the calibrated statistics."""
+
+
+def _refuse_existing_input_files(real_dir, targets) -> None:
+    """An existing file inside the frames' folder is one of the inputs (a depth frame, the
+    poses): never overwritten, even with ``--force``."""
+    from eval.outputs import OutputError
+
+    folder = Path(real_dir).resolve()
+    for option, target in targets:
+        if target is None or not Path(target).exists():
+            continue
+        resolved = Path(target).resolve()
+        if resolved.is_relative_to(folder):
+            raise OutputError(f"{option} {str(target)!r} is a file of the input folder "
+                              f"{str(real_dir)!r}: an input is never overwritten; write "
+                              "somewhere else")
+
+
+def is_calibrated_preset(path) -> bool:
+    """Whether ``path`` is a preset this command wrote: TOML with a ``[noise]`` table and a
+    ``[calibration]`` table (the shipped ``kinect-v1-real.toml`` is one)."""
+    import tomllib
+
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+    return isinstance(data.get("noise"), dict) and isinstance(data.get("calibration"), dict)
 
 
 def _load_options(args) -> dict:
@@ -42,6 +71,11 @@ def _stats_table(stats: dict) -> dict:
     if "normal_error_deg" in stats:
         out["normal_error_deg_median"] = round(stats["normal_error_deg"]["median"], 4)
         out["height_error_cm_mean"] = round(stats["height_error_cm"]["mean"], 4)
+    planes = stats.get("disparity_plane_px")
+    if planes:
+        for key in ("offset", "tilt_x", "tilt_y"):
+            out[f"disparity_{key}_px_mean"] = round(planes[key]["mean"], 4)
+            out[f"disparity_{key}_px_sd"] = round(planes[key]["sd"], 4)
     for key in ("invalid_by_incidence", "invalid_by_range"):
         for entry in stats.get(key) or []:
             if entry["invalid"] is not None:
@@ -58,6 +92,16 @@ def run(args) -> int:
 
     if args.every < 1:
         raise ValueError(f"--every must be >= 1, got {args.every}")
+    # the output rule (eval/outputs.py), before any work: a preset replaces only an earlier
+    # preset of this command (or anything with --force), never the frames it reads
+    out = check_output_file(args.out, inputs=(args.real_dir,), force=args.force,
+                            is_previous=is_calibrated_preset)
+    json_out = None if args.json is None else check_output_file(
+        args.json, inputs=(args.real_dir,), force=args.force, what="--json",
+        is_previous=is_json_with("real", "simulated", "noise"))
+    if json_out is not None and Path(json_out).resolve() == Path(out).resolve():
+        raise ValueError(f"--json {str(args.json)!r} is the --out file: give another name")
+    _refuse_existing_input_files(args.real_dir, (("--out", out), ("--json", json_out)))
     frames = load_frames(args.real_dir, **_load_options(args))
     if args.every > 1:
         frames = replace(frames, depths=frames.depths[::args.every],
@@ -80,7 +124,7 @@ def run(args) -> int:
         noise, real, sim = calibrate_noise(frames, iterations=args.iterations, seed=args.seed,
                                            progress=update, simulate=simulate,
                                            dropout=args.dropout)
-    out = Path(args.out)
+    out = Path(out)
     header = _HEADER.format(
         source=Path(args.real_dir).name, n=len(frames.depths),
         every=f", every {args.every}th" if args.every > 1 else "",
@@ -92,8 +136,8 @@ def run(args) -> int:
                              "real": _stats_table(real), "simulated": _stats_table(sim)}}
     out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out, noise_to_toml(noise, header=header, extra=extra))
-    if args.json:
-        write_json_atomic(Path(args.json), {
+    if json_out is not None:
+        write_json_atomic(Path(json_out), {
             "real": {k: v for k, v in real.items() if not k.startswith("_")},
             "simulated": {k: v for k, v in sim.items() if not k.startswith("_")},
             "noise": noise.to_dict()})
@@ -152,12 +196,17 @@ def add_parser(sub) -> None:
                     "../shared/realdata/tum_fr3_cabinet --out "
                     "kinect_model/presets/kinect-v1-real.toml).")
     add_common_real_options(p)
-    p.add_argument("--out", required=True, help="the preset file to write (.toml)")
+    p.add_argument("--out", required=True,
+                   help="the preset file to write (.toml; replaces only an earlier preset of "
+                        "this command, or anything with --force, never an input)")
+    add_force_option(p)
     p.add_argument("--every", type=int, default=1, metavar="N",
                    help="use every Nth frame (default 1: all)")
     p.add_argument("--iterations", type=int, default=5, metavar="N",
                    help="rounds of simulate-measure-update (default 5)")
-    p.add_argument("--json", default=None, help="also write the statistics as JSON here")
+    p.add_argument("--json", default=None,
+                   help="also write the statistics as JSON here (replaces only an earlier one, "
+                        "or anything with --force)")
     p.add_argument("--replica", choices=["auto", "tum-cabinet", "plane"], default="auto",
                    help="what the model is simulated against: tum-cabinet (floor + box, "
                         "rendered), plane (each frame's plane, analytic); default auto: "

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from eval.commands.calibrate import _load_options, add_common_real_options
 from eval.commands.common import console, err_console
+from eval.outputs import add_force_option
 
 
 def run(args) -> int:
@@ -14,7 +15,7 @@ def run(args) -> int:
     summary = run_realism(args.real_dir, Path(args.out), noises=tuple(args.noise),
                           replica=args.replica, seed=args.seed, backend=args.renderer,
                           pipeline=args.pipeline, tolerance=args.tolerance,
-                          load_options=_load_options(args),
+                          load_options=_load_options(args), force=args.force,
                           progress=lambda text: err_console.print(f"[dim]{text}[/dim]"))
     from eval.realism import report_markdown
 
@@ -33,7 +34,10 @@ def add_parser(sub) -> None:
                     "realism.png (sd vs range, autocorrelation vs lag, dropout vs incidence and "
                     "range, the fixed pattern).")
     add_common_real_options(p)
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True,
+                   help="output folder (replaced only if it is an earlier realism folder, or "
+                        "with --force; never the real frames' folder)")
+    add_force_option(p)
     p.add_argument("--noise", nargs="+", default=["kinect-v1-real", "kinect"],
                    help="noise models to simulate (default: kinect-v1-real kinect)")
     p.add_argument("--replica", choices=["auto", "tum-cabinet", "plane"], default="auto",
