@@ -1031,10 +1031,23 @@ def fixed_pattern_px(pattern: "FixedPattern", spec: KinectSpec) -> np.ndarray:
     return _fixed_pattern(pattern, spec.width, spec.height, spec.cx, spec.cy)
 
 
+def _wrapped_gaussian(values: np.ndarray, sigma: float) -> np.ndarray:
+    """``scipy.ndimage.gaussian_filter1d(values, sigma, mode="wrap")`` to the bit (the same
+    kernel, truncated at 4 sigma, and the same order of sums), (n,) float64, without importing
+    ``scipy.ndimage`` (about 0.3 s) for one profile."""
+    radius = int(4.0 * float(sigma) + 0.5)
+    offsets = np.arange(-radius, radius + 1)
+    weights = np.exp(-0.5 / (sigma * sigma) * offsets ** 2)
+    weights = weights / weights.sum()
+    values = np.asarray(values, dtype=np.float64)
+    out = values * weights[radius]
+    for j in range(radius, 0, -1):                       # the farthest pair first, as ndimage
+        out += (np.roll(values, j) + np.roll(values, -j)) * weights[radius + j]
+    return out
+
+
 @functools.lru_cache(maxsize=8)
 def _fixed_pattern(pattern, width, height, cx, cy) -> np.ndarray:
-    from scipy.ndimage import gaussian_filter1d
-
     u = np.arange(width, dtype=np.float64)
     v = np.arange(height, dtype=np.float64)
     rho2 = ((u[None, :] - cx) ** 2 + (v[:, None] - cy) ** 2) / ((width / 2) ** 2
@@ -1042,7 +1055,7 @@ def _fixed_pattern(pattern, width, height, cx, cy) -> np.ndarray:
     out = pattern.offset_px + pattern.bowl_px * rho2
     if pattern.band_px > 0:
         white = np.random.default_rng(pattern.device_seed).standard_normal(width)
-        bands = gaussian_filter1d(white, pattern.band_width_px, mode="wrap") \
+        bands = _wrapped_gaussian(white, pattern.band_width_px) \
             if pattern.band_width_px > 0 else white
         bands -= bands.mean()
         bands /= bands.std()

@@ -13,6 +13,7 @@ from kinect_model.noise import (
     EdgeLateralNoise,
     GradualDropout,
     _logistic,
+    _wrapped_gaussian,
     correlated_field,
     depth_edges,
 )
@@ -124,3 +125,12 @@ def test_the_logistic_is_scipys_without_overflow_warnings():
     x = np.linspace(-800.0, 800.0, 20001)
     np.testing.assert_allclose(_logistic(x), expit(x), rtol=1e-12, atol=1e-300)
     assert _logistic(-1000.0) == 0.0 and _logistic(40.0) == 1.0
+
+
+@pytest.mark.parametrize("n, sigma", [(640, 6.0), (50, 2.5), (20, 6.0), (7, 0.4)])
+def test_the_band_profiles_smoothing_is_ndimages_to_the_bit(n, sigma):
+    from scipy.ndimage import gaussian_filter1d
+
+    values = np.random.default_rng(n).standard_normal(n)
+    np.testing.assert_array_equal(_wrapped_gaussian(values, sigma),
+                                  gaussian_filter1d(values, sigma, mode="wrap"))
