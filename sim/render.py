@@ -71,8 +71,10 @@ class DepthRenderer:
     spec : KinectSpec
         Resolution, field of view and depth range of the simulated sensor.
     workers : int, optional
-        Threads the ray casts are split over (the same result bit for bit); by default 2 on a
-        machine with two cores or more, else 1.
+        Threads the ``mj_multiRay`` casts are split over (the same result bit for bit); by
+        default 2 on a machine with two cores or more, else 1. The exact faces
+        (:class:`sim.envs.raycast.FaceCaster`, where the scene allows) run in the calling
+        thread.
 
     Attributes
     ----------

@@ -116,6 +116,7 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
             noise.apply(depth, np.random.default_rng([seed, 0]), spec=KINECT_V1,
                         normals=normals,
                         projector_visible=renderer.projector_visibility(poses[0], depth))
+        fusion_frame = None
         for i in range(repeats):
             k = i % len(poses)
             pose = poses[k]
@@ -137,12 +138,13 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
                     stages[backend][key].append(value)
                     cpu_stages[backend][key].append(cpu)
                 outputs[backend] = (noisy, path.stat().st_size, n_vertices, n_faces)
+                if i == 0 and fusion_frame is None:
+                    fusion_frame = noisy        # the fusion mesh of the first pose's frame
                 if i:
                     path.unlink()
         first = next(iter(renderers))
-        noisy = outputs[first][0]
         t0 = time.perf_counter()
-        fusion_vertices, fusion_faces = fusion_mesh(noisy, KINECT_V1)
+        fusion_vertices, fusion_faces = fusion_mesh(fusion_frame, KINECT_V1)
         fusion_s = time.perf_counter() - t0
         capture = None
         if capture_runs > 0:
@@ -251,8 +253,9 @@ def sensor_markdown(result: dict, info: dict) -> str:
 
         lines += capture_markdown(result["capture_processes"]) + [""]
     lines.append(
-        f"The `fusion` mesh of the same frame (TSDF, Kinect Fusion Explorer's 256 voxels/m, "
-        f"512x384x512): {result['fusion_mesh_s']:.2f} s, {result['fusion_faces']} faces.")
+        f"The `fusion` mesh of the first pose's frame (TSDF, Kinect Fusion Explorer's 256 "
+        f"voxels/m, 512x384x512): {result['fusion_mesh_s']:.2f} s, {result['fusion_faces']} "
+        "faces.")
     return "\n".join(lines)
 
 
