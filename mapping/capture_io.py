@@ -65,7 +65,10 @@ class FrameInput:
         right side up (:class:`scenes.model.Pose`). A rolled frame is mapped as the frame of
         the same sensor unrolled (:meth:`unroll`), so that levelling by the floor normal's
         minimal rotation (thesis 2.5) keeps the optical axis's heading, the heading the
-        odometry gives.
+        odometry gives (rolled 10 degrees at a tilt of -45, that rotation alone turns the
+        frame 4.2 degrees about the vertical). A map's camera-frame fields of a rolled frame
+        (its planes, floor plane and seed point) are then in the unrolled camera frame;
+        ``unroll_rotation(roll_deg)`` takes the real camera frame there.
     """
 
     file: str
