@@ -115,11 +115,12 @@ def capture_depth(vertices: np.ndarray, spec: KinectSpec) -> np.ndarray:
     return depth
 
 
-def _pose_matrix(x: float, y: float, z: float, yaw_deg: float, tilt_deg: float) -> np.ndarray:
+def _pose_matrix(x: float, y: float, z: float, yaw_deg: float, tilt_deg: float,
+                 roll_deg: float = 0.0) -> np.ndarray:
     """(4, 4) optical camera-to-world of a sensor pose (see ``scenes.model.Pose``)."""
     from scenes.model import Pose
 
-    pose = Pose(x=x, y=y, yaw_deg=yaw_deg, height_m=z, tilt_deg=tilt_deg)
+    pose = Pose(x=x, y=y, yaw_deg=yaw_deg, height_m=z, tilt_deg=tilt_deg, roll_deg=roll_deg)
     matrix = np.eye(4)
     matrix[:3, :3] = pose.camera_to_world() @ _KINECT_TO_OPTICAL
     matrix[:3, 3] = pose.position
@@ -162,7 +163,8 @@ def camera_poses(manifest: dict, which: str = "groundtruth") -> list[np.ndarray]
             # the map frame's x is -forward, its y -left (thesis 2.5)
             x, y = np.array([first["x"], first["y"]], float) - tx * forward0 - ty * left0
             yaw = float(first["yaw_deg"]) + float(frame["odometry"]["rotation_deg"])
-        out.append(_pose_matrix(x, y, float(true["z"]), yaw, float(true["tilt_deg"])))
+        out.append(_pose_matrix(x, y, float(true["z"]), yaw, float(true["tilt_deg"]),
+                                float(true.get("roll_deg", 0.0))))  # a missing roll is 0
     return out
 
 

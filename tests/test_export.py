@@ -258,3 +258,16 @@ def test_odometry_poses_follow_the_map_frame_convention():
     np.testing.assert_allclose(second[:3, 2], [math.cos(yaw), math.sin(yaw), 0.0], atol=1e-12)
     truth = camera_poses(manifest, "groundtruth")[1]
     np.testing.assert_allclose(truth[:3, 3], [9.0, 2.0, 0.5])
+
+
+def test_a_rolled_true_pose_turns_the_exported_camera_about_its_optical_axis():
+    from eval.export import camera_poses
+
+    pose = {"x": 0.0, "y": 0.0, "z": 1.0, "yaw_deg": 0.0, "tilt_deg": 0.0}
+    upright = camera_poses({"frames": [{"true_pose": pose}]})[0]
+    rolled = camera_poses({"frames": [{"true_pose": {**pose, "roll_deg": 30.0}}]})[0]
+    c, s = math.cos(math.radians(30.0)), math.sin(math.radians(30.0))
+    np.testing.assert_allclose(upright[:3, 0], [0.0, -1.0, 0.0], atol=1e-12)  # optical x: right
+    np.testing.assert_allclose(rolled[:3, 2], [1.0, 0.0, 0.0], atol=1e-12)   # still looks ahead
+    np.testing.assert_allclose(rolled[:3, 0], [0.0, -c, s], atol=1e-12)     # right side up 30°
+    np.testing.assert_allclose(rolled[:3, 1], [0.0, -s, -c], atol=1e-12)    # optical y: down
