@@ -232,8 +232,9 @@ def test_noisy_gl_depth_is_reproducible_and_close_to_the_ray_cast(classroom):
 @needs_gl
 def test_bad_input_and_close():
     gl = make_renderer(Scene("empty", SQUARE), KINECT_V1.with_resolution(80, 60), backend="gl")
-    with pytest.raises(ValueError, match="tilt_deg must be within"):
-        gl.render(Pose(0.0, 0.0, tilt_deg=30.0))
+    # any tilt short of straight up or down is a hand-held pose (issue 18); beyond is refused
+    with pytest.raises(ValueError, match=r"pose.tilt_deg must be within \+-89"):
+        gl.render(Pose(0.0, 0.0, tilt_deg=95.0))
     with pytest.raises(ValueError, match="depth must have shape"):
         gl.projector_visibility(BOX_POSE, np.ones((60, 81)))
     depth = gl.render(BOX_POSE)

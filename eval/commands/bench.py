@@ -223,8 +223,10 @@ def sensor_markdown(result: dict, info: dict) -> str:
          "(`--renderer`), the backends' runs interleaved; every run writes a new PLY file, as a "
          "capture does (`mesh_and_ply`: `write_grid_ply`, the grid mesh built into the PLY "
          "buffer, written and fsynced). In brackets the process's CPU time in the stage (all "
-         "threads: the ray cast runs on two; on a loaded machine it stays near what an idle one "
-         "takes where the wall time does not)."),
+         "threads; on a loaded machine it stays near what an idle one takes where the wall time "
+         "does not). The classroom is boxes and a floor plane: the ray cast's depth and normals "
+         "come from exact faces (`sim.envs.raycast.FaceCaster`, mj_multiRay's bits, one "
+         "thread), the projector's rays that no bounding box can shadow are not cast."),
         "",
         "| stage | " + " | ".join(f"{b} median ms (CPU ms)" for b in names) + " |",
         "|---|" + "---|" * len(names),
