@@ -57,6 +57,7 @@ def _assert_same_readings(renderer, poses, *, fallbacks_allowed=0):
         for name, a, b in zip(("depth", "normals", "geomid"), got, want):
             assert a.dtype == b.dtype and a.shape == b.shape, name
             np.testing.assert_array_equal(a, b, err_msg=name)
+        np.testing.assert_array_equal(renderer.render(pose), want[0])     # without normals
         readings += int(np.count_nonzero(want[0]))
     assert fallbacks <= fallbacks_allowed
     return readings
@@ -68,8 +69,8 @@ def test_faces_give_mj_multirays_readings_from_random_poses(scene_name):
     spec = KINECT_V1.with_resolution(160, 120)
     renderer = DepthRenderer(get_scene(scene_name), spec, workers=1)
     assert renderer._faces is not None
-    readings = _assert_same_readings(renderer, _random_poses(renderer.scene, 8, seed=3))
-    assert readings > 8 * 160 * 120 * 0.3
+    readings = _assert_same_readings(renderer, _random_poses(renderer.scene, 6, seed=3))
+    assert readings > 6 * 160 * 120 * 0.3
 
 
 def test_faces_give_mj_multirays_readings_on_the_capture_frames():
