@@ -290,6 +290,23 @@ class WallParams:
     trim_band_m : float, metres
         The wall stands on the floor at a place along it where its inliers reach below this
         height above the floor.
+    clip_floor : bool
+        Issue 19, not in the thesis (``--rules thesis`` turns it off): the map's floor polygon
+        and contour pieces lose a strip ``clip_depth_m`` deep behind each used frame's walls,
+        where the wall stands on the floor (:mod:`mapping.wall_clip`): the 5 cm pixels that
+        straddle a wall keep about an eighth of a pixel beyond it; doorways stay open. The
+        binary image is not changed.
+    clip_depth_m : float, metres
+        Depth of that strip, at least half a pixel (the straddle) and less than a wall is thick
+        (the floor on its other side); it also starts this far in from each end of the wall's
+        stretch on the floor (the last footing inliers may lie round a desk's corner).
+    clip_band_m : float, metres
+        A wall stands on the floor along the stretches of its inliers between ``min_height_m``
+        and this height above it, ...
+    clip_max_gap_m : float, metres
+        ... gaps up to this bridged (a doorway is wider). Lower than ``trim_band_m``: a desk's
+        modesty panel 0.3 m above the floor, with the floor seen under it, does not stand on
+        the floor.
     """
 
     min_extent_m: float = 0.35
@@ -301,6 +318,10 @@ class WallParams:
     max_normal_residual_deg: float = 2.0
     trim_depth_m: float = 0.1
     trim_band_m: float = 0.3
+    clip_floor: bool = True
+    clip_depth_m: float = 0.05
+    clip_band_m: float = 0.15
+    clip_max_gap_m: float = 0.3
 
     def __post_init__(self) -> None:
         _check_range(self, "min_extent_m", 0.0, math.inf)
@@ -312,6 +333,11 @@ class WallParams:
         _check_positive(self, "max_normal_residual_deg")
         _check_range(self, "trim_depth_m", 0.0, math.inf)
         _check_positive(self, "trim_band_m")
+        if not isinstance(self.clip_floor, bool):
+            _fail(self, "clip_floor", "a bool", self.clip_floor)
+        _check_positive(self, "clip_depth_m")
+        _check_positive(self, "clip_band_m")
+        _check_positive(self, "clip_max_gap_m")
 
 
 @dataclass(frozen=True)
@@ -690,10 +716,10 @@ def merge_params_dicts(base: dict[str, Any], override: dict[str, Any]) -> dict[s
 RULE_PARAMS: dict[str, dict[str, Any]] = {
     "floorbench": {"raster": {"fill": "triangles"},
                    "contour": {"pixel_to_world": "edges", "subpixel": True},
-                   "region_growing": {"noise_band": True}},
+                   "region_growing": {"noise_band": True}, "walls": {"clip_floor": True}},
     "thesis": {"raster": {"fill": "points"},
                "contour": {"pixel_to_world": "thesis", "subpixel": False},
-               "region_growing": {"noise_band": False}},
+               "region_growing": {"noise_band": False}, "walls": {"clip_floor": False}},
 }
 
 #: The thesis's settings per experiment (chapter 3): 6000 faces in both (3.1.1, 3.2.1);

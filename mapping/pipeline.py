@@ -62,6 +62,7 @@ from mapping.results import (
     MapResult,
     PreviousFrame,
 )
+from mapping.wall_clip import clip_map
 
 __all__ = [
     "MAP_FRAME",
@@ -403,6 +404,8 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     xy, raster = _raster_of(np.concatenate(kept), params)
     contours = trace_map_contours(raster, params)
     geometry = floor_geometry(raster)
+    # Beyond the thesis (issue 19): the floor polygon and contours cut behind known walls.
+    geometry, contours, wall_clip = clip_map(geometry, contours, results, params)
     subpixel = (subpixel_contour(xy, raster, params.contour.subpixel_supersample)
                 if params.contour.subpixel else None)
     map_planes = merge_planes(_plane_observations(results, params),
@@ -418,7 +421,8 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                      floor_area_m2=float(geometry.area), raster=raster, frames=results,
                      timings_s={"per_frame": per_frame, "total": total}, warnings=warnings,
                      params=params, contour_holes_m=contours.holes_m,
-                     contour_subpixel_m=subpixel, notes=notes, map_planes=map_planes)
+                     contour_subpixel_m=subpixel, notes=notes, map_planes=map_planes,
+                     wall_clip=wall_clip)
 
 
 def _plane_observations(results: list[FrameResult], params: PipelineParams

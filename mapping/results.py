@@ -298,7 +298,7 @@ class MapResult:
         The sub-pixel contour (marching squares at 0.5 on a floor-coverage raster), closed,
         counter-clockwise; None when ``contour.subpixel`` is off.
     floor_geometry : Polygon or MultiPolygon, map frame
-        Exact union of the floor pixels, with holes.
+        Exact union of the floor pixels, with holes (less ``wall_clip``).
     floor_area_m2 : float
         Area of ``floor_geometry``, square metres.
     raster : Raster
@@ -318,6 +318,9 @@ class MapResult:
     map_planes : list of MapPlane
         The planes of all frames merged across frames (:mod:`mapping.map_planes`): floor,
         walls, others, each with its extent; walls with their 2D segment.
+    wall_clip : Polygon or MultiPolygon or None
+        The strips behind the frames' walls cut from ``floor_geometry`` and the contours
+        (:mod:`mapping.wall_clip`, issue 19); None when nothing was cut.
     """
 
     contour_m: np.ndarray
@@ -332,6 +335,7 @@ class MapResult:
     contour_subpixel_m: np.ndarray | None = None
     notes: list[str] = field(default_factory=list)
     map_planes: list = field(default_factory=list)
+    wall_clip: object = field(default=None, repr=False)
 
     @functools.cached_property
     def contour_pieces_m(self) -> list[tuple[np.ndarray, list[np.ndarray]]]:
@@ -341,7 +345,12 @@ class MapResult:
         settings (:func:`mapping.pipeline.trace_map_contours`)."""
         from mapping.pipeline import trace_map_contours
 
-        return trace_map_contours(self.raster, self.params).pieces_m
+        pieces = trace_map_contours(self.raster, self.params).pieces_m
+        if self.wall_clip is None:
+            return pieces
+        from mapping.wall_clip import clip_pieces
+
+        return clip_pieces(pieces, self.wall_clip, self.params.contour.min_piece_area_m2)
 
     @property
     def wall_segments_m(self) -> list[np.ndarray]:
