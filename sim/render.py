@@ -102,7 +102,7 @@ class DepthRenderer:
         # readings, cheaper
         from sim.envs.raycast import face_caster_for
 
-        self._faces = face_caster_for(self.model, self.data, spec)
+        self._faces = face_caster_for(self.model, self.data, spec, ray_caster=self._caster)
 
     def render(self, pose: Pose) -> np.ndarray:
         """Depth image seen from ``pose``.

@@ -272,7 +272,7 @@ _MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
 _MESH_SHARE_LIMIT = 0.5
 
 
-def face_caster_for(model, data, spec: KinectSpec):
+def face_caster_for(model, data, spec: KinectSpec, *, ray_caster=None):
     """A :class:`FaceCaster` of a scene's compiled model, or None when it cannot cast it.
 
     Castable: static geoms (body 0) that are boxes and finite or infinite planes, in any
@@ -280,6 +280,8 @@ def face_caster_for(model, data, spec: KinectSpec):
     ``mj_multiRay``); geoms ``mj_multiRay`` skips (alpha 0) are skipped. None for any other geom
     type, a moving body, or a camera whose pixel rays are not separable
     (``rays[v, u] = (x[u], y[v], -1)``, the pinhole's). ``data`` must be forwarded.
+    ``ray_caster`` (a :class:`sim.render.RayCaster` of the same model and spec) lends its unit
+    rays and ray lengths (the same arrays; computing them costs tens of milliseconds).
     """
     rays = spec.pixel_rays()
     ray_x, ray_y = rays[0, :, 0], rays[:, 0, 1]
@@ -320,7 +322,12 @@ def face_caster_for(model, data, spec: KinectSpec):
             meshes.append((pos + mat @ aabb[:3], mat, aabb[3:].copy()))
         else:
             return None
-    return FaceCaster(spec, faces, boxes, cylinders, model=model, data=data, meshes=meshes)
+    rays = None
+    if ray_caster is not None:
+        rays = (ray_caster._ray_length.reshape(spec.height, spec.width),
+                ray_caster._unit_rays.reshape(spec.height, spec.width, 3))
+    return FaceCaster(spec, faces, boxes, cylinders, model=model, data=data, meshes=meshes,
+                      rays=rays)
 
 
 def _mat_vec(mat: np.ndarray, vec) -> np.ndarray:
@@ -368,12 +375,15 @@ class FaceCaster:
         ``mj_multiRay`` resolves them, and meshes are not allowed).
     meshes : list of (centre (3,), rotation (3, 3), half-sizes (3,))
         The meshes' bounding boxes, world.
+    rays : ((H, W) ray lengths, (H, W, 3) unit rays), optional
+        As :class:`sim.render.RayCaster` computes them (computed here if not given).
     """
 
     def __init__(self, spec: KinectSpec, faces, boxes, cylinders, *, model=None,
-                 data=None, meshes=()) -> None:
+                 data=None, meshes=(), rays=None) -> None:
         self.spec = spec
         self._model, self._data = model, data
+        given_rays = rays
         if meshes and model is None:
             raise ValueError("a FaceCaster with meshes needs the model and data")
         # (centre, rotation, half-sizes) of each mesh's bounding box, world: its corners
@@ -394,19 +404,26 @@ class FaceCaster:
         # where both are met at the same depth, which one mj_multiRay keeps depends on its
         # rounding, so those rays are cast by mj_multiRay (with model and data given)
         self._shares_plane = set()
-        for f, (g, normal, centre, *_) in enumerate(self._faces):
-            for g2, normal2, centre2, *_ in self._faces[:f]:
-                if (g2 != g and np.allclose(normal, normal2, rtol=0, atol=1e-9)
-                        and abs(float(normal @ (centre - centre2))) < 1e-9):
-                    self._shares_plane.add(f)
-                    break
+        if self._faces:
+            geom = np.array([g for g, *_ in self._faces])
+            normal = np.array([n for _, n, *_ in self._faces])               # (F, 3)
+            centre = np.array([c for _, _, c, *_ in self._faces])
+            same = np.all(np.abs(normal[:, None] - normal[None]) <= 1e-9, axis=2)
+            same &= np.abs(np.einsum("fk,fgk->fg", normal, centre[:, None] - centre[None])
+                           ) < 1e-9                       # |n_f . (c_f - c_g)| < 1e-9
+            same &= geom[:, None] != geom[None]
+            same &= np.tri(len(geom), k=-1, dtype=bool)   # an earlier face
+            self._shares_plane = set(np.flatnonzero(same.any(axis=1)).tolist())
         # world normals of the faces; the last row (index -1 = nothing hit) is zero
         self._face_normals = np.zeros((len(self._faces) + 1, 3))
         for f, (_, normal, *_rest) in enumerate(self._faces):
             self._face_normals[f] = normal
-        self._ray_length = np.linalg.norm(rays, axis=2)             # (H, W), for cylinders
+        if given_rays is None:          # as sim.render.RayCaster has them
+            self._ray_length = np.linalg.norm(rays, axis=2)         # (H, W)
+            self._unit_rays = rays / self._ray_length[..., None]    # (H, W, 3)
+        else:
+            self._ray_length, self._unit_rays = given_rays
         self._cutoff = float(spec.max_range_m * self._ray_length.max() * 1.01)
-        self._unit_rays = rays / self._ray_length[..., None]
         # cylinders' bounding boxes' corners, world (C, 8, 3)
         self._cylinder_corners = [
             pos + (_SIGNS * (size[0], size[0], size[1])) @ mat.T
