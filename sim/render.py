@@ -27,7 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco
 import numpy as np
 
-from kinect_model.spec import KINECT_V1, TILT_LIMIT_DEG, KinectSpec
+from kinect_model.spec import KINECT_V1, KinectSpec
 from scenes.model import Pose, Scene
 from sim.mjcf import scene_to_mjcf
 
