@@ -16,8 +16,8 @@ Where a frame's wall plane is known this module cuts that sliver off the map's v
   inliers between ``WallParams.min_height_m`` and ``WallParams.clip_band_m`` above the floor
   (gaps up to ``WallParams.clip_max_gap_m`` bridged), so a doorway or a pass-through, where no
   wall inlier reaches the floor, is left open and the floor seen through it is kept;
-* behind each stretch, on the far side of the wall's foot (the median of its footing inliers)
-  from the frame's sensor, a strip ``WallParams.clip_depth_m`` deep, starting as far in from
+* behind each stretch, on the far side of the wall's foot (the median of its footing inliers,
+  piece by piece of at most ``FOOT_PIECE_M``) from the frame's sensor, a strip ``WallParams.clip_depth_m`` deep, starting as far in from
   each end of the stretch, is not floor (:func:`behind_walls`); the map's floor polygon and
   contour pieces lose what lies in the strips of all used frames (:func:`clip_map`).
 
@@ -40,10 +40,16 @@ from mapping.merge import rotation_z, wall_mask
 __all__ = ["behind_walls", "clip_geometry", "clip_map", "clip_pieces", "wall_footings"]
 
 
+#: Longest piece of a wall's footing with one foot line: a plane fitted a few tenths of a
+#: degree off the wall's direction (seen under Kinect noise) is 1 cm off it 2 m along, 1-2 mm
+#: over half a metre.
+FOOT_PIECE_M = 0.5
+
+
 def wall_footings(points_levelled: np.ndarray, plane_levelled: np.ndarray,
                   sensor_height_m: float, *, min_height_m: float, max_height_m: float,
-                  max_gap_m: float) -> tuple[np.ndarray, float]:
-    """Where along a vertical plane its inliers reach the floor, and where its foot is.
+                  max_gap_m: float, piece_m: float = FOOT_PIECE_M) -> np.ndarray:
+    """Where along a vertical plane its inliers reach the floor, and where its foot is there.
 
     Parameters
     ----------
@@ -57,29 +63,40 @@ def wall_footings(points_levelled: np.ndarray, plane_levelled: np.ndarray,
         The inliers counted (the footing's) lie between these heights above the floor.
     max_gap_m : float, metres
         Wider gaps between consecutive footing inliers along the plane split a stretch.
+    piece_m : float, metres
+        Each stretch is cut into equal pieces at most this long, each with its own foot line.
 
     Returns
     -------
-    stretches : (k, 2) float64, metres
-        ``[u0, u1]`` of each stretch, along the direction ``(-n_y, n_x)`` of the plane's unit
-        horizontal normal ``n`` (turned towards the sensor); the extreme inliers' positions,
-        not bin edges, so a stretch ends where the wall is last seen.
-    offset : float, metres
-        The foot's line ``n . xy + offset = 0``: the median of the footing inliers' ``-n . xy``
-        (NaN without them). Not the plane's own trace: a plane fitted a little off vertical
-        (the floor's points along its foot pull it) moves its trace by centimetres.
+    (k, 3) float64, metres
+        ``[u0, u1, offset]`` per piece: ``u`` along the direction ``(-n_y, n_x)`` of the
+        plane's unit horizontal normal ``n`` (turned towards the sensor), a stretch running
+        between its extreme footing inliers (not bin edges: it ends where the wall is last
+        seen); ``offset`` the piece's foot line ``n . xy + offset = 0``, the median of its
+        footing inliers' ``-n . xy``. Not the plane's own trace: a plane fitted a little off
+        vertical (the floor's points along its foot pull it) or off the wall's direction moves
+        its trace by centimetres.
     """
     points = np.asarray(points_levelled, dtype=np.float64).reshape(-1, 3)
     height = points[:, 2] + float(sensor_height_m)
     foot = points[(height >= min_height_m) & (height <= max_height_m)]
     if len(foot) == 0:
-        return np.zeros((0, 2)), math.nan
+        return np.zeros((0, 3))
     n = _towards_sensor(plane_levelled)
-    u = np.sort(foot[:, :2] @ np.array([-n[1], n[0]]))
+    u = foot[:, :2] @ np.array([-n[1], n[0]])
+    order = np.argsort(u)
+    u, v = u[order], -(foot[order, :2] @ n)
     breaks = np.flatnonzero(np.diff(u) > max_gap_m)
-    starts = np.concatenate([[0], breaks + 1])
-    stops = np.concatenate([breaks, [len(u) - 1]])
-    return np.column_stack([u[starts], u[stops]]), float(-np.median(foot[:, :2] @ n))
+    pieces = []
+    for a, b in zip(np.concatenate([[0], breaks + 1]), np.concatenate([breaks + 1, [len(u)]])):
+        count = max(1, math.ceil((u[b - 1] - u[a]) / piece_m))
+        edges = np.linspace(u[a], u[b - 1], count + 1)
+        which = np.minimum(np.searchsorted(edges, u[a:b], side="right") - 1, count - 1)
+        for k in range(count):
+            inside = v[a:b][which == k]
+            if len(inside):
+                pieces.append((edges[k], edges[k + 1], float(np.median(inside))))
+    return np.array(pieces, dtype=np.float64).reshape(-1, 3)
 
 
 def _towards_sensor(plane_levelled: np.ndarray) -> np.ndarray:
@@ -127,16 +144,18 @@ def behind_walls(frames, params) -> Polygon | MultiPolygon:
                 continue
             n = _towards_sensor(plane)
             along = np.array([-n[1], n[0]])
-            stretches, offset = wall_footings(points[k], plane, frame.sensor_height_m,
-                                              min_height_m=w.min_height_m,
-                                              max_height_m=w.clip_band_m,
-                                              max_gap_m=w.clip_max_gap_m)
-            foot = -offset * n
-            # in from the stretch's ends by the strip's depth: the last footing inliers may lie
+            pieces = wall_footings(points[k], plane, frame.sensor_height_m,
+                                   min_height_m=w.min_height_m, max_height_m=w.clip_band_m,
+                                   max_gap_m=w.clip_max_gap_m)
+            # in from a stretch's ends by the strip's depth: the last footing inliers may lie
             # on the face round the corner, and a desk's corner would cut the floor beside it
-            for u0, u1 in stretches + np.array([w.clip_depth_m, -w.clip_depth_m]):
+            starts = np.r_[True, pieces[1:, 0] != pieces[:-1, 1]] if len(pieces) else []
+            stops = np.r_[pieces[:-1, 1] != pieces[1:, 0], True] if len(pieces) else []
+            for (u0, u1, offset), first, last in zip(pieces, starts, stops):
+                u0, u1 = u0 + w.clip_depth_m * first, u1 - w.clip_depth_m * last
                 if u1 <= u0:
                     continue
+                foot = -offset * n
                 corners = np.array([foot + u0 * along, foot + u1 * along,
                                     foot + u1 * along - w.clip_depth_m * n,
                                     foot + u0 * along - w.clip_depth_m * n])

@@ -17,7 +17,14 @@ from eval.metrics import world_to_map
 from kinect_model.spec import KinectSpec
 from mapping.params import PipelineParams, WallParams
 from mapping.pipeline import map_capture
-from mapping.wall_clip import behind_walls, clip_geometry, clip_map, clip_pieces, wall_footings
+from mapping.wall_clip import (
+    FOOT_PIECE_M,
+    behind_walls,
+    clip_geometry,
+    clip_map,
+    clip_pieces,
+    wall_footings,
+)
 from scenes.io import scene_from_dict
 from sim.capture import write_capture
 
@@ -44,22 +51,37 @@ def test_wall_footings_end_at_a_door_and_ignore_a_panel_off_the_floor():
     params = WallParams()
     # a plane fitted 1 deg off vertical: its trace at the floor would be 1 cm off the foot
     tilted = np.array([-math.cos(math.radians(1.0)), 0.0, math.sin(math.radians(1.0)), 2.0])
-    spans, offset = wall_footings(_wall_with_door(), tilted, H,
-                                  min_height_m=params.min_height_m,
-                                  max_height_m=params.clip_band_m,
-                                  max_gap_m=params.clip_max_gap_m)
-    assert offset == pytest.approx(2.0, abs=1e-12)          # the foot's line is x = 2
-    # u runs along (-n_y, n_x) with n = (-1, 0) towards the sensor: u = -y
-    assert spans.shape == (2, 2)
-    y = np.sort(np.sort(-spans, axis=1), axis=0)
-    # the stretches end at the extreme inliers seen: within their spacing of the jambs
-    np.testing.assert_allclose(y, [[-1.5, -0.4], [0.4, 1.5]], atol=0.06)
-    assert y[0, 1] <= -0.4 + 1e-9 and y[1, 0] >= 0.4 - 1e-9     # never into the door
+    pieces = wall_footings(_wall_with_door(), tilted, H, min_height_m=params.min_height_m,
+                           max_height_m=params.clip_band_m, max_gap_m=params.clip_max_gap_m)
+    assert pieces[:, 2] == pytest.approx(2.0, abs=1e-12)       # the foot's line is x = 2
+    assert np.all(pieces[:, 1] - pieces[:, 0] <= FOOT_PIECE_M + 1e-9)
+    # u runs along (-n_y, n_x) with n = (-1, 0) towards the sensor: y = -u. The stretches
+    # end at the extreme inliers seen (within their spacing of the jambs), never in the door
+    y = -pieces[:, :2]
+    assert y.min() == pytest.approx(-1.5, abs=0.06) and y.max() == pytest.approx(1.5, abs=0.06)
+    assert not np.any((y > -0.4 + 1e-9) & (y < 0.4 - 1e-9))
+    assert np.sum(pieces[:, 1] - pieces[:, 0]) == pytest.approx(2.2, abs=0.12)
     # a desk's modesty panel 0.3 - 0.7 m above the floor does not stand on it
     panel = _face(-1.0, 1.0, 0.3, 0.7)
     assert wall_footings(panel, PLANE, H, min_height_m=params.min_height_m,
                          max_height_m=params.clip_band_m,
-                         max_gap_m=params.clip_max_gap_m)[0].shape == (0, 2)
+                         max_gap_m=params.clip_max_gap_m).shape == (0, 3)
+
+
+def test_a_plane_a_little_off_the_walls_direction_cuts_at_the_walls_foot():
+    # Kinect noise turned the library's walls 0.3 deg in every frame: one trace for the whole
+    # wall would be 8 mm off at the ends of 3 m; piece by piece it stays within 1.5 mm
+    turn = math.radians(0.3)
+    plane = np.array([-math.cos(turn), -math.sin(turn), 0.0, 2.0])
+    region = behind_walls([_frame(_face(-1.5, 1.5, n=3000), plane=plane)], PipelineParams())
+    floor = box(-0.5, -1.5, 2.03, 1.5)
+    clipped = clip_geometry(floor, region)
+    # away from the ends' margins: nothing left 1.5 mm or more beyond the wall, all kept up
+    # to 1.5 mm before it
+    assert clipped.intersection(box(2.0015, -1.4, 2.1, 1.4)).area == pytest.approx(0.0,
+                                                                                 abs=1e-9)
+    assert clipped.intersection(box(-0.5, -1.4, 1.9985, 1.4)).area == pytest.approx(
+        2.4985 * 2.8)
 
 
 def _frame(points, plane=PLANE, rotation_deg=0.0, translation=(0.0, 0.0)):
