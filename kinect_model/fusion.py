@@ -140,6 +140,8 @@ def fusion_mesh(depth: np.ndarray, spec: KinectSpec,
         if slab is None:
             continue
         tsdf, observed, (j0, i0) = slab
+        if not observed.any():                             # readings' rays miss the slab
+            continue
         if tsdf[observed].min() > 0 or tsdf[observed].max() < 0:
             continue
         verts, faces, _, _ = marching_cubes(tsdf, 0.0, mask=_whole_cubes(observed),

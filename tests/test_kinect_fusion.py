@@ -53,3 +53,13 @@ def test_empty_frame_and_bad_input():
 def test_defaults_are_kinect_fusion_explorers():
     params = FusionParams()
     assert params.voxels_per_metre == 256 and params.volume_voxels == (512, 384, 512)
+
+
+def test_far_readings_outside_the_volume_leave_slabs_unobserved_not_an_error():
+    # a wall at 1.2 m and a few far readings in the corner: the slabs between them see only
+    # readings in front of them (classroom pose 6 did this and raised a zero-size minimum)
+    depth = np.full((KINECT_V1.height, KINECT_V1.width), 1.2, dtype=np.float32)
+    depth[:5, :5] = 3.0
+    vertices, faces = fusion_mesh(depth, KINECT_V1)
+    assert len(faces) > 1000
+    np.testing.assert_allclose(np.median(vertices[:, 2]), -1.2, atol=0.005)  # the wall, -z fwd
