@@ -255,7 +255,8 @@ def match_walls(planes_a: Sequence[Plane] | np.ndarray, planes_b: Sequence[Plane
 
 def wall_extent(points_levelled: np.ndarray, plane_levelled: np.ndarray, sensor_height_m: float,
                 *, bin_m: float = 0.05, max_gap_m: float = 0.1,
-                min_height_m: float = 0.05) -> tuple[float, int]:
+                min_height_m: float = 0.05,
+                min_piece_m: float | None = None) -> tuple[float, int]:
     """How far a vertical plane's inliers reach along it, without bridging gaps.
 
     Parameters
@@ -268,14 +269,19 @@ def wall_extent(points_levelled: np.ndarray, plane_levelled: np.ndarray, sensor_
     sensor_height_m : float, metres
     bin_m, max_gap_m, min_height_m : float, metres
         See :class:`mapping.params.WallParams`.
+    min_piece_m : float, optional, metres
+        Instead of the longest run, the summed length of the runs at least this long: one
+        plane in pieces (a wall with a door in it, issue 19: two 0.40 m pieces beside a
+        0.75 m door), without the short runs a plane cut across other surfaces picks up.
 
     Returns
     -------
     extent_m : float
         Length of the longest run of occupied ``bin_m`` bins along the plane's horizontal
-        direction, gaps up to ``max_gap_m`` bridged (0 without points high enough).
+        direction, gaps up to ``max_gap_m`` bridged (0 without points high enough); with
+        ``min_piece_m``, the sum over the runs at least that long.
     n_points : int
-        Inliers in that run.
+        Inliers in that run (those runs).
     """
     points = np.asarray(points_levelled, dtype=np.float64).reshape(-1, 3)
     points = points[points[:, 2] + float(sensor_height_m) >= min_height_m]
@@ -292,16 +298,22 @@ def wall_extent(points_levelled: np.ndarray, plane_levelled: np.ndarray, sensor_
     starts = np.concatenate([[0], breaks + 1])
     stops = np.concatenate([breaks, [len(occupied) - 1]])
     best_extent, best_points = 0.0, 0
+    pieces_extent, pieces_points = 0.0, 0
     for a, b in zip(starts, stops):
         extent = (occupied[b] - occupied[a] + 1) * bin_m
         n = int(counts[occupied[a]:occupied[b] + 1].sum())
         if (extent, n) > (best_extent, best_points):
             best_extent, best_points = float(extent), n
+        if min_piece_m is not None and extent >= min_piece_m - 1e-9:
+            pieces_extent, pieces_points = pieces_extent + float(extent), pieces_points + n
+    if min_piece_m is not None:
+        return pieces_extent, pieces_points
     return best_extent, best_points
 
 
 def wall_mask(points_per_plane: Sequence[np.ndarray], planes_levelled: np.ndarray,
-              sensor_height_m: float, params) -> np.ndarray:
+              sensor_height_m: float, params, *,
+              min_piece_m: float | None = None) -> np.ndarray:
     """Which planes may be walls for the rotation and the pose (extent and inlier support).
 
     Parameters
@@ -311,6 +323,8 @@ def wall_mask(points_per_plane: Sequence[np.ndarray], planes_levelled: np.ndarra
     planes_levelled : (p, 4) float
     sensor_height_m : float
     params : mapping.params.WallParams
+    min_piece_m : float, optional, metres
+        Measure the extent as the summed runs at least this long (:func:`wall_extent`).
 
     Returns
     -------
@@ -327,7 +341,8 @@ def wall_mask(points_per_plane: Sequence[np.ndarray], planes_levelled: np.ndarra
         if np.hypot(*plane[:2]) < 1e-6:
             continue
         extent, n = wall_extent(points_per_plane[k], plane, sensor_height_m, bin_m=params.bin_m,
-                                max_gap_m=params.max_gap_m, min_height_m=params.min_height_m)
+                                max_gap_m=params.max_gap_m, min_height_m=params.min_height_m,
+                                min_piece_m=min_piece_m)
         out[k] = extent >= params.min_extent_m and n >= params.min_points
     return out
 

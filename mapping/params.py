@@ -376,6 +376,22 @@ class PoseParams:
     match_offset_gate_m : float, metres
         ... and whose offset, both planes put into the map frame by the previous pose and the
         odometry's step, is within this (a parallel plane further away is another surface).
+    heading_tolerance_deg : float, degrees
+        Each matched wall pair gives its own heading change (the thesis's angle between the
+        normals); pairs more than this from the best-supported pair's (the largest consensus
+        sets, the thesis's own match among them) are dropped before the pose is estimated
+        (issue 19: a 0.55 m face 2.8 deg off a 1.9 m wall pulled a T-junction step 1.4 deg off).
+    icp_free_heading : bool
+        Let ICP turn the heading where the floor and a wall did not fix it. Off by default: on
+        the points of the floor and a few short faces ICP's heading was up to 1.8 deg worse
+        than the odometry's step on 8 of 15 library runs (issue 19).
+    rotation_extra_planes : bool
+        With ``rotation_source="planes"`` (and ``pose_source="odometry"``): where the thesis's
+        planes match no wall, look for the pose-only planes (``extra_planes``) and match the
+        walls among them as the plane pose does; the best-supported agreeing pair's angle sets
+        the heading (``rotation_from="pose_planes"``), else the odometry's step is chained. Off
+        by default: the thesis's experiments keep their rotations (issue 19: the T-junction's
+        side walls fall below the thesis's 12 % consensus).
     """
 
     min_angle_deg: float = 20.0
@@ -388,6 +404,9 @@ class PoseParams:
     extra_sample_points: int = 20000
     match_gate_deg: float = 10.0
     match_offset_gate_m: float = 0.25
+    heading_tolerance_deg: float = 1.0
+    icp_free_heading: bool = False
+    rotation_extra_planes: bool = False
 
     def __post_init__(self) -> None:
         _check_range(self, "min_angle_deg", 1.0, 89.0)
@@ -404,6 +423,11 @@ class PoseParams:
         _check_int(self, "extra_sample_points", 100)
         _check_range(self, "match_gate_deg", 0.0, 180.0)
         _check_positive(self, "match_offset_gate_m")
+        _check_positive(self, "heading_tolerance_deg")
+        if not isinstance(self.icp_free_heading, bool):
+            _fail(self, "icp_free_heading", "a bool", self.icp_free_heading)
+        if not isinstance(self.rotation_extra_planes, bool):
+            _fail(self, "rotation_extra_planes", "a bool", self.rotation_extra_planes)
 
 
 @dataclass(frozen=True)

@@ -184,7 +184,7 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
         rotation, rotation_from = previous.rotation_deg + estimated, "planes"
     # Beyond the thesis: the heading chained when no wall matched (issue 19), or the whole
     # step from the planes / ICP (pose_source planes, icp).
-    step = extend_pose(previous, frame, floor, surfaces, estimated, params)
+    step = extend_pose(previous, frame, floor, surfaces, estimated, params, matches)
     if step is not None:
         rotation, rotation_from, translation = (step.rotation_deg, step.rotation_from,
                                                 step.translation_m)
@@ -375,7 +375,11 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
         if result.skipped is not None:
             warnings.append(f"frame {index} ({frame.file}) skipped: {result.skipped}")
         else:
-            if previous is not None and params.rotation_source == "planes" and \
+            if result.rotation_from == "pose_planes":
+                notes.append(f"frame {index} ({frame.file}): no wall of the thesis's planes "
+                             "matched the previous frame's; the heading from the walls among "
+                             "the pose-only planes")
+            elif previous is not None and params.rotation_source == "planes" and \
                     result.estimated_rotation_deg is None:
                 # The thesis's fallback, not a fault: consecutive frames may share no wall.
                 notes.append(f"frame {index} ({frame.file}): no wall matched the previous "
@@ -385,6 +389,13 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                 notes.append(f"frame {index} ({frame.file}): the planes do not constrain the "
                              f"pose step ({result.pose['n_walls']} walls matched); the "
                              "odometry's step used")
+            if result.pose is not None and \
+                    (result.pose.get("planes_constrain") or {}).get("walls_disagreeing"):
+                notes.append(f"frame {index} ({frame.file}): "
+                             f"{result.pose['planes_constrain']['walls_disagreeing']} matched "
+                             "walls left out of the pose step, their heading change more than "
+                             f"{params.pose.heading_tolerance_deg:g} deg from the best-supported "
+                             "wall's")
             if result.levelling == "manifest_tilt":
                 warnings.append(f"frame {index} ({frame.file}): no floor plane; levelled from "
                                 "the manifest's tilt_deg")

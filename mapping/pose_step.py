@@ -19,6 +19,7 @@ the previous heading plus the angle between the normals of one wall both frames 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,7 @@ __all__ = [
     "FrameSurfaces",
     "PoseStep",
     "extend_pose",
+    "heading_consensus",
     "frame_surfaces",
     "match_offsets",
     "odometry_step",
@@ -64,6 +66,16 @@ def _long_walls(params: PipelineParams):
     """``WallParams`` for the walls that anchor a step (``min_anchor_extent_m``)."""
     return dataclasses.replace(params.walls, min_extent_m=max(
         params.walls.min_extent_m, params.walls.min_anchor_extent_m))
+
+
+def anchor_mask(points_per_plane, planes_levelled: np.ndarray, sensor_height_m: float,
+                params: PipelineParams) -> np.ndarray:
+    """Which planes are long enough to anchor a step: ``WallParams.min_anchor_extent_m`` of
+    wall in pieces each at least ``min_extent_m`` long (:func:`mapping.merge.wall_mask`), so
+    a wall with a door in it anchors (issue 19: the narrow door's wall is two 0.40 m pieces
+    in one plane) and a pillar or a desk's front alone does not."""
+    return wall_mask(points_per_plane, planes_levelled, sensor_height_m, _long_walls(params),
+                     min_piece_m=params.walls.min_extent_m)
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,7 +134,8 @@ def frame_surfaces(raw_vertices: np.ndarray, levelled: np.ndarray, planes: list[
     """
     posing = params.pose_source != "odometry"
     extra_planes, extra_points = (_extra_planes(raw_vertices, planes, params, rng)
-                                  if posing else ([], []))
+                                  if posing or _heading_from_pose_planes(params)
+                                  else ([], []))
     all_planes = planes + extra_planes
     points = [levelled[p.inliers] for p in planes] + \
         [q @ rotation_cam_to_lev.T for q in extra_points]
@@ -139,7 +152,7 @@ def frame_surfaces(raw_vertices: np.ndarray, levelled: np.ndarray, planes: list[
     # joins a wall's match; alone it does not set the rotation).
     stored = [subsample(q, params.map_planes.max_points_per_plane) for q in points]
     walls = wall_mask(stored, planes_levelled, floor.offset, params.walls)
-    anchors = wall_mask(stored, planes_levelled, floor.offset, _long_walls(params))
+    anchors = anchor_mask(stored, planes_levelled, floor.offset, params)
     return FrameSurfaces(extra_planes, planes_levelled, sizes, points, walls, anchors,
                          icp_points, ends)
 
@@ -151,8 +164,8 @@ def previous_frame(result: FrameResult, frame: FrameInput,
     :func:`frame_surfaces` computed them)."""
     walls = wall_mask(result.plane_points_levelled, result.pose_planes_levelled,
                       result.sensor_height_m, params.walls)
-    anchors = wall_mask(result.plane_points_levelled, result.pose_planes_levelled,
-                        result.sensor_height_m, _long_walls(params))
+    anchors = anchor_mask(result.plane_points_levelled, result.pose_planes_levelled,
+                          result.sensor_height_m, params)
     return PreviousFrame(result=result, odometry=frame, walls=walls, anchors=anchors)
 
 
@@ -206,7 +219,11 @@ class PoseStep:
         than ``WallParams.max_normal_residual_deg`` off).
     icp : bool
         Whether ICP refined the step (the translation; the rotation too when the planes did not
-        fix it, ``rotation_from="icp"``).
+        fix it and ``PoseParams.icp_free_heading`` is on, ``rotation_from="icp"``).
+    disagreeing : int
+        Walls matched but left out before the estimate because their heading change was more
+        than ``PoseParams.heading_tolerance_deg`` from the best-supported pair's
+        (:func:`heading_consensus`); not in ``matches``.
     """
 
     rotation_deg: float
@@ -217,19 +234,23 @@ class PoseStep:
     matches: list[WallMatch] = dataclasses.field(default_factory=list)
     dropped: int = 0
     icp: bool = False
+    disagreeing: int = 0
 
 
 def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                 surfaces: FrameSurfaces, estimated_deg: float | None,
-                params: PipelineParams) -> PoseStep | None:
+                params: PipelineParams,
+                thesis_matches: list[WallMatch] | None = None) -> PoseStep | None:
     """Where the pose extension places a frame, or None where the thesis's step stands.
 
     With ``pose_source`` planes or icp, the whole step from the floor and the walls matched
     with the previous frame (:func:`mapping.pose.estimate_relative_pose`; the translation
     along parallel walls from their segment ends; ICP for icp), chained onto the previous
-    pose. Else, with ``rotation_source="planes"`` and no wall matched (``estimated_deg``
-    None), the previous estimate plus the odometry's step (issue 19), not the odometry's
-    absolute heading with all its drift.
+    pose; the walls whose heading change disagrees with the best-supported pair's (of these
+    and the thesis's ``thesis_matches``, 2.5) are left out first (:func:`heading_consensus`).
+    Else, with ``rotation_source="planes"`` and no wall matched (``estimated_deg`` None), the
+    previous estimate plus the odometry's step (issue 19), not the odometry's absolute heading
+    with all its drift.
     """
     if previous is None:
         return None
@@ -244,6 +265,10 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
             rotation_a_deg=previous.result.rotation_deg or 0.0,
             max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global",
             eligible_a=previous.walls, eligible_b=surfaces.walls)
+        matches, disagreeing = heading_consensus(
+            matches, thesis_matches or [], previous.anchors, surfaces.anchors,
+            previous.result.pose_plane_sizes, surfaces.sizes, params.pose.heading_tolerance_deg,
+            params.pose.match_offset_gate_m)
         anchored = [bool(previous.anchors[m.plane_a] and surfaces.anchors[m.plane_b])
                     for m in matches]
         relative, source, components, dropped, refined = _pose_from_planes(
@@ -254,13 +279,115 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                             + rotation_z(previous.result.rotation_deg)[:2, :2]
                             @ relative.translation[:2])
         return PoseStep(rotation, source, translation, relative, components, matches, dropped,
-                        refined)
+                        refined, disagreeing)
     if params.rotation_source == "planes" and estimated_deg is None:
+        translation = tuple(float(v) for v in frame.translation_m)
+        if _heading_from_pose_planes(params):
+            matches, disagreeing = _pose_plane_heading(previous, frame, surfaces, params)
+            if matches:
+                return PoseStep(previous.result.rotation_deg + matches[0].angle_deg,
+                                "pose_planes", translation, matches=matches,
+                                disagreeing=disagreeing)
         rotation = previous.result.rotation_deg + (frame.rotation_deg
                                                    - previous.odometry.rotation_deg)
-        return PoseStep(rotation, "odometry_step",
-                        tuple(float(v) for v in frame.translation_m))
+        return PoseStep(rotation, "odometry_step", translation)
     return None
+
+
+def _heading_from_pose_planes(params: PipelineParams) -> bool:
+    """Does ``rotation_source="planes"`` look among the pose-only planes when the thesis's
+    planes match no wall (``PoseParams.rotation_extra_planes``)?"""
+    return (params.rotation_source == "planes" and params.pose_source == "odometry"
+            and params.pose.rotation_extra_planes)
+
+
+def _pose_plane_heading(previous: PreviousFrame, frame: FrameInput, surfaces: FrameSurfaces,
+                        params: PipelineParams) -> tuple[list[WallMatch], int]:
+    """The walls of the two frames' pose planes (the thesis's and the smaller pose-only ones)
+    matched as the plane pose matches them, that agree on the heading change
+    (:func:`heading_consensus`), the best-supported first; empty unless one pair anchors."""
+    translation_a, translation_b = match_offsets(previous, frame, params)
+    matches = match_walls(
+        previous.result.pose_planes_levelled, surfaces.planes_levelled,
+        prior_deg=frame.rotation_deg - previous.odometry.rotation_deg,
+        gate_deg=params.pose.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
+        translation_a=translation_a, translation_b=translation_b,
+        rotation_a_deg=previous.result.rotation_deg or 0.0,
+        max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global",
+        eligible_a=previous.walls, eligible_b=surfaces.walls)
+    if not any(previous.anchors[m.plane_a] and surfaces.anchors[m.plane_b] for m in matches):
+        return [], 0
+    return heading_consensus(matches, [], previous.anchors, surfaces.anchors,
+                             previous.result.pose_plane_sizes, surfaces.sizes,
+                             params.pose.heading_tolerance_deg)
+
+
+def heading_consensus(matches: list[WallMatch], thesis_matches: list[WallMatch],
+                      anchors_a: np.ndarray, anchors_b: np.ndarray, sizes_a: np.ndarray,
+                      sizes_b: np.ndarray, tolerance_deg: float,
+                      max_offset_m: float = math.inf) -> tuple[list[WallMatch], int]:
+    """The pose's wall pairs that agree on the heading change (issue 19).
+
+    Every matched pair gives its own heading change (``WallMatch.angle_deg``, the thesis's
+    angle between the two normals). The reference is the best-supported pair that may anchor
+    a step (both planes ``anchors``): the largest ``min`` of the two consensus sizes, among
+    ``matches`` and the thesis's own pairs ``thesis_matches`` (2.5: its largest planes,
+    nearest normal; a thesis pair wins a tie) whose offsets agree within ``max_offset_m`` (the
+    thesis pairs parallel walls by the nearest offset, with no gate). A thesis pair the pose's global assignment gave
+    away (a smaller, slightly turned plane beside the same wall took its partner) comes back
+    in place of the pairs that took its planes. Pairs whose heading change is more than
+    ``tolerance_deg`` from the reference's are then left out: two walls cannot both be right
+    when they disagree by more than a wall's precision, and the better-supported one is kept.
+
+    Parameters
+    ----------
+    matches : list of WallMatch
+        The pose's pairs (:func:`mapping.merge.match_walls`, ``assignment="global"``), indices
+        into the two frames' pose planes.
+    thesis_matches : list of WallMatch
+        The thesis's pairs (indices into the thesis's planes, which the pose planes start with).
+    anchors_a, anchors_b : (p,) bool
+        Per pose plane of the earlier and later frame: long enough to anchor a step.
+    sizes_a, sizes_b : (p,) int
+        Their consensus sizes.
+    tolerance_deg : float, degrees
+    max_offset_m : float, metres
+        The pose's offset gate (``PoseParams.match_offset_gate_m``), for the thesis's pairs.
+
+    Returns
+    -------
+    kept : list of WallMatch
+        The reference first, then the agreeing pairs of ``matches`` in their order.
+    disagreeing : int
+        Pairs of ``matches`` left out for their heading (or for the thesis pair that came back).
+    """
+    def weight(m: WallMatch) -> int:
+        return int(min(sizes_a[m.plane_a], sizes_b[m.plane_b]))
+
+    thesis = [m for m in thesis_matches
+              if m.offset_residual_m is not None and m.offset_residual_m <= max_offset_m]
+    candidates = [m for m in thesis + list(matches)
+                  if anchors_a[m.plane_a] and anchors_b[m.plane_b]]
+    if not candidates:
+        return list(matches), 0
+    best = max(weight(m) for m in candidates)
+    reference = next(m for m in candidates if weight(m) == best)
+    kept = [reference]
+    for m in matches:
+        if (m.plane_a, m.plane_b) == (reference.plane_a, reference.plane_b):
+            continue
+        if m.plane_a == reference.plane_a or m.plane_b == reference.plane_b:
+            continue                       # its plane went back to the thesis's pair
+        if abs(float(_wrap_deg(m.angle_deg - reference.angle_deg))) > tolerance_deg:
+            continue
+        kept.append(m)
+    returned = any((m.plane_a, m.plane_b) == (reference.plane_a, reference.plane_b)
+                   for m in matches)
+    return kept, len(matches) - len(kept) + (not returned)
+
+
+def _wrap_deg(angle: float) -> float:
+    return (angle + 180.0) % 360.0 - 180.0
 
 
 def trim_floor(levelled: np.ndarray, floor_faces: np.ndarray, surfaces: FrameSurfaces,
@@ -393,19 +520,21 @@ def _pose_from_planes(previous: FrameResult, height_m: float, planes_levelled: n
         components += [([1.0, 0.0, 0.0], "odometry"), ([0.0, 1.0, 0.0], "odometry")]
     refined = False
     if params.pose_source == "icp" and len(previous.icp_points_levelled) and len(icp_points):
-        # With the floor and a wall fixing the rotation, ICP refines the translation only: on
+        # ICP refines the translation only: with the floor and a wall fixing the rotation, on
         # the points of a few planes its heading drifts back towards the odometry's (issue
-        # 19: 1.8 deg kept on a corridor step the walls fixed to 0.2).
+        # 19: 1.8 deg kept on a corridor step the walls fixed to 0.2); without, on the floor
+        # and short faces, it turned office steps up to 1.8 deg further off than the
+        # odometry's (PoseParams.icp_free_heading lets it).
         p = params.pose
         rotation, translation = refine_icp(
             icp_points[:, :3], previous.icp_points_levelled[:, :3],
             previous.icp_points_levelled[:, 3:], relative.rotation, relative.translation,
             iterations=p.icp_iterations, max_distance_m=p.icp_max_distance_m,
             trim_fraction=p.icp_trim_fraction,
-            free=(False, False, source != "planes", True, True, True))
+            free=(False, False, source != "planes" and p.icp_free_heading, True, True, True))
         relative = dataclasses.replace(relative, rotation=rotation, translation=translation)
         refined = True
-        if source != "planes":
+        if source != "planes" and p.icp_free_heading:
             source = "icp"
     return relative, source, components, dropped, refined
 
@@ -434,7 +563,8 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
                             "planes+ends" if horizontal == 1 and ends else
                             "planes+odometry" if horizontal == 1 else "odometry")
     # walls matched and kept: not those the plane pose dropped
-    n_walls = len(step.matches) - step.dropped if relative is not None else len(thesis_matches)
+    n_walls = (len(step.matches) - step.dropped if relative is not None else
+               len(step.matches) if step is not None and step.matches else len(thesis_matches))
     record = {"source": params.pose_source, "rotation_from": rotation_from,
               "translation_from": translation_from, "previous_file": before.file,
               "n_walls": n_walls,
@@ -449,7 +579,8 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
         record["planes_constrain"] = {
             "rotation": relative.rotation_axes_from_planes == 3,
             "translation_axes": int(max(0, relative.translation_axes_from_planes - 1)),
-            "walls_dropped": int(step.dropped)}
+            "walls_dropped": int(step.dropped),
+            "walls_disagreeing": int(step.disagreeing)}
         record["relative_levelled"] = relative.to_dict()
         record["translation_components"] = [{"direction": direction, "from": source}
                                             for direction, source in step.components]

@@ -135,12 +135,15 @@ class FrameResult:
     rotation_from : str or None
         Where ``rotation_deg`` came from. With ``pose_source="odometry"``: ``"planes"`` (the
         previous used frame's rotation plus the angle of the largest wall matched with it,
-        thesis 2.5), ``"odometry_step"`` (``rotation_source="planes"`` and no wall matched: the
-        previous frame's rotation plus the odometry's heading change, issue 19) or
-        ``"odometry"`` (the odometry's heading, as read: ``rotation_source="odometry"`` and the
-        first frame). With ``pose_source`` planes or icp, the step's rotation chained onto the
-        previous frame's: ``"planes"`` (the floor and a wall fixed it; ICP then refines only
-        the translation), ``"icp"`` (they did not, and ICP refined the odometry's) or
+        thesis 2.5), ``"pose_planes"`` (``PoseParams.rotation_extra_planes``: no wall of the
+        thesis's planes matched, the previous rotation plus the angle of the best-supported
+        wall among the pose-only planes, issue 19), ``"odometry_step"``
+        (``rotation_source="planes"`` and no wall matched: the previous frame's rotation plus
+        the odometry's heading change, issue 19) or ``"odometry"`` (the odometry's heading, as
+        read: ``rotation_source="odometry"`` and the first frame). With ``pose_source`` planes
+        or icp, the step's rotation chained onto the previous frame's: ``"planes"`` (the floor
+        and a wall fixed it; ICP then refines only the translation), ``"icp"`` (they did not,
+        and ICP, with ``PoseParams.icp_free_heading``, refined the odometry's) or
         ``"odometry"`` (they did not: the odometry's heading change).
         None for a skipped frame.
     rotation_matches : list of dict
@@ -171,9 +174,11 @@ class FrameResult:
         ``"odometry": {"translation_m", "rotation_deg"}`` (the capture's, as read),
         ``"relative_levelled"`` (:meth:`mapping.pose.RelativePose.to_dict` in the previous
         frame's levelled frame; absent with ``source="odometry"``),
-        ``"planes_constrain": {"rotation", "translation_axes", "walls_dropped"}`` (with it: did
-        the floor and a wall fix the rotation, how many horizontal axes of the translation
-        walls fixed, how many matched walls the estimate dropped) and
+        ``"planes_constrain": {"rotation", "translation_axes", "walls_dropped",
+        "walls_disagreeing"}`` (with it: did the floor and a wall fix the rotation, how many
+        horizontal axes of the translation walls fixed, how many matched walls the estimate
+        dropped, and how many were left out before it for a heading change more than
+        ``PoseParams.heading_tolerance_deg`` from the best-supported wall's) and
         ``"relative_camera": {"rotation", "translation_m"}``: this frame's camera pose in the
         previous used frame's camera frame (Kinect axes, ``p_prev = R p + t``) as the map used
         it, with the vertical from the two floor heights.``}``

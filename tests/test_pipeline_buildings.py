@@ -149,7 +149,7 @@ def test_a_pose_step_no_wall_constrains_is_recorded_as_such(hall_capture):
     f1, f2 = result.frames[1].pose, result.frames[2].pose
     assert f1["planes_constrain"]["rotation"] is True and f1["n_walls"] >= 1
     assert f2["planes_constrain"] == {"rotation": False, "translation_axes": 0,
-                                      "walls_dropped": 0}
+                                      "walls_dropped": 0, "walls_disagreeing": 0}
     assert f2["rotation_from"] == "odometry" and f2["n_walls"] == 0
     assert any("frame 2" in note and "do not constrain" in note for note in result.notes)
     # the step itself is the odometry's, chained onto frame 1's plane pose

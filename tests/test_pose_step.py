@@ -44,6 +44,6 @@ def test_n_walls_counts_the_walls_kept_not_those_dropped(icp, translation_from):
                          step, [], PipelineParams(pose_source="planes"))
     assert record["n_walls"] == 2
     assert record["planes_constrain"] == {"rotation": True, "translation_axes": 1,
-                                          "walls_dropped": 1}
+                                          "walls_dropped": 1, "walls_disagreeing": 0}
     assert record["translation_from"] == translation_from
     assert record["previous_file"] == "f0.ply"
