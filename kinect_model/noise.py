@@ -1150,7 +1150,10 @@ class FrameTilt(NoiseModel):
     :class:`FixedPattern` cannot give that spread. Part of it may be the ground truth's, not the sensor's: a constant tilt is what an error of
     the motion capture's camera calibration gives too, and a per-frame one what a time offset
     between the capture and the camera does on a handheld sensor; within one sequence they
-    cannot be told apart from a sensor's tilt (README, issue 18).
+    cannot be told apart from a sensor's tilt (README, issue 18). One sign that much of the
+    real spread is the pose's: on the TUM sample the per-frame offset and ``tilt_y`` are
+    correlated (-0.74) the way a turn of the floor about the camera is (the height stays: sd
+    0.58 cm over the frames), where this model draws them independently (0.92 cm).
 
     Each frame adds ``offset + tilt_x * x + tilt_y * y`` to the disparity ``f b / z``, with
     ``x = (u - cx) / (W / 2)``, ``y = (v - cy) / (H / 2)`` (about -1 to 1 across the image) and
