@@ -221,3 +221,31 @@ def test_rotation_planes_takes_the_heading_from_pose_only_walls_when_asked():
     # a turn beyond the match gate (10 deg from the odometry's step) is no match: chained
     step = _rotation_step(extra=True, turn_deg=12.0)
     assert step.rotation_from == "odometry_step"
+
+
+def test_the_pose_record_says_how_many_walls_disagreed():
+    from pathlib import Path
+
+    from mapping.capture_io import FrameInput
+    from mapping.pose import RelativePose
+    from mapping.pose_step import PoseStep, pose_record
+    from mapping.ransac import Plane
+    from mapping.results import PreviousFrame
+
+    result = FrameResult(file="a.ply", n_vertices=0, n_faces=0, n_faces_decimated=0,
+                         planes=[], floor_plane=[0.0, 1.0, 0.0, HEIGHT], n_floor_faces=1,
+                         sensor_height_m=HEIGHT, rotation_deg=0.0, estimated_rotation_deg=None,
+                         translation_m=[0.0, 0.0], skipped=None, timings_s={})
+    before = FrameInput(file="a.ply", path=Path("a.ply"), translation_m=(0.0, 0.0),
+                        rotation_deg=0.0)
+    previous = PreviousFrame(result=result, odometry=before, walls=np.ones(0, bool),
+                             anchors=np.ones(0, bool))
+    step = PoseStep(0.5, "planes", (0.7, 0.0), RelativePose(np.eye(3), np.zeros(3), 3, 2, 2),
+                    [], [_match(1, 1, 0.5)], disagreeing=2)
+    floor = Plane(abcd=np.array([0.0, 1.0, 0.0, HEIGHT]), inliers=np.zeros(0, np.int64),
+                  centroid=np.zeros(3))
+    after = FrameInput(file="b.ply", path=Path("b.ply"), translation_m=(0.7, 0.0),
+                       rotation_deg=2.0)
+    record = pose_record(previous, after, floor, np.eye(3), 0.5, (0.7, 0.0), "planes", step, [],
+                         PipelineParams(pose_source="planes"))
+    assert record["planes_constrain"]["walls_disagreeing"] == 2 and record["n_walls"] == 1
