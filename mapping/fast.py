@@ -760,6 +760,7 @@ def map_capture_fast(capture_dir, params=None, progress=None):
     for index, frame in enumerate(frames_in):
         clock = time.perf_counter()
         vertices, faces = read_ply_arrays(frame.path)
+        vertices = frame.unroll(vertices)   # a hand-held frame's recorded roll turned out first
         read_s = time.perf_counter() - clock
         clock = time.perf_counter()
         try:

@@ -228,3 +228,15 @@ def test_the_rolled_capture_maps_as_right_as_the_unrolled_one(captures):
     assert rolled.boundary_error_cm < 3.0      # 1.45 cm wired; 11.8 cm levelled with the roll in
     for frame in captures["rolled"][2].frames:        # the tilt measured once the roll is out
         assert frame.tilt_deg == pytest.approx(TILT_DEG, abs=0.2)
+
+
+def test_fast_mode_maps_the_rolled_capture_as_right_as_the_unrolled_one(captures, tmp_path):
+    from mapping.fast import map_capture_fast
+
+    scores = {}
+    for name in ("rolled", "unrolled"):
+        folder = captures[name][1]
+        write_map(map_capture_fast(folder), tmp_path / name)
+        scores[name] = score_capture_map(folder, tmp_path / name)
+    assert scores["unrolled"].iou > 0.9
+    assert scores["rolled"].iou >= scores["unrolled"].iou - 0.01   # 0.959 / 0.952; 0.70 unwired
