@@ -112,3 +112,24 @@ def test_help_explains_every_command():
         assert command in result.stdout
     result = run_cli("run", "--help")
     assert "exp2" in result.stdout and "--pixel-size" in result.stdout
+
+
+def test_noise_takes_a_preset_file_path_and_a_bad_one_is_one_line(tmp_path, capsys):
+    from kinect_model.noise import noise_preset_path
+
+    preset = tmp_path / "mine.toml"
+    preset.write_bytes(noise_preset_path("kinect-v1-real").read_bytes())
+    by_name, by_file = tmp_path / "by_name", tmp_path / "by_file"
+    for noise, out in (("kinect-v1-real", by_name), (str(preset), by_file)):
+        assert main(["capture", "corner", "--resolution", "80x60", "--noise", noise,
+                     "--out", str(out)]) == 0
+    # the same model from the shipped preset and from a copy of its file: the same frames
+    assert (by_file / "frames" / "frame_000.ply").read_bytes() == \
+        (by_name / "frames" / "frame_000.ply").read_bytes()
+    assert json.loads((by_file / "capture.json").read_text())["noise"] == \
+        json.loads((by_name / "capture.json").read_text())["noise"]
+    capsys.readouterr()
+    assert main(["capture", "corner", "--noise", str(tmp_path / "none.toml"),
+                 "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "none.toml" in err[0] and not (tmp_path / "x").exists()

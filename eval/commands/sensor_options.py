@@ -26,6 +26,15 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return width, height
 
 
+def parse_noise(text: str) -> str:
+    """``--noise``: one of :data:`_NOISES` or the path of a noise preset file (``*.toml``, as
+    ``floorbench calibrate --out`` writes); the file is read when the noise is built."""
+    if text in _NOISES or text.endswith(".toml"):
+        return text
+    raise argparse.ArgumentTypeError(f"expected one of {', '.join(_NOISES)} or a preset file "
+                                     f"(*.toml), got {text!r}")
+
+
 def noise_from_args(args):
     from kinect_model.noise import noise_from_name
 
@@ -109,13 +118,14 @@ def add_sensor_options(parser: argparse.ArgumentParser) -> None:
                             "readings beyond 3.5 m kept)")
     group.add_argument("--resolution", type=parse_resolution, default=None, metavar="WxH",
                        help="depth image size, overriding the preset's (default 640x480)")
-    group.add_argument("--noise", choices=_NOISES, default="none",
+    group.add_argument("--noise", type=parse_noise, default="none",
+                       metavar="{" + ",".join(_NOISES) + ",FILE.toml}",
                        help="depth noise model (default none); kinect = projector shadow, "
                             "lateral and axial noise (Nguyen 2012), dropout, 1/8 px disparity "
                             "quantisation; kinect-v1-real = the same calibrated on real TUM "
                             "frames (floorbench calibrate), with correlated axial noise, a "
                             "fixed disparity pattern, gradual dropout and the registration "
-                            "border")
+                            "border; FILE.toml = a preset file of floorbench calibrate --out")
     group.add_argument("--noise-sigma", type=float, default=0.002, metavar="M",
                        help="sigma of the gaussian noise, metres (default 0.002)")
     group.add_argument("--mesh", choices=["grid", "fusion"], default="grid",
