@@ -11,9 +11,9 @@ to image k. The odometry is the sensor's motion in the common map frame (thesis 
 translation of its optical centre on the floor plane and its heading about the vertical,
 relative to the first frame. The vertical is ``world_up`` when the pose's world knows gravity
 (TUM: ``+z``), else the first camera's up. Each frame also records the full pose
-(``pose_world``) and, with a known ``world_up``, the sensor's tilt and its height above the
-world's origin plane (``tilt_deg``, ``height_m``; TUM's floor is near z = 0), which the mapping
-may use to level a frame.
+(``pose_world``) and, with a known ``world_up``, the sensor's tilt, its roll about the optical
+axis and its height above the world's origin plane (``tilt_deg``, ``roll_deg``, ``height_m``;
+TUM's floor is near z = 0), which the mapping may use to level a frame.
 """
 
 from __future__ import annotations
@@ -272,6 +272,10 @@ def _odometry(poses: list[tuple[np.ndarray, np.ndarray]], world_up: str | None) 
         if world_up is not None:
             forward = -rotation[:, 2]
             entry["tilt_deg"] = float(math.degrees(math.asin(np.clip(forward @ up, -1, 1))))
+            # the turn about the optical axis, positive with the camera's right side up
+            # (scenes.model.Pose.roll_deg): levelling turns it out first (FrameInput.unroll)
+            entry["roll_deg"] = float(math.degrees(math.atan2(rotation[:, 0] @ up,
+                                                              rotation[:, 1] @ up)))
             entry["height_m"] = float(t @ up)
         out.append(entry)
     return out

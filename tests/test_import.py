@@ -178,6 +178,24 @@ def test_tum_odometry_tilt_and_height_against_scipy(tum_capture):
         assert frame["tilt_deg"] == pytest.approx(math.degrees(math.asin(f[2])), abs=1e-9)
         assert frame["height_m"] == pytest.approx(t[2])
         assert -50 < frame["tilt_deg"] < -35                    # looks down by 40-50°
+        right, up = (Rotation.from_quat(q).apply(axis) for axis in ([1.0, 0, 0], [0, -1.0, 0]))
+        assert frame["roll_deg"] == pytest.approx(math.degrees(math.atan2(right[2], up[2])),
+                                                  abs=1e-9)
+        assert -12 < frame["roll_deg"] < 12                     # hand-held: -5.4 to +10.2°
+
+
+@pytest.mark.parametrize("tilt_deg, roll_deg", [(-45.0, 10.0), (-20.0, -30.0), (0.0, 0.0)])
+def test_imported_tilt_and_roll_are_those_of_the_pose_that_made_the_camera(tilt_deg, roll_deg):
+    from eval.export import camera_poses, matrix_to_quaternion
+    from kinect_model.importer import _odometry
+
+    true = {"x": 1.0, "y": 2.0, "z": 1.3, "yaw_deg": 30.0, "tilt_deg": tilt_deg,
+            "roll_deg": roll_deg}
+    matrix = camera_poses({"frames": [{"true_pose": true}]})[0]   # optical camera to world
+    (entry,) = _odometry([(matrix[:3, 3], matrix_to_quaternion(matrix[:3, :3]))], "+z")
+    assert entry["tilt_deg"] == pytest.approx(tilt_deg, abs=1e-9)
+    assert entry["roll_deg"] == pytest.approx(roll_deg, abs=1e-9)
+    assert entry["height_m"] == pytest.approx(1.3)
 
 
 @needs_data
