@@ -11,10 +11,13 @@ classroom's 7-pose trajectory:
   all threads); ``frames_per_s = 7 / process_wall_s``;
 - ``per_frame_s`` (``per_frame_cpu_s``): what one more frame costs inside the user's process:
   the child runs the CLI's own ``main`` with :func:`sim.capture.write_grid_ply` wrapped to note
-  the clock (wall and process CPU) as each frame's PLY is written, and a frame's cost is the
+  the clock (wall and process CPU) as each frame's PLY is handed to the capture's background
+  writer (:class:`kinect_model.atomic.FolderWriter`, which writes and syncs it while the next
+  frame is computed; a frame waits for it when it is behind), and a frame's cost is the
   time from the previous frame's PLY to its own (frames 2 to 7: render, noise, mesh, PLY,
   progress bar); the median over the frames, then over the processes;
-- ``startup_s = process_wall_s - 7 per_frame_s``: the fixed cost of a capture process.
+- ``startup_s = process_wall_s - 7 per_frame_s``: the fixed cost of a capture process (with the
+  wait, before the folder is swapped in, for the writer's last files to be on disk).
 
 Session 4 took "one more frame" as the difference of two processes' walls (7 poses minus a 1-pose
 copy, over 6): on a shared machine the walls of three processes spread over more than six frames
@@ -162,9 +165,10 @@ def capture_markdown(result: dict) -> list[str]:
         (f"The user's path: whole `floorbench capture {result['scene']} --out DIR [options]` "
          f"processes ({n} poses), median of {result['runs']} processes per row, the rows "
          "interleaved. One more frame: inside each process, the time from one frame's PLY "
-         f"written to the next's (frames 2 to {n}; median over the frames, then the "
-         "processes), wall and (in brackets) the process's CPU; startup = process wall - "
-         f"{n} frames."),
+         f"handed to the capture's background writer to the next's (frames 2 to {n}; median "
+         "over the frames, then the processes), wall and (in brackets) the process's CPU; "
+         f"startup = process wall - {n} frames (it holds the wait for the last files to be "
+         "on disk before the folder is swapped in)."),
         "",
         ("| capture options | process wall s (CPU s) | frames / s | one more frame ms "
          "(CPU ms) | startup s |"),

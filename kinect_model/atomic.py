@@ -28,6 +28,7 @@ import os
 import re
 import shutil
 import signal
+import queue
 import tempfile
 import threading
 from dataclasses import dataclass
@@ -35,7 +36,8 @@ from pathlib import Path
 
 from kinect_model.errors import FloorbenchError
 
-__all__ = ["CAPTURE_FOLDER", "OutputError", "OutputKind", "Terminated", "building_dir", "check_output_dir",
+__all__ = ["CAPTURE_FOLDER", "FolderWriter", "OutputError", "OutputKind", "Terminated",
+           "building_dir", "check_output_dir",
            "check_output_file", "clean_stale_temporaries", "json_loads_bounded",
            "replace_dir", "terminate_as_interrupt", "write_bytes_atomic", "MAX_JSON_DEPTH"]
 
@@ -329,6 +331,151 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes, *, mode: int | None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+class FolderWriter:
+    """Write the files of a folder being built (:func:`building_dir`'s temporary) in a
+    background thread, and have all of them on disk when the block ends.
+
+    :func:`write_bytes_atomic` makes every file safe on its own: a temporary file, ``fsync``, a
+    rename. Inside a folder that is swapped in whole, the folder is what must be safe: no reader
+    sees it before the swap, and a killed writer's folder is removed (or left as a stale
+    temporary), so a file needs neither a temporary of its own nor a sync before the next one is
+    made. What the swap needs is that every file is complete and on disk before it: this writer
+    writes each file in place, syncs it (``fsync``), and :meth:`finish` (on leaving the ``with``
+    block, before :func:`building_dir`'s swap) waits for the last one and syncs the folders.
+    The thread writes and syncs one frame's PLY while the caller computes the next, so a
+    capture waits for the disk only where it is slower than the frames (at most ``max_pending``
+    files queued: the memory stays bounded) and once at the end.
+
+    Parameters
+    ----------
+    folder : path
+        The temporary folder (it exists); every path written must lie inside it.
+    max_pending : int, >= 1
+        Files handed over and not yet written before :meth:`write` waits.
+
+    Notes
+    -----
+    A write error (disk full) is raised as ``OSError("cannot write PATH: ...")`` by the next
+    :meth:`write` or by :meth:`finish`; leaving the block on an exception (Ctrl-C) drops what is
+    still queued and waits for the file in progress, so :func:`building_dir` can remove the
+    folder.
+
+    Examples
+    --------
+    >>> with building_dir(out) as tmp, FolderWriter(tmp) as writer:   # doctest: +SKIP
+    ...     writer.write(tmp / "capture.json", text.encode())
+    """
+
+    def __init__(self, folder: str | os.PathLike, *, max_pending: int = 2) -> None:
+        if max_pending < 1:
+            raise ValueError(f"max_pending must be >= 1, got {max_pending!r}")
+        self.folder = Path(folder)
+        self._queue: queue.Queue = queue.Queue(maxsize=max_pending)
+        self._error: OSError | None = None
+        self._abort = threading.Event()
+        self._folders: set[Path] = {self.folder}
+        self._thread = threading.Thread(target=self._run, name="FolderWriter", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            if self._error is not None or self._abort.is_set():
+                continue
+            path, data, mode = job
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+                try:
+                    with memoryview(data).cast("B") as view:
+                        written = 0
+                        while written < len(view):
+                            written += os.write(fd, view[written:])
+                    if mode is not None:
+                        os.fchmod(fd, mode)
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+            except OSError as exc:
+                self._error = OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}")
+
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def write(self, path: str | os.PathLike, data, *, mode: int | None = None) -> None:
+        """Hand ``data`` (bytes, or a C-contiguous array: not to be changed afterwards) over to
+        be written to the new file ``path`` (inside the folder; its own folder exists).
+
+        Parameters
+        ----------
+        mode : int, optional
+            Permission bits of the file (default: as ``open`` makes one, 0o666 less the umask).
+
+        Raises
+        ------
+        ValueError
+            ``path`` lies outside the folder.
+        OSError
+            An earlier file could not be written.
+        """
+        path = Path(path)
+        if not _contains(self.folder, path.parent):
+            raise ValueError(f"FolderWriter: {path} lies outside {self.folder}")
+        self._raise_error()
+        if not self._thread.is_alive():
+            raise RuntimeError("FolderWriter: write after finish")
+        self._folders.add(path.parent)
+        self._queue.put((path, data, mode))
+
+    def finish(self) -> None:
+        """Wait until every file handed over is written and on disk, then sync the folders
+        that hold them (so their names are too).
+
+        Raises
+        ------
+        OSError
+            The first file that could not be written.
+        """
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._raise_error()
+        for folder in sorted(self._folders, key=lambda p: len(p.parts), reverse=True):
+            _fsync_dir(folder)
+
+    def abort(self) -> None:
+        """Drop what is still queued and wait for the file in progress (nothing is synced)."""
+        self._abort.set()
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+
+    def __enter__(self) -> "FolderWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.finish()
+        else:
+            self.abort()
+
+
+def _fsync_dir(folder: Path) -> None:
+    """``fsync`` a folder (its entries' names on disk); a no-op where folders cannot be opened."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def replace_dir(new: Path, target: Path) -> None:

@@ -88,7 +88,8 @@ def organized_mesh(depth: np.ndarray, spec: KinectSpec, *,
 
 def write_grid_ply(path, depth: np.ndarray, spec: KinectSpec, *, max_jump_ratio: float = 0.05,
                    encoding: str = "binary_little_endian",
-                   comments: tuple[str, ...] | list[str] = ()) -> tuple[int, int]:
+                   comments: tuple[str, ...] | list[str] = (),
+                   writer=None) -> tuple[int, int]:
     """Write the :func:`organized_mesh` of a depth image as a PLY file (what a capture frame is).
 
     The file's bytes are those of ``write_ply(path, *organized_mesh(depth, spec,
@@ -104,12 +105,16 @@ def write_grid_ply(path, depth: np.ndarray, spec: KinectSpec, *, max_jump_ratio:
     max_jump_ratio : float, > 0
     encoding : {"binary_little_endian", "binary_big_endian", "ascii"}
     comments : sequence of str
+    writer : kinect_model.atomic.FolderWriter, optional
+        Hand a binary file to this writer of the folder being built (``path`` inside it; mode
+        0o644, as :func:`~kinect_model.ply.write_ply_payload`) instead of writing it atomically
+        here: the same bytes, written and synced while the caller goes on (``write_capture``).
 
     Returns
     -------
     n_vertices, n_faces : int
     """
-    from kinect_model.ply import binary_ply_buffer, write_ply, write_ply_payload
+    from kinect_model.ply import PLY_FILE_MODE, binary_ply_buffer, write_ply, write_ply_payload
 
     grid = _GridMesh(depth, spec, max_jump_ratio)
     if encoding == "ascii":
@@ -123,7 +128,10 @@ def write_grid_ply(path, depth: np.ndarray, spec: KinectSpec, *, max_jump_ratio:
     grid.fill(vertices, faces)
     if not grid.finite_float32:
         raise ValueError("vertices must be finite (and fit a 32-bit float)")
-    write_ply_payload(path, payload)
+    if writer is not None:
+        writer.write(path, payload, mode=PLY_FILE_MODE)
+    else:
+        write_ply_payload(path, payload)
     return grid.n_vertices, grid.n_faces
 
 

@@ -25,7 +25,10 @@ from kinect_model.atomic import write_bytes_atomic
 from kinect_model.errors import PlyFormatError
 
 __all__ = ["PlyMesh", "PlyEncoding", "binary_ply_buffer", "read_ply", "read_ply_arrays",
-           "write_ply", "write_ply_payload"]
+           "write_ply", "write_ply_payload", "PLY_FILE_MODE"]
+
+#: Permission bits of every PLY file floorbench writes (a capture is meant to be shared).
+PLY_FILE_MODE = 0o644
 
 PlyEncoding = Literal["binary_little_endian", "binary_big_endian", "ascii"]
 _ENCODINGS = ("binary_little_endian", "binary_big_endian", "ascii")
@@ -194,7 +197,7 @@ def write_ply_payload(path: str | os.PathLike, payload) -> None:
     """Write a whole PLY file's bytes (from :func:`binary_ply_buffer`) atomically, as
     :func:`write_ply` does: through a temporary file in the same directory, flushed to disk,
     then renamed over ``path``; mode 0o644 (a capture is meant to be shared)."""
-    write_bytes_atomic(path, payload, mode=0o644)
+    write_bytes_atomic(path, payload, mode=PLY_FILE_MODE)
 
 
 def _check_comments(comments) -> None:

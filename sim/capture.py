@@ -14,7 +14,7 @@ from typing import Callable, Literal
 
 import numpy as np
 
-from kinect_model.atomic import CAPTURE_FOLDER, building_dir, check_output_dir
+from kinect_model.atomic import CAPTURE_FOLDER, FolderWriter, building_dir, check_output_dir
 from kinect_model.fusion import FusionParams, fusion_mesh
 from kinect_model.mesh import organized_mesh, write_grid_ply
 from kinect_model.noise import NoiseModel, NoNoise
@@ -193,7 +193,10 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
     # height level a frame with no floor plane); a motor capture keeps its bytes of before.
     handheld = any(p.roll_deg != 0.0 or abs(p.tilt_deg) > TILT_LIMIT_DEG for p in traj.poses)
 
-    with building_dir(out_dir) as tmp:
+    # The folder is built in a temporary and swapped in whole; its files are written and synced
+    # by a background writer while the next frame renders, all on disk before the swap
+    # (kinect_model.atomic.FolderWriter: the bytes are those of write_ply / write_text).
+    with building_dir(out_dir) as tmp, FolderWriter(tmp) as writer:
         (tmp / "frames").mkdir()
         frames, n_vertices, n_faces = [], [], []
         for k, pose in enumerate(traj.poses):
@@ -201,7 +204,7 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
             name = f"frames/frame_{k:03d}.ply"
             if mesh == "grid":      # the same bytes as frame_mesh + write_ply, fewer copies
                 n_v, n_f = write_grid_ply(tmp / name, depth, spec, max_jump_ratio=max_jump_ratio,
-                                          encoding=encoding)
+                                          encoding=encoding, writer=writer)
             else:
                 vertices, faces = frame_mesh(depth, spec, mesh=mesh,
                                              max_jump_ratio=max_jump_ratio, fusion=fusion)
@@ -233,7 +236,7 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
             "trajectory": traj.name,
             "frames": frames,
         }
-        (tmp / "capture.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        writer.write(tmp / "capture.json", (json.dumps(manifest, indent=2) + "\n").encode())
         geojson = ground_truth_geojson(scene, traj.poses, spec)
-        (tmp / "ground_truth.geojson").write_text(json.dumps(geojson) + "\n")
+        writer.write(tmp / "ground_truth.geojson", (json.dumps(geojson) + "\n").encode())
     return CaptureSummary(out_dir, len(frames), tuple(n_vertices), tuple(n_faces))

@@ -86,6 +86,7 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
     import numpy as np
 
     from eval.bench_capture import CAPTURE_CONFIGS, bench_capture_processes
+    from kinect_model.atomic import FolderWriter
     from kinect_model.fusion import fusion_mesh
     from kinect_model.mesh import write_grid_ply
     from kinect_model.noise import noise_from_name
@@ -117,31 +118,52 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
                         normals=normals,
                         projector_visible=renderer.projector_visibility(poses[0], depth))
         fusion_frame = None
-        for i in range(repeats):
-            k = i % len(poses)
-            pose = poses[k]
-            for backend, renderer in renderers.items():
-                path = Path(tmp) / f"{backend}_{i}.ply"
-                t0, c0 = time.perf_counter(), time.process_time()
-                depth, normals = renderer.render_with_normals(pose)
-                t1, c1 = time.perf_counter(), time.process_time()
-                visible = renderer.projector_visibility(pose, depth)
-                t2, c2 = time.perf_counter(), time.process_time()
-                noisy = noise.apply(depth, np.random.default_rng([seed, k]), spec=KINECT_V1,
-                                    normals=normals, projector_visible=visible)
-                t3, c3 = time.perf_counter(), time.process_time()
-                n_vertices, n_faces = write_grid_ply(path, noisy, KINECT_V1)
-                t4, c4 = time.perf_counter(), time.process_time()
-                for key, value, cpu in zip(SENSOR_STAGES,
-                                           (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0),
-                                           (c1 - c0, c2 - c1, c3 - c2, c4 - c3, c4 - c0)):
-                    stages[backend][key].append(value)
-                    cpu_stages[backend][key].append(cpu)
-                outputs[backend] = (noisy, path.stat().st_size, n_vertices, n_faces)
-                if i == 0 and fusion_frame is None:
-                    fusion_frame = noisy        # the fusion mesh of the first pose's frame
-                if i:
-                    path.unlink()
+        # the PLYs go to a folder being built through the capture's background writer
+        # (write_capture: written and fsynced while the next frame is computed; a frame waits
+        # only when the writer is behind); the capture waits for the last one before its swap
+        # (final_sync_s, once per capture)
+        frames_dir = Path(tmp) / "frames"
+        frames_dir.mkdir()
+        writer, handed_over = FolderWriter(frames_dir, max_pending=2), []
+        try:
+            for i in range(repeats):
+                k = i % len(poses)
+                pose = poses[k]
+                for backend, renderer in renderers.items():
+                    path = frames_dir / f"{backend}_{i}.ply"
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    depth, normals = renderer.render_with_normals(pose)
+                    t1, c1 = time.perf_counter(), time.process_time()
+                    visible = renderer.projector_visibility(pose, depth)
+                    t2, c2 = time.perf_counter(), time.process_time()
+                    noisy = noise.apply(depth, np.random.default_rng([seed, k]), spec=KINECT_V1,
+                                        normals=normals, projector_visible=visible)
+                    t3, c3 = time.perf_counter(), time.process_time()
+                    n_vertices, n_faces = write_grid_ply(path, noisy, KINECT_V1, writer=writer)
+                    t4, c4 = time.perf_counter(), time.process_time()
+                    for key, value, cpu in zip(SENSOR_STAGES,
+                                               (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0),
+                                               (c1 - c0, c2 - c1, c3 - c2, c4 - c3, c4 - c0)):
+                        stages[backend][key].append(value)
+                        cpu_stages[backend][key].append(cpu)
+                    outputs[backend] = (noisy, path, n_vertices, n_faces)
+                    if i == 0 and fusion_frame is None:
+                        fusion_frame = noisy        # the fusion mesh of the first pose's frame
+                    # the disk use stays at a few PLYs: with at most 2 queued, every file
+                    # handed over 3 or more writes ago is written (the writer is one thread)
+                    handed_over.append(path)
+                    if len(handed_over) > 3:
+                        old = handed_over[-4]
+                        if old not in (p for _, p, _, _ in outputs.values()):
+                            old.unlink()
+            t0 = time.perf_counter()
+            writer.finish()
+            final_sync_s = time.perf_counter() - t0
+        except BaseException:
+            writer.abort()
+            raise
+        outputs = {b: (noisy, path.stat().st_size, n_v, n_f)
+                   for b, (noisy, path, n_v, n_f) in outputs.items()}
         first = next(iter(renderers))
         t0 = time.perf_counter()
         fusion_vertices, fusion_faces = fusion_mesh(fusion_frame, KINECT_V1)
@@ -189,6 +211,7 @@ def bench_sensor(repeats: int, seed: int, backends: tuple[str, ...] = ("raycast"
         "all_total_s": top["all_total_s"],
         "ply_bytes": top["ply_bytes"],
         "n_vertices": top["n_vertices"], "n_faces": top["n_faces"],
+        "final_sync_s": final_sync_s,
         "fusion_mesh_s": fusion_s,
         "fusion_faces": int(len(fusion_faces)), "fusion_vertices": int(len(fusion_vertices)),
         "goals": {"median_total_s": {b: SENSOR_GOALS_S[b] for b in per_backend},
@@ -222,7 +245,10 @@ def sensor_markdown(result: dict, info: dict) -> str:
         (f"{result['what']}; median of {result['repeats']} runs per depth backend "
          "(`--renderer`), the backends' runs interleaved; every run writes a new PLY file, as a "
          "capture does (`mesh_and_ply`: `write_grid_ply`, the grid mesh built into the PLY "
-         "buffer, written and fsynced). In brackets the process's CPU time in the stage (all "
+         "buffer and handed to the capture's background writer, `FolderWriter`, which writes "
+         "and fsyncs it while the next frame is computed; a frame waits for it only when it is "
+         "behind, at most 2 files queued; the writer's CPU is in the brackets of the stages it "
+         "overlaps). In brackets the process's CPU time in the stage (all "
          "threads; on a loaded machine it stays near what an idle one takes where the wall time "
          "does not). The classroom is boxes and a floor plane: the ray cast's depth and normals "
          "come from exact faces (`sim.envs.raycast.FaceCaster`, mj_multiRay's bits, one "
@@ -242,6 +268,12 @@ def sensor_markdown(result: dict, info: dict) -> str:
             for b in names) + " |",
         "",
     ]
+    if result.get("final_sync_s") is not None:
+        lines += [(f"Not in the frames' figures: a capture waits once, before its folder is "
+                   f"swapped in, for the writer's last files to be on disk; here "
+                   f"{1000 * result['final_sync_s']:.1f} ms for the last of "
+                   f"{result['repeats'] * len(names)} PLYs (in the user-path table it is part "
+                   "of the startup)."), ""]
     for backend, reason in (result.get("skipped") or {}).items():
         lines += [f"Backend `{backend}` skipped on this machine: {reason}", ""]
     agreement = result.get("noisy_agreement")
