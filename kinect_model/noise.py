@@ -281,7 +281,7 @@ class NoiseModel:
         frame = _Frame(spec, normals, projector_visible)
         noisy = self._perturb(source, valid, np.random.default_rng(rng), frame)
         in_range = (noisy > 0) & (noisy >= spec.min_range_m) & (noisy <= spec.max_range_m)
-        return np.where(in_range, noisy, 0.0).astype(dtype)
+        return np.where(in_range, noisy, 0.0).astype(dtype, copy=False)
 
     def _perturb(self, depth: np.ndarray, valid: np.ndarray, rng: np.random.Generator,
                  frame: _Frame) -> np.ndarray:
@@ -396,7 +396,7 @@ class AxialNoise(NoiseModel):
         noisy = self.sigma(depth, frame.theta)
         noisy *= draw
         noisy += depth
-        noisy[~valid] = 0.0
+        np.copyto(noisy, 0.0, where=~valid)
         return noisy
 
 
@@ -487,11 +487,23 @@ class DisparityQuantisation(NoiseModel):
 
     def _perturb(self, depth, valid, rng, frame):
         fb = self.fb(frame.spec)
-        with np.errstate(divide="ignore"):
-            disparity = np.where(valid & (depth > 0), fb / np.where(depth > 0, depth, 1.0), 0.0)
-        levels = np.rint(disparity / self.step_px) * self.step_px
-        ok = valid & (levels > 0)
-        return np.where(ok, fb / np.where(ok, levels, 1.0), 0.0)
+        # in one array, each operation that of the formula: d = fb / z where a reading (0
+        # elsewhere), rounded to the step, z = fb / d where d > 0 (0 elsewhere)
+        positive = depth > 0
+        work = np.where(positive, depth, 1.0)
+        np.divide(fb, work, out=work)
+        positive &= valid
+        np.copyto(work, 0.0, where=~positive)
+        work /= self.step_px
+        np.rint(work, out=work)
+        work *= self.step_px
+        ok = np.greater(work, 0.0)
+        ok &= valid
+        np.logical_not(ok, out=positive)
+        np.copyto(work, 1.0, where=positive)
+        np.divide(fb, work, out=work)
+        np.copyto(work, 0.0, where=positive)
+        return work
 
 
 @dataclass(frozen=True)
@@ -655,12 +667,14 @@ def correlated_field(white: np.ndarray, row_length_px: float,
     -------
     field : (H, W) float64
     """
-    field = np.array(white, dtype=np.float64)
     if row_length_px > 0:
         # along a row: the recursion runs over the columns, the first axis of the transpose
-        work = np.ascontiguousarray(field.T)
+        # (a copy of ``white``, which is left as it was)
+        work = np.array(np.asarray(white).T, dtype=np.float64, order="C")
         _ar1_along_first_axis(work, row_length_px)
         field = np.ascontiguousarray(work.T)
+    else:
+        field = np.array(white, dtype=np.float64)
     if column_length_px > 0:
         _ar1_along_first_axis(field, column_length_px)
     return field
@@ -681,9 +695,13 @@ def _ar1_along_first_axis(work: np.ndarray, length: float) -> None:
     work[0] /= gain                   # the first sample already has the stationary variance
     work *= gain
     previous = np.empty(work.shape[1])
-    for n in range(1, work.shape[0]):
-        np.multiply(work[n - 1], a, out=previous)
-        work[n] += previous
+    # the rows' views made once and the ufuncs called directly: the loop's cost is the calls
+    # (two per step on rows of 480-640 values), not the arithmetic
+    rows = list(work)
+    multiply, add = np.multiply, np.add
+    for before, row in zip(rows, rows[1:]):
+        multiply(before, a, out=previous)
+        add(row, previous, out=row)
 
 
 @dataclass(frozen=True)
@@ -771,7 +789,7 @@ class CorrelatedAxialNoise(AxialNoise):
             error += math.sqrt(self.white_share) * rng.standard_normal(depth.shape)
         error *= self.effective_sigma(depth, frame.theta, frame.spec)
         error += depth
-        error[~valid] = 0.0
+        np.copyto(error, 0.0, where=~valid)
         return error
 
 
@@ -1120,10 +1138,17 @@ class FixedPattern(NoiseModel):
         if depth.shape != (frame.spec.height, frame.spec.width):
             raise ValueError(f"depth must have shape ({frame.spec.height}, {frame.spec.width}) "
                              f"for noise {self.name!r}, got {depth.shape}")
-        disparity = fb / np.where(valid, depth, 1.0)
+        # in one array: d = fb / z + pattern, z = fb / d where a reading with d > 0, else 0
+        disparity = np.where(valid, depth, 1.0)
+        np.divide(fb, disparity, out=disparity)
         disparity += fixed_pattern_px(self, frame.spec)
-        ok = valid & (disparity > 0)
-        return np.where(ok, fb / np.where(ok, disparity, 1.0), 0.0)
+        lost = np.greater(disparity, 0.0)
+        lost &= valid
+        np.logical_not(lost, out=lost)
+        np.copyto(disparity, 1.0, where=lost)
+        np.divide(fb, disparity, out=disparity)
+        np.copyto(disparity, 0.0, where=lost)
+        return disparity
 
 
 @functools.lru_cache(maxsize=8)
