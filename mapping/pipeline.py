@@ -134,7 +134,9 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
     clock = time.perf_counter()
 
     mesh = read_ply(frame.path)
-    vertices, faces = mesh.vertices, mesh.faces
+    # a hand-held frame's recorded roll turned out first: the levelling below (2.5) keeps the
+    # heading only for an unrolled sensor (FrameInput.unroll; no roll: the same array)
+    vertices, faces = frame.unroll(mesh.vertices), mesh.faces
     raw_vertices = vertices
     n_vertices, n_faces = len(vertices), len(faces)
     timings["read"], clock = time.perf_counter() - clock, time.perf_counter()

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mapping.capture_io import FrameInput
+from mapping.capture_io import FrameInput, unroll_rotation
 from mapping.floor import levelling_rotation
 from mapping.merge import WallMatch, match_walls, rotation_z, trim_beyond_walls, wall_mask
 from mapping.params import PipelineParams
@@ -552,6 +552,10 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
     t_levelled = np.append(step_xy, floor.offset - before.sensor_height_m)
     rotation_cam = previous_levelling.T @ rotation_z(yaw) @ rotation_cam_to_lev
     translation_cam = previous_levelling.T @ t_levelled
+    if previous.odometry.roll_deg or frame.roll_deg:    # back to the rolled cameras' frames
+        into_a = unroll_rotation(previous.odometry.roll_deg).T
+        rotation_cam = into_a @ rotation_cam @ unroll_rotation(frame.roll_deg)
+        translation_cam = into_a @ translation_cam
     relative = None if step is None else step.relative
     if relative is None:
         translation_from = "odometry"

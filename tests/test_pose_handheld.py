@@ -218,9 +218,6 @@ def test_the_rolled_floor_maps_at_its_height_and_flat(captures):
             assert np.quantile(np.abs(heights + 1.3), 0.95) < 0.01
 
 
-@pytest.mark.xfail(strict=True, reason="needs the recorded roll turned out before levelling: "
-                   "mapping/pipeline.py map_frame must read `frame.unroll(mesh.vertices)` "
-                   "(and mapping/fast.py map_capture_fast the same); owners B and A")
 def test_the_rolled_capture_maps_as_right_as_the_unrolled_one(captures):
     rolled, unrolled = captures["rolled"][3], captures["unrolled"][3]
     assert unrolled.iou > 0.9
@@ -240,3 +237,19 @@ def test_fast_mode_maps_the_rolled_capture_as_right_as_the_unrolled_one(captures
         scores[name] = score_capture_map(folder, tmp_path / name)
     assert scores["unrolled"].iou > 0.9
     assert scores["rolled"].iou >= scores["unrolled"].iou - 0.01   # 0.959 / 0.952; 0.70 unwired
+
+
+def test_the_rolled_frames_relative_camera_pose_is_the_true_one(captures):
+    # map.json's pose.relative_camera is in the real (rolled) cameras' frames, not the
+    # unrolled ones the mapping levels: the true relative motion within 0.1 deg and 1 mm
+    scene, _, result, _ = captures["rolled"]
+    first, second = scene.trajectory().poses
+    ra, rb = first.camera_to_world(), second.camera_to_world()
+    true_rotation = ra.T @ rb
+    true_translation = ra.T @ (np.asarray(second.position) - np.asarray(first.position))
+    relative = result.frames[1].pose["relative_camera"]
+    rotation = np.asarray(relative["rotation"])
+    angle = math.degrees(math.acos(np.clip((np.trace(rotation.T @ true_rotation) - 1) / 2,
+                                           -1.0, 1.0)))
+    assert angle < 0.1                                    # 0.009 deg; the roll itself is 10
+    np.testing.assert_allclose(relative["translation_m"], true_translation, atol=1e-3)
