@@ -1015,7 +1015,7 @@ class GradualDropout(Dropout):
         keep = self.keep_probability(depth, frame.theta, rho2)
         if self.edge_probability > 0:
             edge = depth_edges(depth, self.edge_jump_ratio)
-            keep[edge] *= 1.0 - self.edge_probability
+            np.multiply(keep, 1.0 - self.edge_probability, out=keep, where=edge)
         kept = np.less(draw, keep, out=np.empty(depth.shape, dtype=bool))
         kept &= valid
         if self.max_incidence_deg is not None:
