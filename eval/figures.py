@@ -144,8 +144,9 @@ def frame_views(result, capture_dir) -> list[FrameView]:
     from pathlib import Path
 
     from kinect_model.ply import read_ply
+    from mapping.capture_io import read_capture
 
-    views = []
+    views, inputs = [], None
     threshold = result.params.ransac.distance_threshold_m
     for frame in result.frames:
         artifacts = getattr(frame, "artifacts", None)
@@ -162,8 +163,12 @@ def frame_views(result, capture_dir) -> list[FrameView]:
                 kept = vertices[np.unique(kept_faces.ravel())]
             views.append(FrameView(vertices, labels, triangles, kept, True))
             continue
+        if inputs is None:        # the capture's readings, once: a frame's recorded roll
+            inputs = {f.file: f for f in read_capture(capture_dir)}
         mesh = read_ply(Path(capture_dir) / frame.file)
         points = np.asarray(mesh.vertices, dtype=float)[_subsample(len(mesh.vertices))]
+        if frame.file in inputs:  # turned out as the mapping did before levelling
+            points = inputs[frame.file].unroll(points)
         labels = _labels_from_planes(points, frame.planes, threshold)
         views.append(FrameView(_to_map(points, frame), labels, triangles, None, False))
     return views

@@ -253,3 +253,14 @@ def test_the_rolled_frames_relative_camera_pose_is_the_true_one(captures):
                                            -1.0, 1.0)))
     assert angle < 0.1                                    # 0.009 deg; the roll itself is 10
     np.testing.assert_allclose(relative["translation_m"], true_translation, atol=1e-3)
+
+
+def test_the_report_figures_turn_a_rolled_frame_out_as_the_mapping_did(captures):
+    from eval.figures import frame_views
+
+    _, folder, result, _ = captures["rolled"]
+    assert all(getattr(f, "artifacts", None) is None for f in result.frames)  # raw-frame path
+    for view in frame_views(result, folder):
+        floor = view.points_map[view.labels == 0]              # the floor plane's points
+        assert len(floor) > 500
+        assert np.quantile(np.abs(floor[:, 2] + 1.3), 0.95) < 0.005   # flat, 1.3 m down
