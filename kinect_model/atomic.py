@@ -10,7 +10,9 @@ One rule for every folder a command writes (a capture, a map, a run, a sweep):
 
 The new folder is built in a temporary sibling (``.NAME.PID-XXXX.tmp``) and swapped in whole
 (:func:`building_dir`), so a reader finds the previous complete output or the new one, never
-half of one. Temporaries left by a killed process (its PID is no longer alive) are removed the
+half of one; a command writing many large files into it (a capture's frames) can hand them to a
+:class:`FolderWriter`, which writes and syncs them in the background and has them all on disk
+before the swap. Temporaries left by a killed process (its PID is no longer alive) are removed the
 next time the same target is written, and a swap cut short between its two renames is undone.
 While a folder is being built, SIGTERM raises :class:`Terminated` (a ``KeyboardInterrupt``) so
 the temporary is removed as on Ctrl-C.

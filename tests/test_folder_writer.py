@@ -69,3 +69,36 @@ def test_paths_outside_the_folder_are_refused(tmp_path):
     assert not (tmp_path / "elsewhere.bin").exists()
     with pytest.raises(ValueError, match="max_pending"):
         FolderWriter(tmp_path, max_pending=0)
+
+
+def test_a_capture_has_every_file_on_disk_before_its_folder_is_swapped_in(tmp_path, monkeypatch):
+    """write_capture: each frame, capture.json and ground_truth.geojson are fsynced (and their
+    folders) before replace_dir puts the folder in place."""
+    import kinect_model.atomic as atomic
+    from scenes.builtin import get_scene
+    from sim.capture import write_capture
+
+    synced, real_fsync = set(), os.fsync
+
+    def noting_fsync(fd):
+        real_fsync(fd)
+        synced.add(os.path.realpath(f"/proc/self/fd/{fd}"))
+
+    swapped, real_replace = [], atomic.replace_dir
+
+    def checking_replace(new, target):
+        files = {os.path.realpath(os.path.join(root, name))
+                 for root, _, names in os.walk(new) for name in names}
+        folders = {os.path.realpath(new), os.path.realpath(os.path.join(new, "frames"))}
+        assert len(files) == 3 + 2         # corner: 3 poses
+        assert files | folders <= synced
+        swapped.append(target)
+        real_replace(new, target)
+
+    monkeypatch.setattr(os, "fsync", noting_fsync)
+    monkeypatch.setattr(atomic, "replace_dir", checking_replace)
+    spec = KinectSpec().with_resolution(32, 24)
+    write_capture(get_scene("corner"), tmp_path / "cap", spec=spec)
+    assert swapped == [tmp_path / "cap"]
+    monkeypatch.undo()
+    json.loads((tmp_path / "cap" / "capture.json").read_text())
