@@ -7,7 +7,8 @@ Suites:
 - ``sensor``: one 640x480 frame of the classroom with a noise model (``--sensor-noise``:
   ``kinect``, or issue 18's full ``kinect-v1-real``), from the pose to the PLY file on disk, by
   the calls a capture makes per frame (depth with normals, projector visibility, noise, then
-  :func:`kinect_model.mesh.write_grid_ply`: ``grid`` mesh and binary PLY), for each depth
+  :func:`kinect_model.mesh.write_grid_ply`: ``grid`` mesh and binary PLY, handed to the
+  capture's background writer, :class:`kinect_model.atomic.FolderWriter`), for each depth
   backend (``raycast``; ``gl`` where an OpenGL context can be made, else noted as skipped); the
   median over ``--repeats`` runs, the stages, and the PLY's size. Goals (issue 18, 2-core
   machine): median < 150 ms ray cast, < 100 ms gl; PLY < 30 MB. Beside it the user's path:
