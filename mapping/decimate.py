@@ -88,7 +88,24 @@ def _quadric_decimation(vertices: np.ndarray, faces: np.ndarray, target_faces: i
     # the faithful pipeline's decimation needs it (fast mode and scoring do not).
     import trimesh
 
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
-    reduced = mesh.simplify_quadric_decimation(face_count=int(target_faces))
-    return (np.asarray(reduced.vertices, dtype=np.float64),
-            np.asarray(reduced.faces, dtype=np.int64))
+    # The fast-quadric algorithm marks a mesh's border vertices once per call and collapses no
+    # edge between a border and an interior vertex; a mesh riddled with one-pixel holes
+    # (scattered dropout: 180 border edges per 1000 faces in a kinect-v1-real frame, 9 in a
+    # real TUM frame) stalls at ~24 000 faces for a target of 6000. A second call, with the
+    # borders of the reduced mesh, reaches the target (in ~20 ms), so call again while a call
+    # still gets closer.
+    for _ in range(MAX_DECIMATION_PASSES):
+        mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+        reduced = mesh.simplify_quadric_decimation(face_count=int(target_faces))
+        progressed = len(reduced.faces) < len(faces)
+        vertices = np.asarray(reduced.vertices, dtype=np.float64)
+        faces = np.asarray(reduced.faces, dtype=np.int64)
+        if len(faces) <= target_faces * (1 + PASS_TOLERANCE) or not progressed:
+            break
+    return vertices, faces
+
+
+#: Calls of the fast-quadric decimation at most, and how far above the target a result may stay
+#: before it is called again (see :func:`_quadric_decimation`).
+MAX_DECIMATION_PASSES = 4
+PASS_TOLERANCE = 0.01
