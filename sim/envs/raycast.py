@@ -557,22 +557,11 @@ class FaceCaster:
             if (da - _NEAR_M) * (db - _NEAR_M) < 0:
                 s = (_NEAR_M - da) / (db - da)
                 points.append(a + s * (b - a))
-        if not points:
-            return None
-        points = np.array(points)
-        d = -points[:, 2]
-        u = spec.cx + spec.fx * points[:, 0] / d
-        v = spec.cy - spec.fy * points[:, 1] / d
-        u0, u1 = max(0, math.floor(u.min()) - 1), min(spec.width, math.ceil(u.max()) + 2)
-        v0, v1 = max(0, math.floor(v.min()) - 1), min(spec.height, math.ceil(v.max()) + 2)
-        if u0 >= u1 or v0 >= v1:
-            return None
-        return v0, v1, u0, u1
+        return self._image_window(np.array(points).reshape(-1, 3))
 
     def _box_window(self, corners, rotation, origin):
         """``(v0, v1, u0, u1)``: the image rectangle of a box's corners (8, 3), world (its part
         at least ``_NEAR_M`` in front of the camera), or None."""
-        spec = self.spec
         cam = (corners - origin) @ rotation
         depth = -cam[:, 2]
         da, db = depth[_EDGES[:, 0]], depth[_EDGES[:, 1]]
@@ -580,8 +569,15 @@ class FaceCaster:
         s = np.where(crossing, (_NEAR_M - da) / np.where(crossing, db - da, 1.0), 0.0)
         a, b = cam[_EDGES[:, 0]], cam[_EDGES[:, 1]]
         points = np.concatenate([cam[depth >= _NEAR_M], (a + s[:, None] * (b - a))[crossing]])
+        return self._image_window(points)
+
+    def _image_window(self, points):
+        """``(v0, v1, u0, u1)``: the image rectangle, a pixel wider on each side, of camera-frame
+        points (k, 3) at least ``_NEAR_M`` in front of the camera, or None (none, or all
+        outside the image)."""
         if len(points) == 0:
             return None
+        spec = self.spec
         d = -points[:, 2]
         u = spec.cx + spec.fx * points[:, 0] / d
         v = spec.cy - spec.fy * points[:, 1] / d
