@@ -25,6 +25,7 @@ __all__ = [
     "MergeParams",
     "PipelineParams",
     "RansacParams",
+    "RaisedFloorParams",
     "RasterParams",
     "PoseParams",
     "RegionGrowingParams",
@@ -571,6 +572,62 @@ class ContourParams:
 
 
 @dataclass(frozen=True)
+class RaisedFloorParams:
+    """Floor that a nearer frame saw raised, taken out of the merged map (issue 19, not in the
+    thesis; :mod:`mapping.raised_floor`).
+
+    Parameters
+    ----------
+    enabled : bool
+        On under floorbench rules, off under ``--rules thesis``: the map's floor polygon and
+        contour pieces lose each frame's raised patches (less the floor a surer frame saw).
+    min_height_m, max_height_m : float, metres
+        A vertex counts as raised between these heights above its frame's floor: above the
+        floor's noise, below what hangs over floor (a table top, a shelf's lowest board).
+    vertex_band_fraction : float
+        ... and at least this share of region growing's noise band at its range
+        (``RegionGrowingParams.band_base_m``, ``band_per_m2``; the share the band keeps a
+        floor face's centroid within, ``centroid_band_fraction``).
+    band_factor : float
+        A connected patch of raised faces is evidence when its corners' mean height is at least
+        this many times their mean band: the band is about 2.5 times a single reading's noise,
+        so a patch of noise whose corners were picked for their height lies at about 0.7 of it,
+        while a 2 cm sill seen from 2 m (band 2 cm) lies at about 0.9.
+    max_tilt_deg : float, degrees
+        A raised face counts only when level, its normal within this of vertical (a sill's or
+        a step's top; not a wall's foot or a box's face, whose points the depth noise pushes
+        over the floor in front of them).
+    min_patch_area_m2 : float, square metres
+        Smallest edge-connected patch of raised faces (3D area) taken as evidence.
+    buffer_m : float, metres
+        The patch's footprint on the floor grown by this (its vertical faces have none).
+    """
+
+    enabled: bool = True
+    min_height_m: float = 0.01
+    max_height_m: float = 0.10
+    vertex_band_fraction: float = 0.5
+    band_factor: float = 0.8
+    max_tilt_deg: float = 30.0
+    min_patch_area_m2: float = 0.002
+    buffer_m: float = 0.005
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            _fail(self, "enabled", "a bool", self.enabled)
+        _check_positive(self, "min_height_m")
+        _check_positive(self, "max_height_m")
+        if self.max_height_m <= self.min_height_m:
+            _fail(self, "max_height_m", f"above min_height_m ({self.min_height_m:g})",
+                  self.max_height_m)
+        _check_positive(self, "vertex_band_fraction")
+        _check_positive(self, "band_factor")
+        _check_range(self, "max_tilt_deg", 0.0, 90.0)
+        _check_range(self, "min_patch_area_m2", 0.0, math.inf)
+        _check_range(self, "buffer_m", 0.0, 1.0)
+
+
+@dataclass(frozen=True)
 class PipelineParams:
     """Everything :func:`mapping.pipeline.map_capture` needs besides the capture.
 
@@ -593,6 +650,8 @@ class PipelineParams:
         Parameters of the plane-based pose and of merging planes across frames.
     walls : WallParams
         Which vertical planes are walls for the rotation and the pose.
+    raised_floor : RaisedFloorParams
+        The floor a nearer frame saw raised, cut from the map (issue 19).
     mode : {"faithful", "fast"}
         :func:`mapping.pipeline.map_capture` runs the thesis's pipeline, or the fast mode
         (:func:`mapping.fast.map_capture_fast`, odometry rotation only: with ``"fast"``,
@@ -614,12 +673,14 @@ class PipelineParams:
     map_planes: MapPlanesParams = field(default_factory=MapPlanesParams)
     mode: MappingMode = "faithful"
     walls: WallParams = field(default_factory=WallParams)
+    raised_floor: RaisedFloorParams = field(default_factory=RaisedFloorParams)
 
     _SECTIONS = {"decimation": DecimationParams, "ransac": RansacParams,
                  "region_growing": RegionGrowingParams, "raster": RasterParams,
                  "floor": FloorParams, "merge": MergeParams,
                  "common_points": CommonPointsParams, "contour": ContourParams,
-                 "pose": PoseParams, "map_planes": MapPlanesParams, "walls": WallParams}
+                 "pose": PoseParams, "map_planes": MapPlanesParams, "walls": WallParams,
+                 "raised_floor": RaisedFloorParams}
 
     def __post_init__(self) -> None:
         for name, cls in self._SECTIONS.items():
@@ -740,10 +801,12 @@ def merge_params_dicts(base: dict[str, Any], override: dict[str, Any]) -> dict[s
 RULE_PARAMS: dict[str, dict[str, Any]] = {
     "floorbench": {"raster": {"fill": "triangles"},
                    "contour": {"pixel_to_world": "edges", "subpixel": True},
-                   "region_growing": {"noise_band": True}, "walls": {"clip_floor": True}},
+                   "region_growing": {"noise_band": True}, "walls": {"clip_floor": True},
+                   "raised_floor": {"enabled": True}},
     "thesis": {"raster": {"fill": "points"},
                "contour": {"pixel_to_world": "thesis", "subpixel": False},
-               "region_growing": {"noise_band": False}, "walls": {"clip_floor": False}},
+               "region_growing": {"noise_band": False}, "walls": {"clip_floor": False},
+               "raised_floor": {"enabled": False}},
 }
 
 #: The thesis's settings per experiment (chapter 3): 6000 faces in both (3.1.1, 3.2.1);

@@ -52,6 +52,7 @@ from mapping.pose_step import (
     subsample,
     trim_floor,
 )
+from mapping.raised_floor import RaisedEvidence
 from mapping.ransac import Plane, find_planes
 from mapping.region_growing import grow_region
 from mapping.results import (
@@ -371,9 +372,11 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     notes: list[str] = []
     previous: PreviousFrame | None = None
     kept: list[np.ndarray] = []
+    raised = RaisedEvidence(params)
     for index, frame in enumerate(frames_in):
         rng = np.random.default_rng([params.seed, index])
-        result = map_frame(frame, params, rng, previous, keep_artifacts=keep_artifacts)
+        result = map_frame(frame, params, rng, previous,
+                           keep_artifacts=keep_artifacts or params.raised_floor.enabled)
         if result.skipped is not None:
             warnings.append(f"frame {index} ({frame.file}) skipped: {result.skipped}")
         else:
@@ -401,7 +404,11 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
             if result.levelling == "manifest_tilt":
                 warnings.append(f"frame {index} ({frame.file}): no floor plane; levelled from "
                                 "the manifest's tilt_deg")
+            if params.raised_floor.enabled:  # issue 19: before common removal drops any
+                raised.add(index, result)
             result = _remove_common(result, kept, params)
+            if not keep_artifacts and result.artifacts is not None:
+                result = dataclasses.replace(result, artifacts=None)
             kept.append(result.floor_triangles_map)
             previous = previous_frame(result, frame, params)
         result = with_fingerprint(result)  # what each stage produced (for regress)
@@ -419,6 +426,8 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     geometry = floor_geometry(raster)
     # Beyond the thesis (issue 19): the floor polygon and contours cut behind known walls.
     geometry, contours, wall_clip = clip_map(geometry, contours, results, params)
+    # Beyond the thesis (issue 19): the floor a nearer frame saw raised (a sill seen from afar).
+    geometry, contours, raised_floor = raised.clip(geometry, contours)
     subpixel = (subpixel_contour(xy, raster, params.contour.subpixel_supersample)
                 if params.contour.subpixel else None)
     map_planes = merge_planes(_plane_observations(results, params),
@@ -435,7 +444,7 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                      timings_s={"per_frame": per_frame, "total": total}, warnings=warnings,
                      params=params, contour_holes_m=contours.holes_m,
                      contour_subpixel_m=subpixel, notes=notes, map_planes=map_planes,
-                     wall_clip=wall_clip)
+                     wall_clip=wall_clip, raised_floor=raised_floor)
 
 
 def _plane_observations(results: list[FrameResult], params: PipelineParams

@@ -326,6 +326,9 @@ class MapResult:
     wall_clip : Polygon or MultiPolygon or None
         The strips behind the frames' walls cut from ``floor_geometry`` and the contours
         (:mod:`mapping.wall_clip`, issue 19); None when nothing was cut.
+    raised_floor : Polygon or MultiPolygon or None
+        The floor a nearer frame saw raised, cut from ``floor_geometry`` and the contours
+        (:mod:`mapping.raised_floor`, issue 19); None when nothing was cut.
     """
 
     contour_m: np.ndarray
@@ -341,6 +344,7 @@ class MapResult:
     notes: list[str] = field(default_factory=list)
     map_planes: list = field(default_factory=list)
     wall_clip: object = field(default=None, repr=False)
+    raised_floor: object = field(default=None, repr=False)
 
     @functools.cached_property
     def contour_pieces_m(self) -> list[tuple[np.ndarray, list[np.ndarray]]]:
@@ -351,11 +355,14 @@ class MapResult:
         from mapping.pipeline import trace_map_contours
 
         pieces = trace_map_contours(self.raster, self.params).pieces_m
-        if self.wall_clip is None:
+        if self.wall_clip is None and self.raised_floor is None:
             return pieces
         from mapping.wall_clip import clip_pieces
 
-        return clip_pieces(pieces, self.wall_clip, self.params.contour.min_piece_area_m2)
+        for region in (self.wall_clip, self.raised_floor):
+            if region is not None:
+                pieces = clip_pieces(pieces, region, self.params.contour.min_piece_area_m2)
+        return pieces
 
     @property
     def wall_segments_m(self) -> list[np.ndarray]:

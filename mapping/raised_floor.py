@@ -1,0 +1,304 @@
+"""Floor that a nearer frame saw raised, taken out of the merged map (issue 19, not in the thesis).
+
+Region growing under Kinect noise (:func:`mapping.region_growing.grow_region`) accepts a face
+as floor when its corners lie within the noise band of the floor plane,
+``band(r) = band_base_m + band_per_m2 * r^2`` (7 mm at 1 m, 1.9 cm at 2 m, 3.9 cm at 3 m). A
+2 cm door sill seen from 3 m lies inside that band and is mapped as floor; a frame that sees
+the same sill from 1.2 m (band 9 mm) sees it clearly raised. This module carries that second
+frame's evidence across frames:
+
+* **raised evidence** (:func:`raised_patches`): in each used frame, a vertex is raised when its
+  height above the frame's floor plane is between ``RaisedFloorParams.min_height_m`` and
+  ``max_height_m`` *and* at least ``band_factor`` times the noise band at its range from the
+  sensor (the range, not the depth along the optical axis, so the band is never smaller than
+  the one region growing used). A face with three raised corners that is level (its normal
+  within ``max_tilt_deg`` of vertical: a tread, not a riser, a wall's foot or a box's face,
+  whose points the depth noise scatters over the floor in front of them) is raised; an edge-connected
+  patch of raised faces of at least ``min_patch_area_m2`` (its 3D area) is evidence. Its
+  *band* is the largest band among its corners: how sure the frame is.
+  ``max_height_m`` keeps what hangs above the floor (a table top at 0.7 m, a shelf) from
+  counting: the floor under a table is floor.
+* **floor evidence** (:func:`floor_evidence`): every used frame's grown floor triangles
+  (before the removal of common points, so a nearer frame's floor claim counts even where an
+  earlier frame's triangles were kept), each with the largest band among its corners.
+* **conflict** (:func:`raised_region`): a floor triangle with a band at least the raised
+  patch's is consistent with it (that frame could not tell a raised surface from the floor);
+  one with a smaller band saw the place as floor more surely than the patch saw it raised and
+  keeps it. The cut is each patch's footprint (its faces' x, y, grown by ``buffer_m``) less
+  the floor triangles that are surer than it.
+
+Only what the frames measured is used (heights, ranges, the noise model); no ground truth.
+:func:`mapping.pipeline.map_capture` cuts the region from the floor polygon and contour pieces
+(as :mod:`mapping.wall_clip` does; the binary image stays as the thesis draws it) when
+``RaisedFloorParams.enabled`` (floorbench rules; off under ``--rules thesis``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from shapely.geometry import Polygon
+
+from mapping.params import RaisedFloorParams, RegionGrowingParams
+
+__all__ = ["FloorEvidence", "RaisedEvidence", "RaisedPatch", "band_at_range_m", "floor_evidence",
+           "raised_patches", "raised_region"]
+
+
+@dataclass(frozen=True)
+class RaisedPatch:
+    """One frame's connected patch of faces seen clearly above the floor.
+
+    Attributes
+    ----------
+    footprint : Polygon or MultiPolygon, metres, map frame
+        The patch's faces projected on the floor, grown by ``RaisedFloorParams.buffer_m``.
+    band_m : float, metres
+        The mean noise band of its corners.
+    height_m : float, metres
+        Mean height of its corners above the frame's floor.
+    frame : int
+        Index of the frame in the capture.
+    """
+
+    footprint: object
+    band_m: float
+    height_m: float
+    frame: int
+
+
+@dataclass(frozen=True)
+class FloorEvidence:
+    """One frame's grown floor triangles with their confidence.
+
+    Attributes
+    ----------
+    triangles_xy : (k, 3, 2) float64, metres, map frame
+    band_m : (k,) float64, metres
+        The largest noise band among each triangle's corners.
+    """
+
+    triangles_xy: np.ndarray
+    band_m: np.ndarray
+
+
+def band_at_range_m(points_map: np.ndarray, sensor_xy: np.ndarray,
+                    band: RegionGrowingParams) -> np.ndarray:
+    """Region growing's noise band (:func:`mapping.region_growing.noise_band_m`) at each point's
+    range from the sensor.
+
+    Parameters
+    ----------
+    points_map : (..., 3) float, metres, map frame (the sensor at ``(x, y, 0)``)
+    sensor_xy : (2,) float, metres
+    band : RegionGrowingParams
+        ``band_base_m``, ``band_per_m2``.
+
+    Returns
+    -------
+    (...,) float64, metres
+        ``band_base_m + band_per_m2 * r^2``; the range ``r`` is at least the depth along the
+        optical axis, so this band is never narrower than the one the floor was grown with.
+    """
+    points = np.asarray(points_map, dtype=np.float64)
+    sensor = np.array([sensor_xy[0], sensor_xy[1], 0.0])
+    r2 = np.sum((points - sensor) ** 2, axis=-1)
+    return band.band_base_m + band.band_per_m2 * r2
+
+
+def _edge_components(faces: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Label of the edge-connected component of each kept face (-1 for the others)."""
+    kept = np.flatnonzero(keep)
+    labels = np.full(len(faces), -1, dtype=np.int64)
+    if len(kept) == 0:
+        return labels
+    sub = faces[kept]
+    edges = np.sort(sub[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    owner = np.repeat(np.arange(len(kept)), 3)
+    _, edge_id = np.unique(edges, axis=0, return_inverse=True)
+    edge_id = edge_id.ravel()
+    # faces sharing an edge joined through the edge's node
+    graph = coo_matrix((np.ones(len(owner)), (owner, len(kept) + edge_id)),
+                       shape=(len(kept) + edge_id.max() + 1,) * 2)
+    _, comp = connected_components(graph, directed=False)
+    labels[kept] = comp[:len(kept)]
+    return labels
+
+
+def raised_patches(vertices_map: np.ndarray, faces: np.ndarray, sensor_xy: np.ndarray,
+                   sensor_height_m: float, params: RaisedFloorParams,
+                   band: RegionGrowingParams, frame: int = 0) -> list[RaisedPatch]:
+    """The patches of one frame's mesh seen clearly above its floor (see the module's text).
+
+    Parameters
+    ----------
+    vertices_map : (n, 3) float, metres, map frame
+        The frame's (decimated) mesh, levelled and merged: its floor at ``z = -sensor_height_m``,
+        its sensor at ``(sensor_xy, 0)``.
+    faces : (m, 3) int
+    sensor_xy : (2,) float, metres
+    sensor_height_m : float, metres
+    params : RaisedFloorParams
+    band : RegionGrowingParams
+        The noise band's ``band_base_m`` and ``band_per_m2``.
+    frame : int
+        Recorded in each patch.
+
+    Returns
+    -------
+    list of RaisedPatch
+    """
+    vertices = np.asarray(vertices_map, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0:
+        return []
+    height = vertices[:, 2] + sensor_height_m
+    vertex_band = band_at_range_m(vertices, sensor_xy, band)
+    raised_vertex = ((height >= params.min_height_m) & (height <= params.max_height_m)
+                     & (height >= params.vertex_band_fraction * vertex_band))
+    corners = vertices[faces]
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    areas = 0.5 * np.linalg.norm(cross, axis=1)
+    # a tread (a sill's, a step's top), not a riser or a wall's or a box's face: noise pushes
+    # those faces' points off them in x, y, into the floor in front
+    level = np.abs(cross[:, 2]) >= np.cos(np.radians(params.max_tilt_deg)) * 2 * areas
+    raised_face = raised_vertex[faces].all(axis=1) & level & (areas > 0)
+    labels = _edge_components(faces, raised_face)
+    patches = []
+    n_labels = int(labels.max()) + 1
+    if n_labels == 0:
+        return []
+    patch_area = np.bincount(labels[raised_face], weights=areas[raised_face],
+                             minlength=n_labels)
+    for label in np.flatnonzero(patch_area >= params.min_patch_area_m2):
+        members = np.flatnonzero(labels == label)
+        corner_ids = np.unique(faces[members])
+        # the patch as a whole clearly above the floor: its mean height at least band_factor
+        # times its corners' mean band (a single corner's noise is about band / 2.5; a patch
+        # of noise its corners were picked for lies at about 0.7 bands)
+        mean_height = float(height[corner_ids].mean())
+        mean_band = float(vertex_band[corner_ids].mean())
+        if mean_height < params.band_factor * mean_band:
+            continue
+        triangles = shapely.polygons(corners[members][:, :, :2])
+        footprint = shapely.union_all(shapely.buffer(triangles, params.buffer_m,
+                                                     quad_segs=2))
+        patches.append(RaisedPatch(footprint=footprint, band_m=mean_band,
+                                   height_m=mean_height, frame=int(frame)))
+    return patches
+
+
+def floor_evidence(triangles_map: np.ndarray, sensor_xy: np.ndarray,
+                   band: RegionGrowingParams) -> FloorEvidence:
+    """One frame's grown floor triangles (map frame) with the largest band at their corners.
+
+    Parameters
+    ----------
+    triangles_map : (k, 3, 3) float, metres, map frame
+    sensor_xy : (2,) float, metres
+    band : RegionGrowingParams
+
+    Returns
+    -------
+    FloorEvidence
+    """
+    triangles = np.asarray(triangles_map, dtype=np.float64).reshape(-1, 3, 3)
+    return FloorEvidence(triangles_xy=triangles[:, :, :2].copy(),
+                         band_m=band_at_range_m(triangles, sensor_xy, band).max(axis=1)
+                         if len(triangles) else np.zeros(0))
+
+
+def raised_region(patches: list[RaisedPatch], floors: list[FloorEvidence]):
+    """What the raised evidence takes out of the merged floor.
+
+    Each patch's footprint, less the floor triangles (of any frame) whose band is smaller than
+    the patch's height (a frame that would have seen it raised, had it been, saw floor); the
+    union over the patches.
+
+    Parameters
+    ----------
+    patches : list of RaisedPatch
+    floors : list of FloorEvidence
+
+    Returns
+    -------
+    Polygon or MultiPolygon
+        Empty when there is no patch.
+    """
+    if not patches:
+        return Polygon()
+    triangles = [f.triangles_xy for f in floors if len(f.band_m)]
+    if triangles:
+        all_xy = np.concatenate(triangles)
+        all_band = np.concatenate([f.band_m for f in floors if len(f.band_m)])
+        polygons = shapely.polygons(all_xy)
+        tree = shapely.STRtree(polygons)
+    cuts = []
+    for patch in patches:
+        cut = patch.footprint
+        if triangles:
+            near = tree.query(cut, predicate="intersects")
+            surer = near[all_band[near] < patch.height_m]
+            if len(surer):
+                cut = cut.difference(shapely.union_all(polygons[surer]))
+        if not cut.is_empty:
+            cuts.append(cut)
+    if not cuts:
+        return Polygon()
+    return shapely.union_all(cuts)
+
+
+class RaisedEvidence:
+    """The raised and floor evidence of a capture's used frames, gathered frame by frame in
+    :func:`mapping.pipeline.map_capture` and cut from the map at the end.
+
+    Parameters
+    ----------
+    params : PipelineParams
+        ``raised_floor`` (off: :meth:`add` keeps nothing, :meth:`clip` cuts nothing) and
+        ``region_growing`` (the noise band).
+    """
+
+    def __init__(self, params) -> None:
+        self.params = params
+        self.patches: list[RaisedPatch] = []
+        self.floors: list[FloorEvidence] = []
+
+    def add(self, index: int, result) -> None:
+        """Keep a used frame's evidence: ``result`` before the removal of common points, with
+        its :class:`mapping.results.FrameArtifacts` (the decimated mesh in the map frame)."""
+        if not self.params.raised_floor.enabled or result.artifacts is None:
+            return
+        sensor_xy = np.asarray(result.translation_m[:2], dtype=np.float64)
+        band = self.params.region_growing
+        self.patches += raised_patches(result.artifacts.vertices, result.artifacts.faces,
+                                       sensor_xy, float(result.sensor_height_m),
+                                       self.params.raised_floor, band, frame=index)
+        self.floors.append(floor_evidence(result.floor_triangles_map, sensor_xy, band))
+
+    def clip(self, geometry, contours):
+        """The map's floor polygon and contour pieces less :func:`raised_region`.
+
+        Returns
+        -------
+        geometry, contours, region
+            As :func:`mapping.wall_clip.clip_map`; ``region`` None (inputs unchanged) when
+            off or nothing is cut.
+        """
+        from mapping.wall_clip import clip_geometry, clip_pieces
+
+        if not self.params.raised_floor.enabled:
+            return geometry, contours, None
+        region = raised_region(self.patches, self.floors)
+        if region.is_empty or not region.intersects(geometry):
+            return geometry, contours, None
+        pieces = clip_pieces(contours.pieces_m or [(contours.outer_m, contours.holes_m)],
+                             region, self.params.contour.min_piece_area_m2)
+        if pieces:
+            contours = replace(contours, outer_m=pieces[0][0], holes_m=pieces[0][1],
+                               pieces_m=pieces)
+        return clip_geometry(geometry, region), contours, region
