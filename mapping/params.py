@@ -590,9 +590,11 @@ class RaisedFloorParams:
         floor face's centroid within, ``centroid_band_fraction``).
     band_factor : float
         A connected patch of raised faces is evidence when its corners' mean height is at least
-        this many times their mean band: the band is about 2.5 times a single reading's noise,
-        so a patch of noise whose corners were picked for their height lies at about 0.7 of it,
-        while a 2 cm sill seen from 2 m (band 2 cm) lies at about 0.9.
+        this many times their mean band (the band is about 2.5 times a single reading's noise,
+        so the mean of a patch's 20-40 corners is known to a few millimetres): a 2 cm sill seen
+        from 2 m (band 2 cm) lies at 0.75-0.9. Library scenes, 15 runs at 320x240 with Kinect
+        noise: 0.8 finds long_corridor's sill in one seed of three, 0.7 in all; 0.6 cuts no
+        more true floor than 0.7 (IoU lower on no run).
     max_tilt_deg : float, degrees
         A raised face counts only when level, its normal within this of vertical (a sill's or
         a step's top; not a wall's foot or a box's face, whose points the depth noise pushes
@@ -607,7 +609,7 @@ class RaisedFloorParams:
     min_height_m: float = 0.01
     max_height_m: float = 0.10
     vertex_band_fraction: float = 0.5
-    band_factor: float = 0.8
+    band_factor: float = 0.7
     max_tilt_deg: float = 30.0
     min_patch_area_m2: float = 0.002
     buffer_m: float = 0.005
