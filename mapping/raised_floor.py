@@ -9,23 +9,25 @@ frame's evidence across frames:
 
 * **raised evidence** (:func:`raised_patches`): in each used frame, a vertex is raised when its
   height above the frame's floor plane is between ``RaisedFloorParams.min_height_m`` and
-  ``max_height_m`` *and* at least ``band_factor`` times the noise band at its range from the
-  sensor (the range, not the depth along the optical axis, so the band is never smaller than
-  the one region growing used). A face with three raised corners that is level (its normal
-  within ``max_tilt_deg`` of vertical: a tread, not a riser, a wall's foot or a box's face,
-  whose points the depth noise scatters over the floor in front of them) is raised; an edge-connected
-  patch of raised faces of at least ``min_patch_area_m2`` (its 3D area) is evidence. Its
-  *band* is the largest band among its corners: how sure the frame is.
+  ``max_height_m`` and at least ``vertex_band_fraction`` of the noise band at its range from
+  the sensor (the range, not the depth along the optical axis, so the band is never narrower
+  than the one region growing used). A face with three raised corners that is level (its
+  normal within ``max_tilt_deg`` of vertical: a tread, not a riser, a wall's foot or a box's
+  face, whose points the depth noise scatters over the floor in front of them) is raised. An
+  edge-connected patch of raised faces of at least ``min_patch_area_m2`` (3D area) is
+  evidence when its corners' mean height is at least ``band_factor`` times their mean band:
+  one reading's noise is about a band / 2.5, the mean of a patch's tens of corners is known to
+  millimetres, so a sill at 0.75-0.9 of the band (2 cm seen from 2 m) is clearly raised.
   ``max_height_m`` keeps what hangs above the floor (a table top at 0.7 m, a shelf) from
   counting: the floor under a table is floor.
 * **floor evidence** (:func:`floor_evidence`): every used frame's grown floor triangles
   (before the removal of common points, so a nearer frame's floor claim counts even where an
   earlier frame's triangles were kept), each with the largest band among its corners.
-* **conflict** (:func:`raised_region`): a floor triangle with a band at least the raised
-  patch's is consistent with it (that frame could not tell a raised surface from the floor);
-  one with a smaller band saw the place as floor more surely than the patch saw it raised and
-  keeps it. The cut is each patch's footprint (its faces' x, y, grown by ``buffer_m``) less
-  the floor triangles that are surer than it.
+* **conflict** (:func:`raised_region`): a floor triangle whose band holds the patch's height
+  is consistent with it (that frame could not tell the raised surface from the floor); one
+  whose band is below the patch's height would have seen it raised, had it been, and keeps
+  the place as floor. The cut is each patch's footprint (its faces' x, y, grown by
+  ``buffer_m``) less the floor triangles of that second kind.
 
 Only what the frames measured is used (heights, ranges, the noise model); no ground truth.
 :func:`mapping.pipeline.map_capture` cuts the region from the floor polygon and contour pieces

@@ -100,8 +100,9 @@ def test_far_floor_on_the_sill_cut_the_floor_around_it_kept():
 
 def test_surer_floor_claim_keeps_the_floor():
     """A frame closer to the patch than the one that saw it raised, mapping it as floor,
-    keeps it: the raised claim is the less sure one."""
-    vertices, faces, off_sill = floor_with_sill()
+    keeps it: the raised claim is the less sure one (a frame that would have seen the sill
+    raised, had it been, saw floor)."""
+    vertices, faces, _ = floor_with_sill()
     rf = RaisedFloorParams()
     patches = raised_patches(vertices, faces, np.array([0.2, 0.0]), HEIGHT, rf, BAND)
     closer = floor_evidence(vertices[faces], np.array([1.05, 0.0]), BAND)
@@ -147,3 +148,50 @@ def test_a_box_face_or_a_wall_foot_is_no_evidence():
     patches = raised_patches(level, faces, np.array([0.0, 0.0]), HEIGHT, RaisedFloorParams(),
                              BAND)
     assert len(patches) == 1 and patches[0].height_m == pytest.approx(0.05)
+
+
+#: A 5 x 2 m room with a 2 cm sill across it (x 3.5-3.6, y 0.2-1.8): frame 0 sees the sill
+#: from 3.3 m (band 4.7 cm, so region growing maps it as floor), frame 1 from 1.3 m (band 1 cm).
+SILL_SCENE = {
+    "name": "sill", "outline": [[0, 0], [5, 0], [5, 2], [0, 2]], "wall_height_m": 2.5,
+    "obstacles": [{"type": "box", "name": "sill", "center": [3.55, 1.0], "size": [0.1, 1.6],
+                   "height_m": 0.02, "yaw_deg": 0.0}],
+    "trajectories": [{"name": "t", "poses": [
+        {"x": 0.3, "y": 1.0, "yaw_deg": 0.0, "height_m": 0.64, "tilt_deg": -15.0},
+        {"x": 2.4, "y": 1.0, "yaw_deg": 0.0, "height_m": 0.64, "tilt_deg": -15.0}]}],
+}
+
+
+def test_map_capture_cuts_the_far_frames_sill(tmp_path):
+    import json
+
+    from eval.experiments import params_for_rules
+    from eval.metrics import world_to_map
+    from kinect_model.spec import KinectSpec
+    from mapping.pipeline import map_capture
+    from scenes.io import scene_from_dict
+    from sim.capture import write_capture
+
+    capture = tmp_path / "capture"
+    write_capture(scene_from_dict(SILL_SCENE), capture,
+                  spec=KinectSpec().with_resolution(160, 120), seed=0)
+    first = json.loads((capture / "capture.json").read_text())["frames"][0]["true_pose"]
+
+    def in_map(geometry):
+        return shapely.transform(geometry, lambda xy: world_to_map(xy, first))
+
+    exp2 = PipelineParams.for_experiment("exp2")
+    on = map_capture(capture, params_for_rules(exp2, "floorbench"))
+    off = map_capture(capture, PipelineParams.from_dict(
+        {**exp2.to_dict(), "raised_floor": {"enabled": False}}))
+    thesis = map_capture(capture, params_for_rules(exp2, "thesis"))
+    assert off.raised_floor is None and thesis.raised_floor is None
+    sill = in_map(box(3.5, 0.2, 3.6, 1.8))                   # 0.16 m^2
+    rest = in_map(box(0.0, 0.0, 5.0, 2.0)).difference(sill.buffer(0.05))
+    assert off.floor_geometry.intersection(sill).area > 0.12
+    assert on.floor_geometry.intersection(sill).area < 0.03
+    pieces = shapely.union_all([shapely.Polygon(o, h) for o, h in on.contour_pieces_m])
+    assert pieces.intersection(sill).area < 0.03
+    # the floor more than 5 cm from the sill is not touched
+    assert on.floor_geometry.intersection(rest).area == pytest.approx(
+        off.floor_geometry.intersection(rest).area, abs=1e-6)
