@@ -199,6 +199,26 @@ class RegionGrowingParams:
         ``max_plane_distance_m``: at 0.5 (4 mm at 1 m, 1 cm at 2 m, 2 cm at 3 m) a 2 cm door
         sill is no floor out to about 3 m (library scenes narrow_door and long_corridor at
         320x240 with Kinect noise: sill mapped as floor 0.08 -> 0.05 m^2 and 0.06 -> 0.03).
+    refine_full_resolution : bool
+        Issue 19, not in the thesis (``--rules thesis`` keeps it off): the floor grown on the
+        decimated mesh is carried back to the frame's full-resolution mesh
+        (:func:`mapping.region_growing.refine_to_full_resolution`): the full-resolution faces
+        it covers, and those within ``refine_reach_m`` of it that pass the noise-band tests
+        and the crease guard and connect to them, are the frame's floor. Decimation's large
+        triangles at the floor's edges fail the region's tests, so without it the floor stops
+        a decimated triangle short of walls and obstacles. Off under both rule sets: on the
+        five library scenes (320x240, Kinect noise, seeds 0-2) it raises IoU on three, but
+        with the thesis's removal of common points (2.8) on it adds one-pixel holes inside the
+        map and the boundary error rises on most runs (session 5, helper F).
+    refine_reach_m : float, metres
+        How far beyond the grown decimated floor (on the floor plane) the full-resolution
+        floor may reach.
+    refine_cell_m : float, metres
+        Cell of the raster on the floor plane that tells which full-resolution faces the grown
+        decimated floor covers.
+    refine_min_island_area_m2 : float, square metres
+        Smallest patch of full-resolution candidates not connected to the grown floor that is
+        added (0: none).
     """
 
     normal_threshold: float = 0.3
@@ -209,6 +229,10 @@ class RegionGrowingParams:
     band_per_m2: float = 0.004
     min_island_area_m2: float = 0.01
     centroid_band_fraction: float = 0.5
+    refine_full_resolution: bool = False
+    refine_reach_m: float = 0.15
+    refine_cell_m: float = 0.01
+    refine_min_island_area_m2: float = 0.0
 
     def __post_init__(self) -> None:
         _check_positive(self, "normal_threshold")
@@ -222,6 +246,11 @@ class RegionGrowingParams:
         _check_range(self, "band_per_m2", 0.0, 1.0)
         _check_range(self, "min_island_area_m2", 0.0, math.inf)
         _check_positive(self, "centroid_band_fraction")
+        if not isinstance(self.refine_full_resolution, bool):
+            _fail(self, "refine_full_resolution", "a bool", self.refine_full_resolution)
+        _check_range(self, "refine_reach_m", 0.0, 10.0)
+        _check_positive(self, "refine_cell_m")
+        _check_range(self, "refine_min_island_area_m2", 0.0, math.inf)
 
 
 @dataclass(frozen=True)
@@ -807,8 +836,8 @@ RULE_PARAMS: dict[str, dict[str, Any]] = {
                    "raised_floor": {"enabled": True}},
     "thesis": {"raster": {"fill": "points"},
                "contour": {"pixel_to_world": "thesis", "subpixel": False},
-               "region_growing": {"noise_band": False}, "walls": {"clip_floor": False},
-               "raised_floor": {"enabled": False}},
+               "region_growing": {"noise_band": False, "refine_full_resolution": False},
+               "walls": {"clip_floor": False}, "raised_floor": {"enabled": False}},
 }
 
 #: The thesis's settings per experiment (chapter 3): 6000 faces in both (3.1.1, 3.2.1);

@@ -54,7 +54,7 @@ from mapping.pose_step import (
 )
 from mapping.raised_floor import RaisedEvidence
 from mapping.ransac import Plane, find_planes
-from mapping.region_growing import grow_region
+from mapping.region_growing import grow_region, refine_to_full_resolution
 from mapping.results import (
     MAP_FRAME,
     STAGES,
@@ -163,6 +163,12 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
         return FrameResult(**common, floor_plane=None, n_floor_faces=0, sensor_height_m=None,
                            rotation_deg=None, estimated_rotation_deg=None, skipped=str(exc))
     region = grow_region(vertices, faces, seed.face, params.region_growing, floor)
+    # Beyond the thesis (issue 19): the full-resolution floor faces the decimated floor stops
+    # short of at walls and obstacles, added as a mesh of their own (merged_* below).
+    added_faces = np.zeros((0, 3), dtype=np.int64)
+    if params.region_growing.refine_full_resolution and params.decimation.enabled:
+        added_faces = mesh.faces[refine_to_full_resolution(
+            raw_vertices, mesh.faces, vertices, faces, region, floor, params.region_growing)]
     timings["region_growing"], clock = time.perf_counter() - clock, time.perf_counter()
 
     # 2.5 Levelling: the floor normal turned onto +z, the sensor's heading kept.
@@ -194,18 +200,25 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
 
     # 2.5 Merge: the floor's levelled points into the map frame, R(theta) p + [tx, ty, 0]
     # (after trimming the false floor behind known walls, issue 19).
-    floor_levelled = trim_floor(levelled, faces[region], surfaces, floor, params)
+    merged_vertices, merged_faces, merged_region = vertices, faces, region
+    if len(added_faces):
+        used, corners = np.unique(added_faces, return_inverse=True)
+        merged_vertices = np.concatenate([vertices, raw_vertices[used]])
+        merged_faces = np.concatenate([faces, len(vertices) + corners.reshape(-1, 3)])
+        merged_region = np.concatenate([region, len(faces) + np.arange(len(added_faces))])
+        levelled = merged_vertices @ rotation_cam_to_lev.T
+    floor_levelled = trim_floor(levelled, merged_faces[merged_region], surfaces, floor, params)
     vertices_map = transform_to_map(floor_levelled, translation, rotation)
-    triangles_map = vertices_map[faces[region]]
+    triangles_map = vertices_map[merged_faces[merged_region]]
     timings["merge"] = time.perf_counter() - clock
 
     artifacts = None
     if keep_artifacts:
-        labels = np.full(len(vertices), -1, dtype=np.int64)
+        labels = np.full(len(merged_vertices), -1, dtype=np.int64)
         for k, plane in enumerate(planes):
             labels[plane.inliers] = k
-        artifacts = FrameArtifacts(vertices=vertices_map, faces=faces, plane_labels=labels,
-                                   floor_faces=region)
+        artifacts = FrameArtifacts(vertices=vertices_map, faces=merged_faces,
+                                   plane_labels=labels, floor_faces=merged_region)
     seed_info = {"vertex": seed.vertex, "face": seed.face, "case": seed.case,
                  "point_m": [float(v) for v in vertices[seed.vertex]], "in_box": seed.in_box}
     pose = None
@@ -217,7 +230,7 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
                     for points in surfaces.points]
     common["translation_m"] = [float(v) for v in translation]
     return FrameResult(**common, floor_plane=[float(v) for v in floor.abcd],
-                       n_floor_faces=len(region), sensor_height_m=floor.offset,
+                       n_floor_faces=len(triangles_map), sensor_height_m=floor.offset,
                        rotation_deg=float(rotation), estimated_rotation_deg=estimated,
                        skipped=None, levelling=levelling,
                        tilt_deg=sensor_tilt_deg(floor.normal), seed=seed_info,

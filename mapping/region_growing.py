@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
+from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from mapping.contour import rasterise
 from mapping.decimate import check_mesh
 from mapping.floor import face_normals
 from mapping.params import RegionGrowingParams
 from mapping.ransac import Plane
 
-__all__ = ["FaceAdjacency", "face_adjacency", "grow_region", "noise_band_m"]
+__all__ = ["FaceAdjacency", "face_adjacency", "grow_region", "noise_band_m",
+           "refine_to_full_resolution"]
 
 
 class FaceAdjacency:
@@ -219,3 +223,129 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
         region |= _in_band_islands(faces, neighbours, in_band & ~region, areas,
                                    params.min_island_area_m2)
     return np.flatnonzero(region).astype(np.int64)
+
+
+def _plane_basis(normal: np.ndarray) -> np.ndarray:
+    """(3, 2) float64: two orthonormal directions in the plane of unit ``normal``."""
+    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    return np.column_stack([u, np.cross(normal, u)])
+
+
+def refine_to_full_resolution(full_vertices: np.ndarray, full_faces: np.ndarray,
+                              vertices: np.ndarray, faces: np.ndarray, region: np.ndarray,
+                              floor_plane: Plane | np.ndarray,
+                              params: RegionGrowingParams = RegionGrowingParams()
+                              ) -> np.ndarray:
+    """The frame's full-resolution floor faces the decimated floor stops short of (issue 19,
+    not in the thesis; ``params.refine_full_resolution``).
+
+    The thesis finds the floor on the decimated mesh (2.2, 2.4); decimation merges the floor's
+    edge into large triangles that lean up the walls and obstacles and fail the region's tests,
+    so the grown floor stops a decimated triangle short of every edge. Here the grown floor is
+    extended on the frame's full-resolution mesh, keeping the thesis's decision of what and
+    where the floor is (the grown decimated faces stay floor, bridging the full mesh's dropout
+    holes as they do):
+
+    1. *covered*: the full-resolution faces whose centroid, projected on the floor plane, lies
+       in a grown decimated face (a raster of ``params.refine_cell_m`` cells on the plane);
+    2. *candidates*: the other full-resolution faces within ``params.refine_reach_m`` (on the
+       plane) of the grown floor that pass :func:`grow_region`'s noise-band tests (three
+       vertices in the band, :func:`noise_band_m`; the centroid within
+       ``params.centroid_band_fraction`` of it, which keeps a 2 cm sill out) and its crease
+       guard (no edge neighbour with a corner above the band: the floor stops where a wall or
+       step rises);
+    3. the result: the candidates edge-connected to a covered face through candidates, and
+       (with ``params.refine_min_island_area_m2 > 0``) the other edge-connected patches of
+       candidates of at least that area.
+
+    Only the faces near the grown floor's edge are looked at (the covered faces more than two
+    cells inside it cannot touch a candidate).
+
+    Parameters
+    ----------
+    full_vertices : (N, 3) float, metres, Kinect camera frame
+    full_faces : (M, 3) int
+        The frame's mesh before decimation.
+    vertices : (n, 3) float, metres, same frame
+    faces : (m, 3) int
+        The decimated mesh region growing ran on.
+    region : (k,) int
+        :func:`grow_region`'s faces (indices into ``faces``).
+    floor_plane : Plane or (4,) float
+        The floor plane (normalised, as :func:`grow_region` takes it).
+    params : RegionGrowingParams
+
+    Returns
+    -------
+    (K,) int64
+        Indices into ``full_faces`` of the faces to add to the grown floor, sorted.
+    """
+    full_vertices, full_faces = check_mesh(full_vertices, full_faces)
+    vertices, faces = check_mesh(vertices, faces)
+    region = np.asarray(region, dtype=np.int64)
+    if len(region) == 0 or len(full_faces) == 0:
+        return np.zeros(0, dtype=np.int64)
+    abcd = floor_plane.abcd if isinstance(floor_plane, Plane) else np.asarray(floor_plane,
+                                                                            dtype=np.float64)
+    basis = _plane_basis(abcd[:3])
+    cell = params.refine_cell_m
+    grown = rasterise(vertices[faces[region]] @ basis, cell)
+    pad = int(math.ceil(params.refine_reach_m / cell)) + 2
+    mask = np.pad(grown.mask, pad)
+    origin = (grown.origin[0] - pad * cell, grown.origin[1] + pad * cell)
+    outside_distance = ndimage.distance_transform_edt(~mask) * cell
+    # cells to look at: the reach beyond the grown floor (and a cell more, for the crease
+    # guard's neighbours), and the grown floor's own two outer cells
+    looked_at = (outside_distance <= params.refine_reach_m + cell) & \
+        ~ndimage.binary_erosion(mask, iterations=2)
+
+    centroids = full_vertices[full_faces].mean(axis=1)
+    rows = np.floor((origin[1] - centroids @ basis[:, 1]) / cell).astype(np.int64)
+    cols = np.floor((centroids @ basis[:, 0] - origin[0]) / cell).astype(np.int64)
+    inside = (rows >= 0) & (rows < mask.shape[0]) & (cols >= 0) & (cols < mask.shape[1])
+    rows, cols = np.where(inside, rows, 0), np.where(inside, cols, 0)
+    near = np.flatnonzero(inside & looked_at[rows, cols])
+    if len(near) == 0:
+        return np.zeros(0, dtype=np.int64)
+    rows, cols, centroids = rows[near], cols[near], centroids[near]
+    covered = mask[rows, cols]
+    within_reach = outside_distance[rows, cols] <= params.refine_reach_m
+
+    # the faces near the edge as a mesh of their own
+    used, sub_faces = np.unique(full_faces[near], return_inverse=True)
+    sub_faces = sub_faces.reshape(-1, 3)
+    sub_vertices = full_vertices[used]
+    height = sub_vertices @ abcd[:3] + abcd[3]
+    band = noise_band_m(sub_vertices, params)
+    centroid_distance = np.abs(centroids @ abcd[:3] + abcd[3])
+    candidate = within_reach & ~covered & (np.abs(height) <= band)[sub_faces].all(axis=1) & \
+        (centroid_distance <= params.centroid_band_fraction * noise_band_m(centroids, params))
+    neighbours = face_adjacency(sub_faces)
+    face_rows = np.repeat(np.arange(len(sub_faces)), np.diff(neighbours.indptr))
+    raised = (height > band)[sub_faces].any(axis=1)
+    beside_raised = np.bincount(face_rows, weights=raised[neighbours.indices],
+                                minlength=len(sub_faces)) > 0
+    candidate &= ~beside_raised
+    covered &= centroid_distance <= params.max_plane_distance_m
+
+    # edges from a candidate to a candidate or a covered face
+    others = neighbours.indices
+    joined = (candidate[face_rows] | covered[face_rows]) & (candidate[others] | covered[others]) \
+        & (candidate[face_rows] | candidate[others])
+    graph = coo_matrix((np.ones(int(joined.sum())), (face_rows[joined], others[joined])),
+                       shape=(len(sub_faces), len(sub_faces)))
+    n_patches, patch = connected_components(graph, directed=False)
+    has_covered = np.zeros(n_patches, dtype=bool)
+    has_covered[patch[covered]] = True
+    keep = candidate & has_covered[patch]
+    if params.refine_min_island_area_m2 > 0:
+        # as in grow_region: a patch of candidates cut off by dropout holes, if large enough
+        corners = sub_vertices[sub_faces]
+        areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
+                                              corners[:, 2] - corners[:, 0]), axis=1)
+        patch_area = np.bincount(patch[candidate], weights=areas[candidate],
+                                 minlength=n_patches)
+        keep |= candidate & (patch_area[patch] >= params.refine_min_island_area_m2)
+    return np.sort(near[keep]).astype(np.int64)
