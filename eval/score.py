@@ -7,6 +7,7 @@ brought into it through the first frame's true pose).
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -25,7 +26,6 @@ from eval.metrics import (
     world_to_map,
 )
 from kinect_model.errors import CaptureError
-from mapping.capture_io import read_manifest
 from mapping.contour import rasterise
 from mapping.pipeline import (
     merged_floor_triangles,
@@ -41,9 +41,27 @@ __all__ = ["RULES", "contour_pixel_mask", "phase_averaged_contour_error", "score
 RULES = ("floorbench", "thesis")
 
 
+def _read_manifest(capture_dir: Path) -> dict:
+    path = capture_dir / "capture.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CaptureError(f"{path}: no such file (is {capture_dir} a capture folder?)") from None
+    except json.JSONDecodeError as exc:
+        raise CaptureError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    frames = manifest.get("frames")
+    if not isinstance(frames, list) or not frames:
+        raise CaptureError(f"{path}: field 'frames' missing or empty")
+    for k, frame in enumerate(frames):
+        if "true_pose" not in frame:
+            raise CaptureError(f"{path}: frames[{k}].true_pose missing; only simulated captures "
+                               "carry the true poses that scoring needs")
+    return manifest
+
+
 def _read_truth(capture_dir: Path) -> tuple[dict, dict]:
     """A simulated capture's manifest (checked for true poses) and ground truth."""
-    manifest = read_manifest(capture_dir, simulated=True)
+    manifest = _read_manifest(capture_dir)
     gt_path = capture_dir / "ground_truth.geojson"
     if not gt_path.exists():
         raise CaptureError(f"{gt_path}: no such file; only simulated captures can be scored")
@@ -190,7 +208,8 @@ def phase_averaged_contour_error(capture_dir: str | os.PathLike, result, *, samp
     for v in range(samples):
         for u in range(samples):
             raster = rasterise(xy, params.raster.pixel_size_m, phase=(u / samples, v / samples))
-            pieces = trace_map_contours(raster, params).pieces_m
+            # the map's own cuts (behind walls, raised floor) on every placement's pieces
+            pieces = result.cut_pieces(trace_map_contours(raster, params).pieces_m)
             errors.append(contour_error_cm(pieces_geometry(pieces), truth,
                                            gt_pixel_size_m=gt_pixel_size_m, phases=gt_phases))
     errors = np.asarray(errors)

@@ -354,7 +354,12 @@ class MapResult:
         settings (:func:`mapping.pipeline.trace_map_contours`)."""
         from mapping.pipeline import trace_map_contours
 
-        pieces = trace_map_contours(self.raster, self.params).pieces_m
+        return self.cut_pieces(trace_map_contours(self.raster, self.params).pieces_m)
+
+    def cut_pieces(self, pieces: list) -> list:
+        """Contour pieces (as :attr:`contour_pieces_m`) without what the map cut from its floor
+        (``wall_clip``, ``raised_floor``): the same cuts for any raster of the same floor, such
+        as :func:`eval.score.phase_averaged_contour_error`'s shifted ones."""
         if self.wall_clip is None and self.raised_floor is None:
             return pieces
         from mapping.wall_clip import clip_pieces
