@@ -37,7 +37,7 @@ RotationSource = Literal["odometry", "planes"]
 PoseSource = Literal["odometry", "planes", "icp"]
 LevellingFallback = Literal["manifest", "skip"]
 CommonPolygon = Literal["contour_with_holes", "outer_contour"]
-CommonTest = Literal["all_vertices", "centroid"]
+CommonTest = Literal["all_vertices", "centroid", "triangle"]
 Direction = Literal["clockwise", "counterclockwise"]
 FirstStep = Literal["N", "NE", "E", "SE", "S", "SW", "W", "NW"]
 PixelToWorld = Literal["edges", "centre", "thesis"]
@@ -499,9 +499,11 @@ class CommonPointsParams:
         The polygon tested: the traced contour with its holes as interiors (default: floor a
         new frame sees inside an earlier frame's hole is kept) or the outer contour alone (the
         thesis's literal reading, which can lose such floor).
-    test : {"all_vertices", "centroid"}
+    test : {"all_vertices", "centroid", "triangle"}
         A floor triangle is dropped when all three vertices (default: the thesis works on
-        points, and a triangle is gone when its points are) or its centroid are inside.
+        points, and a triangle is gone when its points are) or its centroid are inside, or
+        (``"triangle"``, not the thesis's) when the whole triangle is: a triangle over a hole of
+        the floor before that is smaller than itself is then kept and fills it.
     """
 
     enabled: bool = True
@@ -512,7 +514,7 @@ class CommonPointsParams:
         if not isinstance(self.enabled, bool):
             _fail(self, "enabled", "a bool", self.enabled)
         _check_choice(self, "polygon", ("contour_with_holes", "outer_contour"))
-        _check_choice(self, "test", ("all_vertices", "centroid"))
+        _check_choice(self, "test", ("all_vertices", "centroid", "triangle"))
 
 
 @dataclass(frozen=True)

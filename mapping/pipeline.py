@@ -339,6 +339,11 @@ def remove_common_points(triangles_map: np.ndarray, previous_triangles_map: np.n
     xy = triangles_map[:, :, :2]
     if params.common_points.test == "centroid":
         inside = shapely.intersects_xy(polygon, *xy.mean(axis=1).T)
+    elif params.common_points.test == "triangle":
+        # the whole triangle must lie in the floor before: one over a hole smaller than itself
+        # (its corners outside the hole) is kept and fills it
+        shapely.prepare(polygon)
+        inside = shapely.covers(polygon, shapely.polygons(np.concatenate([xy, xy[:, :1]], axis=1)))
     else:
         inside = shapely.intersects_xy(polygon, *xy.reshape(-1, 2).T).reshape(-1, 3).all(axis=1)
     return ~np.asarray(inside, dtype=bool)

@@ -1,5 +1,6 @@
 """The whole pipeline on a tiny synthetic capture whose floor area is known."""
 
+import dataclasses
 import json
 import time
 
@@ -9,7 +10,8 @@ import pytest
 from kinect_model.errors import NoFloorFound
 from kinect_model.ply import write_ply
 from mapping.map_io import read_artifacts
-from mapping.params import CommonPointsParams, DecimationParams, FloorParams, PipelineParams
+from mapping.params import (CommonPointsParams, DecimationParams, FloorParams, PipelineParams,
+                            RasterParams)
 from mapping.pipeline import STAGES, map_capture, read_map, write_map
 from mapping.synthetic import camera_axes_in_levelled, grid_mesh, weld_meshes
 
@@ -261,3 +263,27 @@ def test_each_frame_is_decimated_to_the_wanted_face_count(capture):
         assert frame.n_faces > 1500
         assert 0.9 * 1500 <= frame.n_faces_decimated <= 1500, frame.n_faces_decimated
         assert frame.fingerprint["decimate"] == {"faces": frame.n_faces_decimated}
+
+
+def test_common_points_triangle_test_keeps_a_triangle_over_a_hole_of_the_floor_before():
+    from mapping.pipeline import remove_common_points
+
+    # the floor before: 2 m x 2 m of 5 cm cells (two triangles each) without a 15 cm square
+    cells = []
+    for i in range(40):
+        for j in range(40):
+            if 18 <= i < 21 and 18 <= j < 21:
+                continue                                   # the hole, 0.90-1.05 m
+            x, y = 0.05 * i, 0.05 * j
+            a, b, c, d = (x, y, 0), (x + 0.05, y, 0), (x + 0.05, y + 0.05, 0), (x, y + 0.05, 0)
+            cells += [(a, b, c), (a, c, d)]
+    before = np.asarray(cells, dtype=float)
+    new = np.asarray([[(0.80, 0.80, 0), (1.20, 0.80, 0), (1.00, 1.25, 0)],   # over the hole
+                      [(0.20, 0.20, 0), (0.40, 0.20, 0), (0.30, 0.40, 0)]],  # inside the floor
+                     dtype=float)
+    params = PipelineParams(raster=RasterParams(pixel_size_m=0.05))
+    by_vertices = remove_common_points(new, before, params)
+    by_triangle = remove_common_points(new, before, dataclasses.replace(
+        params, common_points=CommonPointsParams(test="triangle")))
+    assert by_vertices.tolist() == [False, False]       # all three corners lie on floor before
+    assert by_triangle.tolist() == [True, False]         # it covers the hole: kept to fill it
