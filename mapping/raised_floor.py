@@ -37,7 +37,7 @@ Only what the frames measured is used (heights, ranges, the noise model); no gro
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -46,6 +46,7 @@ from scipy.sparse.csgraph import connected_components
 from shapely.geometry import Polygon
 
 from mapping.params import RaisedFloorParams, RegionGrowingParams
+from mapping.region_growing import face_adjacency
 
 __all__ = ["FloorEvidence", "RaisedEvidence", "RaisedPatch", "band_at_range_m", "floor_evidence",
            "raised_patches", "raised_region"]
@@ -118,16 +119,11 @@ def _edge_components(faces: np.ndarray, keep: np.ndarray) -> np.ndarray:
     labels = np.full(len(faces), -1, dtype=np.int64)
     if len(kept) == 0:
         return labels
-    sub = faces[kept]
-    edges = np.sort(sub[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    owner = np.repeat(np.arange(len(kept)), 3)
-    _, edge_id = np.unique(edges, axis=0, return_inverse=True)
-    edge_id = edge_id.ravel()
-    # faces sharing an edge joined through the edge's node
-    graph = coo_matrix((np.ones(len(owner)), (owner, len(kept) + edge_id)),
-                       shape=(len(kept) + edge_id.max() + 1,) * 2)
-    _, comp = connected_components(graph, directed=False)
-    labels[kept] = comp[:len(kept)]
+    neighbours = face_adjacency(faces[kept])      # region growing's edge neighbours
+    rows = np.repeat(np.arange(len(kept)), np.diff(neighbours.indptr))
+    graph = coo_matrix((np.ones(len(rows)), (rows, neighbours.indices)),
+                       shape=(len(kept), len(kept)))
+    _, labels[kept] = connected_components(graph, directed=False)
     return labels
 
 
@@ -291,16 +287,11 @@ class RaisedEvidence:
             As :func:`mapping.wall_clip.clip_map`; ``region`` None (inputs unchanged) when
             off or nothing is cut.
         """
-        from mapping.wall_clip import clip_geometry, clip_pieces
+        from mapping.wall_clip import cut_map
 
         if not self.params.raised_floor.enabled:
             return geometry, contours, None
         region = raised_region(self.patches, self.floors)
         if region.is_empty or not region.intersects(geometry):
             return geometry, contours, None
-        pieces = clip_pieces(contours.pieces_m or [(contours.outer_m, contours.holes_m)],
-                             region, self.params.contour.min_piece_area_m2)
-        if pieces:
-            contours = replace(contours, outer_m=pieces[0][0], holes_m=pieces[0][1],
-                               pieces_m=pieces)
-        return clip_geometry(geometry, region), contours, region
+        return cut_map(geometry, contours, region, self.params.contour.min_piece_area_m2)

@@ -245,9 +245,16 @@ def clip_map(geometry, contours, frames, params):
     region = behind_walls(frames, params)
     if region.is_empty:
         return geometry, contours, None
+    return cut_map(geometry, contours, region, params.contour.min_piece_area_m2)
+
+
+def cut_map(geometry, contours, region, min_piece_area_m2: float):
+    """``(geometry, contours, region)``: the map's floor polygon and contour pieces without
+    ``region`` (the largest piece left is ``outer_m`` / ``holes_m``; the contours unchanged if
+    nothing is left); shared by :func:`clip_map` and the raised-floor cut."""
     pieces = clip_pieces(contours.pieces_m or [(contours.outer_m, contours.holes_m)], region,
-                         params.contour.min_piece_area_m2)
-    if not pieces:
-        return clip_geometry(geometry, region), contours, region
-    return clip_geometry(geometry, region), dataclasses.replace(
-        contours, outer_m=pieces[0][0], holes_m=pieces[0][1], pieces_m=pieces), region
+                         min_piece_area_m2)
+    if pieces:
+        contours = dataclasses.replace(contours, outer_m=pieces[0][0], holes_m=pieces[0][1],
+                                       pieces_m=pieces)
+    return clip_geometry(geometry, region), contours, region
