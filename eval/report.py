@@ -370,8 +370,20 @@ def pose_comparison_section(runs: list) -> Section | None:
         Paragraph(f"The same capture (odometry noise {described}) mapped with each pose source; "
                   "the pose from planes should come back to the true odometry's row where "
                   "the frames' planes fix the motion. A component no plane or wall end in "
-                  "view fixes stays the odometry's (map.json, frames[].pose)."),
+                  "view fixes stays the odometry's (map.json, frames[].pose). "
+                  f"{_rotation_rule(runs[0])}"),
         Table(["pose"] + list(POSE_COMPARISON_KEYS), rows)])
+
+
+def _rotation_rule(run) -> str:
+    """Which rotation the pose comparison's odometry rows used (they keep the run's
+    ``--rotation``; only the pose source changes between rows)."""
+    rotation = run.score.extra.get("rotation_source", "odometry")
+    if rotation == "odometry":
+        return "Every row takes its heading from its pose source (`--rotation odometry`)."
+    return (f"The odometry rows are not raw odometry: they keep the run's `--rotation "
+            f"{rotation}` (the heading from the planes' normals, thesis 2.5), and only the "
+            "translation is the odometry's.")
 
 
 #: Key numbers of an experiment: (label, metrics key, thesis key).

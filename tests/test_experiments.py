@@ -199,3 +199,5 @@ def test_noisy_odometry_is_mapped_three_ways_beside_the_true_odometry(tmp_path):
     md = (tmp_path / "noisy" / "report.md").read_text()
     assert "odometry noise 5 cm and 2° per step" in md
     assert "| true odometry (the reference) |" in md
+    # the odometry rows keep exp2's --rotation planes, and the report says so
+    assert "they keep the run's `--rotation planes`" in md
