@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kinect_model.atomic import CAPTURE_FOLDER, building_dir, check_output_dir
+from kinect_model.atomic import CAPTURE_FOLDER, FolderWriter, building_dir, check_output_dir
 from kinect_model.errors import CaptureError
 from kinect_model.fusion import FusionParams, fusion_mesh
 from kinect_model.mesh import organized_mesh
@@ -373,7 +373,9 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
 
     out_dir = check_output_dir(out_dir, CAPTURE_FOLDER, force=force,
                                inputs=[*images, *([poses] if poses is not None else [])])
-    with building_dir(out_dir) as tmp:
+    # built in a temporary swapped in whole; a background writer writes and syncs each frame's
+    # PLY while the next image is read and meshed (kinect_model.atomic.FolderWriter)
+    with building_dir(out_dir) as tmp, FolderWriter(tmp) as writer:
         (tmp / "frames").mkdir()
         frames, n_vertices, n_faces = [], [], []
         for k, image in enumerate(images):
@@ -388,7 +390,7 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
             else:
                 vertices, faces = fusion_mesh(depth, spec, fusion)
             name = f"frames/frame_{k:03d}.ply"
-            write_ply(tmp / name, vertices, faces, encoding=encoding)
+            write_ply(tmp / name, vertices, faces, encoding=encoding, writer=writer)
             n_vertices.append(len(vertices))
             n_faces.append(len(faces))
             frames.append({"file": name, "source": str(image), **extra[k]})
@@ -411,5 +413,5 @@ def import_depth(images: list[str | os.PathLike], out_dir: str | os.PathLike, *,
             },
             "frames": frames,
         }
-        (tmp / "capture.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        writer.write(tmp / "capture.json", (json.dumps(manifest, indent=2) + "\n").encode())
     return ImportSummary(out_dir, len(frames), tuple(n_vertices), tuple(n_faces))

@@ -87,11 +87,12 @@ class PlyMesh:
 
 def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, *,
               encoding: PlyEncoding = "binary_little_endian",
-              comments: tuple[str, ...] | list[str] = ()) -> None:
+              comments: tuple[str, ...] | list[str] = (), writer=None) -> None:
     """Write a triangle mesh as a PLY file, atomically.
 
     The data go to a temporary file in the same directory, which then replaces ``path``, so a
-    reader never sees a half-written file.
+    reader never sees a half-written file; or, with ``writer``, to the folder being built that
+    the writer fills (the same bytes).
 
     Parameters
     ----------
@@ -105,6 +106,10 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, 
     encoding : {"binary_little_endian", "binary_big_endian", "ascii"}
     comments : sequence of str
         Extra ``comment`` lines for the header (single-line text).
+    writer : kinect_model.atomic.FolderWriter, optional
+        Hand the file to this background writer of a folder being built (``path`` inside it;
+        :func:`kinect_model.atomic.building_dir` swaps the folder in whole, so the file needs no
+        temporary of its own); the writer syncs it before the swap.
     """
     if encoding not in _ENCODINGS:
         raise ValueError(f"encoding must be one of {_ENCODINGS}, got {encoding!r}")
@@ -140,7 +145,10 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, 
                                                             comments=comments)
         vertex_view[...] = vertices32
         face_view[...] = faces
-    write_ply_payload(path, payload)
+    if writer is not None:
+        writer.write(path, payload, mode=PLY_FILE_MODE)
+    else:
+        write_ply_payload(path, payload)
 
 
 def binary_ply_buffer(n_vertices: int, n_faces: int, *,

@@ -208,7 +208,7 @@ def write_capture(scene: Scene, out_dir: str | os.PathLike, *, spec: KinectSpec 
             else:
                 vertices, faces = frame_mesh(depth, spec, mesh=mesh,
                                              max_jump_ratio=max_jump_ratio, fusion=fusion)
-                write_ply(tmp / name, vertices, faces, encoding=encoding)
+                write_ply(tmp / name, vertices, faces, encoding=encoding, writer=writer)
                 n_v, n_f = len(vertices), len(faces)
             n_vertices.append(n_v)
             n_faces.append(n_f)

@@ -10,6 +10,7 @@ import pytest
 
 from kinect_model.atomic import FolderWriter, building_dir
 from kinect_model.mesh import write_grid_ply
+from kinect_model.ply import write_ply
 from kinect_model.spec import KinectSpec
 
 
@@ -38,6 +39,19 @@ def test_grid_ply_through_the_writer_has_write_grid_plys_bytes(tmp_path):
     with FolderWriter(tmp_path / "w") as writer:
         through = write_grid_ply(tmp_path / "w" / "x.ply", depth, spec, writer=writer)
     assert through == direct
+    assert (tmp_path / "w" / "x.ply").read_bytes() == (tmp_path / "direct.ply").read_bytes()
+    assert stat.S_IMODE((tmp_path / "w" / "x.ply").stat().st_mode) == 0o644
+
+
+@pytest.mark.parametrize("encoding", ["binary_little_endian", "ascii"])
+def test_write_ply_through_the_writer_has_the_same_bytes_and_mode(tmp_path, encoding):
+    # what import-depth and fusion-mesh captures now hand to the writer
+    vertices = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.5], [0.0, 1.0, 2.0], [1.0, 1.0, 2.5]])
+    faces = np.array([[0, 1, 2], [1, 3, 2]])
+    write_ply(tmp_path / "direct.ply", vertices, faces, encoding=encoding)
+    (tmp_path / "w").mkdir()
+    with FolderWriter(tmp_path / "w") as writer:
+        write_ply(tmp_path / "w" / "x.ply", vertices, faces, encoding=encoding, writer=writer)
     assert (tmp_path / "w" / "x.ply").read_bytes() == (tmp_path / "direct.ply").read_bytes()
     assert stat.S_IMODE((tmp_path / "w" / "x.ply").stat().st_mode) == 0o644
 
