@@ -37,7 +37,7 @@ RotationSource = Literal["odometry", "planes"]
 PoseSource = Literal["odometry", "planes", "icp"]
 LevellingFallback = Literal["manifest", "skip"]
 CommonPolygon = Literal["contour_with_holes", "outer_contour"]
-CommonTest = Literal["all_vertices", "centroid", "triangle"]
+CommonTest = Literal["all_vertices", "centroid", "triangle", "floor"]
 Direction = Literal["clockwise", "counterclockwise"]
 FirstStep = Literal["N", "NE", "E", "SE", "S", "SW", "W", "NW"]
 PixelToWorld = Literal["edges", "centre", "thesis"]
@@ -499,22 +499,27 @@ class CommonPointsParams:
         The polygon tested: the traced contour with its holes as interiors (default: floor a
         new frame sees inside an earlier frame's hole is kept) or the outer contour alone (the
         thesis's literal reading, which can lose such floor).
-    test : {"all_vertices", "centroid", "triangle"}
-        A floor triangle is dropped when all three vertices (default: the thesis works on
-        points, and a triangle is gone when its points are) or its centroid are inside, or
+    test : {"all_vertices", "centroid", "triangle", "floor"}
+        A floor triangle is dropped when all three vertices (``--rules thesis``: the thesis
+        works on points, and a triangle is gone when its points are) or its centroid are
+        inside, or
         (``"triangle"``, not the thesis's) when the whole triangle is: a triangle over a hole of
-        the floor before that is smaller than itself is then kept and fills it.
+        the floor before that is smaller than itself is then kept and fills it. ``"floor"``
+        (default, issue 19, not the thesis's; ``polygon`` is then unused) tests no contour: a
+        triangle is dropped when the union of the floor triangles kept before covers it
+        (:mod:`mapping.common_points`), so the kept floor's union, and with it the map's
+        raster (centre rule), contour and score, is that of ``enabled = false``.
     """
 
     enabled: bool = True
     polygon: CommonPolygon = "contour_with_holes"
-    test: CommonTest = "all_vertices"
+    test: CommonTest = "floor"
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
             _fail(self, "enabled", "a bool", self.enabled)
         _check_choice(self, "polygon", ("contour_with_holes", "outer_contour"))
-        _check_choice(self, "test", ("all_vertices", "centroid", "triangle"))
+        _check_choice(self, "test", ("all_vertices", "centroid", "triangle", "floor"))
 
 
 @dataclass(frozen=True)
@@ -835,11 +840,13 @@ RULE_PARAMS: dict[str, dict[str, Any]] = {
     "floorbench": {"raster": {"fill": "triangles"},
                    "contour": {"pixel_to_world": "edges", "subpixel": True},
                    "region_growing": {"noise_band": True}, "walls": {"clip_floor": True},
-                   "raised_floor": {"enabled": True}},
+                   "raised_floor": {"enabled": True},
+                   "common_points": {"test": "floor"}},
     "thesis": {"raster": {"fill": "points"},
                "contour": {"pixel_to_world": "thesis", "subpixel": False},
                "region_growing": {"noise_band": False, "refine_full_resolution": False},
-               "walls": {"clip_floor": False}, "raised_floor": {"enabled": False}},
+               "walls": {"clip_floor": False}, "raised_floor": {"enabled": False},
+               "common_points": {"test": "all_vertices"}},
 }
 
 #: The thesis's settings per experiment (chapter 3): 6000 faces in both (3.1.1, 3.2.1);

@@ -307,14 +307,16 @@ def trace_map_contours(raster, params: PipelineParams):
 
 
 def remove_common_points(triangles_map: np.ndarray, previous_triangles_map: np.ndarray,
-                         params: PipelineParams) -> np.ndarray:
+                         params: PipelineParams, *, previous_cover=None) -> np.ndarray:
     """Which floor triangles of a new frame are not already in the map (thesis 2.8).
 
     Step 1: the contour of the frames before (rasterised and traced as in 2.6, with its holes
     as polygon interiors unless ``params.common_points.polygon == "outer_contour"``). Step 2:
     MATLAB's ``inpolygon`` (points on the boundary count as inside) on the new triangles'
     vertices (or centroids); a triangle is dropped when all its vertices (its centroid) are
-    inside.
+    inside. With ``params.common_points.test == "floor"`` (issue 19, not the thesis's) there
+    is no raster or contour: a triangle is dropped when the union of the floor triangles kept
+    before covers it (:mod:`mapping.common_points`), so the kept floor's union is that of all.
 
     Parameters
     ----------
@@ -322,12 +324,21 @@ def remove_common_points(triangles_map: np.ndarray, previous_triangles_map: np.n
     previous_triangles_map : (q, 3, 3) float, metres, map frame
         The floor kept from all the frames before.
     params : PipelineParams
+    previous_cover : shapely.Geometry, optional
+        ``test == "floor"`` only: the union of ``previous_triangles_map`` when already known
+        (the pipeline's per-frame fold, :func:`mapping.common_points.kept_floor_cover`).
 
     Returns
     -------
     (k,) bool
         True for the triangles to keep.
     """
+    if params.common_points.test == "floor":
+        from mapping.common_points import covered_by, kept_floor_cover
+
+        if previous_cover is None:
+            previous_cover = kept_floor_cover([np.asarray(previous_triangles_map)])
+        return ~covered_by(previous_cover, triangles_map)
     if len(previous_triangles_map) == 0 or len(triangles_map) == 0:
         return np.ones(len(triangles_map), dtype=bool)
     _, raster = _raster_of(previous_triangles_map, params)
@@ -499,8 +510,14 @@ def _remove_common(result: FrameResult, kept: list[np.ndarray], params: Pipeline
         return result
     clock = time.perf_counter()
     triangles = result.floor_triangles_map
-    keep = (remove_common_points(triangles, np.concatenate(kept), params) if kept
-            else np.ones(len(triangles), dtype=bool))
+    if kept and params.common_points.test == "floor":   # issue 19: the kept floor's union
+        from mapping.common_points import kept_floor_cover
+
+        keep = remove_common_points(triangles, np.empty((0, 3, 3)), params,
+                                    previous_cover=kept_floor_cover(kept))
+    else:
+        keep = (remove_common_points(triangles, np.concatenate(kept), params) if kept
+                else np.ones(len(triangles), dtype=bool))
     result.timings_s["common_points"] = time.perf_counter() - clock
     artifacts = result.artifacts
     if artifacts is not None:

@@ -281,7 +281,8 @@ def test_common_points_triangle_test_keeps_a_triangle_over_a_hole_of_the_floor_b
     new = np.asarray([[(0.80, 0.80, 0), (1.20, 0.80, 0), (1.00, 1.25, 0)],   # over the hole
                       [(0.20, 0.20, 0), (0.40, 0.20, 0), (0.30, 0.40, 0)]],  # inside the floor
                      dtype=float)
-    params = PipelineParams(raster=RasterParams(pixel_size_m=0.05))
+    params = PipelineParams(raster=RasterParams(pixel_size_m=0.05),
+                            common_points=CommonPointsParams(test="all_vertices"))  # the thesis's
     by_vertices = remove_common_points(new, before, params)
     by_triangle = remove_common_points(new, before, dataclasses.replace(
         params, common_points=CommonPointsParams(test="triangle")))
