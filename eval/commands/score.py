@@ -62,12 +62,25 @@ def run(args) -> int:
     check_map_of_capture(capture, map_dir, read_map(map_dir), manifest)
     score = score_capture_map(capture, map_dir, gt_phases=getattr(args, "gt_phases", 4),
                               rules=getattr(args, "rules", "floorbench"))
+    if getattr(args, "coverage", False):
+        from eval.commands.common import progress_bar
+        from eval.coverage_ceiling import sensor_coverage
+
+        with progress_bar("re-rendering the frames", len(manifest["frames"])) as bar:
+            ceiling = sensor_coverage(capture, progress=bar)
+        score.extra["sensor_coverage"] = ceiling.to_dict()
     write_json_atomic(out, score.to_dict())
     console.print(f"boundary_error_cm {score.boundary_error_cm:.2f}  hausdorff95_cm "
                   f"{score.hausdorff95_cm:.2f}  iou {score.iou:.3f}  contour_error_cm (2.7, "
                   f"mean of {score.contour_error_phases}x{score.contour_error_phases} grid "
                   f"placements) {score.contour_error_cm:.2f} ± {score.contour_error_std_cm:.2f}"
                   f"  -> {out}")
+    if "sensor_coverage" in score.extra:
+        c = score.extra["sensor_coverage"]
+        console.print(f"sensor coverage {c['coverage']:.3f} of the observed floor (noise-free "
+                      f"frames {c['noise_free_coverage']:.3f}): recall, and so IoU, cannot "
+                      f"exceed it without filling floor never measured (recall "
+                      f"{score.recall:.3f})")
     if score.thesis_rules is not None:
         t = score.thesis_rules
         console.print(f"thesis rules (outer contour): imresize "
@@ -118,6 +131,11 @@ def add_parser(sub) -> None:
     p.add_argument("--rules", choices=["floorbench", "thesis"], default="floorbench",
                    help="thesis: also score the outer contour by the thesis's own 2.7 (the "
                         "literal imresize metric), for a map made with --rules thesis")
+    p.add_argument("--coverage", action="store_true",
+                   help="also measure the sensor coverage: the share of the observed floor the "
+                        "capture's noisy frames measured at all (their kept floor triangles at "
+                        "true positions; frames re-rendered and checked against the PLY files), "
+                        "the ceiling of recall and IoU; metrics.json extra.sensor_coverage")
     p.add_argument("--out", help="metrics file (default MAP/metrics.json); replaces only an "
                                  "earlier metrics file unless --force")
     add_force_option(p)
