@@ -57,6 +57,21 @@ Measured (keys of the returned dict):
     Share without a reading among the pixels near a depth edge (in a 5 x 5 window the readings
     span more than 10 % of the nearest).
 
+The dropout's structure (session 6; not among the issue's statistics, reported beside them,
+:data:`BLOB_KEYS`): independent per-pixel dropout riddles a mesh with one-pixel holes where a
+real Kinect loses readings in blobs, and no share of pixels shows the difference.
+
+``invalid_blobs_per_1000``
+    Connected pieces (8-neighbours) of the expected-plane pixels without a reading, per 1000
+    expected-plane pixels with one, frames pooled.
+``invalid_blob_px_mean``
+    Their mean size, pixels (the expected-plane pixels without a reading over the pieces).
+``mesh_border_per_1000_faces``
+    The plane's grid mesh (:func:`grid_mesh_topology` of the plane pixels' readings, the
+    other pixels blanked): edges of one triangle only per 1000 triangles, frames pooled.
+``mesh_pieces_median``
+    That mesh's edge-connected pieces per frame, the median over the frames.
+
 :func:`calibrate_noise` fits a :class:`kinect_model.noise.KinectNoise` with every issue-18 part to
 these statistics by simulation: each frame's plane is rendered (analytically) at the frame's real
 pose through the model, the statistics measured again, and the parameters updated by the ratios
@@ -75,7 +90,9 @@ import numpy as np
 
 __all__ = ["RealFrames", "load_frames", "measure_statistics", "plane_replica_frames",
            "calibrate_noise", "fit_dropout", "real_occluders", "DROPOUT_FITS", "LAGS", "INCIDENCE_BINS_DEG", "RANGE_BINS_M",
-           "SD_BANDS_M", "FLOOR_BAND_M", "GATE_M", "LAYOUTS", "summary_row_values"]
+           "SD_BANDS_M", "FLOOR_BAND_M", "GATE_M", "LAYOUTS", "summary_row_values",
+           "grid_mesh_topology", "BLOB_KEYS", "MESH_JUMP_RATIO", "BLOB_START_PX",
+           "BLOB_ROWS", "blob_row_values"]
 
 #: Lags of the autocorrelation, pixels.
 LAGS = (1, 2, 4, 8)
@@ -97,6 +114,11 @@ HIGH_PASS_PX = 33
 PATTERN_BLOCK_PX = 16
 #: The baseline assumed for the disparity of real frames (Kinect v1), metres.
 BASELINE_M = 0.075
+#: The dropout-structure statistics (session 6), not among the issue's.
+BLOB_KEYS = ("invalid_blobs_per_1000", "invalid_blob_px_mean", "mesh_border_per_1000_faces",
+             "mesh_pieces_median")
+#: The grid mesh's depth-jump cut (``kinect_model.mesh.organized_mesh``'s default).
+MESH_JUMP_RATIO = 0.05
 
 _OPTICAL_TO_KINECT = np.diag([1.0, -1.0, -1.0])
 _SD_BINS = tuple((0.5 * k, 0.5 * k + 0.5) for k in range(1, 12))
@@ -359,6 +381,73 @@ def _edge_zone(depth: np.ndarray) -> np.ndarray:
     return np.isfinite(low) & (high > 1.1 * low)
 
 
+def grid_mesh_topology(depth: np.ndarray, max_jump_ratio: float = MESH_JUMP_RATIO
+                       ) -> tuple[int, int, int]:
+    """Faces, border edges and pieces of a depth image's grid mesh.
+
+    The mesh is :func:`kinect_model.mesh.organized_mesh`'s: per 2 x 2 block ``a b / c d`` the
+    triangles ``(a, c, b)`` and ``(b, c, d)``, each kept when its three pixels hold readings
+    within ``max_jump_ratio`` of the nearest; counted on the grid, without building it.
+
+    Parameters
+    ----------
+    depth : (H, W) float, metres, 0 = no reading
+    max_jump_ratio : float
+
+    Returns
+    -------
+    faces : int
+        Kept triangles.
+    border_edges : int
+        Edges of exactly one kept triangle (a hole's or the outline's).
+    pieces : int
+        Edge-connected pieces of kept triangles.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    depth = np.asarray(depth, dtype=np.float64)
+    a, b = depth[:-1, :-1], depth[:-1, 1:]
+    c, d = depth[1:, :-1], depth[1:, 1:]
+
+    def kept(p, q, r):
+        low = np.minimum(np.minimum(p, q), r)
+        high = np.maximum(np.maximum(p, q), r)
+        return (low > 0) & (high - low <= max_jump_ratio * low)
+
+    first, second = kept(a, c, b), kept(b, c, d)          # (a, c, b), (b, c, d)
+    rows, cols = first.shape
+    index = np.arange(rows * cols * 2).reshape(rows, cols, 2)
+    # shared edges: the diagonal b-c of a block; the top a-b of (a, c, b) with the bottom c-d
+    # of the block above's (b, c, d); its left a-c with the right b-d of the block to the left
+    pairs = [(first & second, index[..., 0], index[..., 1]),
+             (first[1:] & second[:-1], index[1:, :, 0], index[:-1, :, 1]),
+             (first[:, 1:] & second[:, :-1], index[:, 1:, 0], index[:, :-1, 1])]
+    faces = int(first.sum() + second.sum())
+    shared = sum(int(m.sum()) for m, _, _ in pairs)
+    border = 3 * faces - 2 * shared
+    if faces == 0:
+        return 0, 0, 0
+    kept_index = np.concatenate([index[..., 0][first], index[..., 1][second]])
+    u = np.concatenate([i[m] for m, i, _ in pairs])
+    v = np.concatenate([j[m] for m, _, j in pairs])
+    # the graph of the kept triangles alone (renumbered), pieces = its components
+    number = np.full(rows * cols * 2, -1, dtype=np.int64)
+    number[kept_index] = np.arange(kept_index.size)
+    graph = coo_matrix((np.ones(u.size, dtype=np.int8), (number[u], number[v])),
+                       shape=(kept_index.size, kept_index.size))
+    pieces, _ = connected_components(graph, directed=False)
+    return faces, border, int(pieces)
+
+
+def _invalid_blobs(missing: np.ndarray) -> int:
+    """Pieces (8-neighbours) of a bool image."""
+    from scipy.ndimage import label
+
+    _, count = label(missing, structure=np.ones((3, 3), dtype=bool))
+    return int(count)
+
+
 def _tilt_jacobian(normal: np.ndarray, height_m: float, fb: float, spec) -> np.ndarray:
     """How a disparity offset ``c`` and tilts ``tilt_x``, ``tilt_y`` (pixels;
     :class:`kinect_model.noise.FrameTilt`) move a floor's fitted height (cm) and its normal's
@@ -461,6 +550,10 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
     normal_errors, height_errors, fitted = [], [], []
     disparity_planes, camera_errors, jacobians = [], [], []
     edge_total = edge_invalid = 0
+    # the dropout's structure: blobs without a reading, the plane's mesh (session 6)
+    blob_count = blob_pixels = blob_valid = 0
+    mesh_faces = mesh_border = 0
+    mesh_pieces = []
     levels = []
     max_lag = 8
     for k, depth in enumerate(frames.depths):
@@ -488,6 +581,14 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
         expected = (z_plane > 0.5) & (z_plane < 8.0) & inner & (~valid | near_plane)
         if occluded is not None and occluded[k] is not None:
             expected &= ~np.asarray(occluded[k], dtype=bool)
+        missing = expected & ~valid
+        blob_count += _invalid_blobs(missing)
+        blob_pixels += int(missing.sum())
+        blob_valid += int((expected & valid).sum())
+        faces, border_edges, pieces = grid_mesh_topology(np.where(expected & valid, depth, 0.0))
+        mesh_faces += faces
+        mesh_border += border_edges
+        mesh_pieces.append(pieces)
         inc_all.append(incidence[expected])
         rho2_all.append(rho2[expected])
         z_all.append(z_plane[expected])
@@ -595,6 +696,10 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
                            "invalid": float(bad[sel].mean()) if sel.sum() >= 200 else None})
         return result
 
+    out["invalid_blobs_per_1000"] = 1000.0 * blob_count / blob_valid if blob_valid else None
+    out["invalid_blob_px_mean"] = blob_pixels / blob_count if blob_count else None
+    out["mesh_border_per_1000_faces"] = 1000.0 * mesh_border / mesh_faces if mesh_faces else None
+    out["mesh_pieces_median"] = float(np.median(mesh_pieces)) if mesh_pieces else None
     out["invalid_by_incidence"] = shares(inc, INCIDENCE_BINS_DEG)
     out["invalid_by_range"] = shares(zz, RANGE_BINS_M)
     means = np.where(pattern_n >= max(8, block * block // 4), pattern_sum / np.maximum(pattern_n, 1), np.nan)
@@ -862,7 +967,8 @@ DROPOUT_FITS = ("logistic", "full")
 
 def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
                     start=None, progress=None, simulate=None,
-                    dropout: str = "logistic") -> tuple[object, dict, dict]:
+                    dropout: str = "logistic",
+                    blob_px: float | None = None) -> tuple[object, dict, dict]:
     """Fit a full issue-18 :class:`kinect_model.noise.KinectNoise` to real frames.
 
     Parameters
@@ -883,6 +989,11 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
         The dropout fitted (:data:`DROPOUT_FITS`): ``full`` adds the angle's ceiling and the
         corner fall-off (maximum likelihood with the pixels' image radius; then only the base
         rate follows the simulation).
+    blob_px : float, optional
+        The dropout's blob scale to start from (pixels; :class:`kinect_model.noise.
+        GradualDropout`), fitted in the rounds to the real frames' ``invalid_blobs_per_1000``;
+        0 keeps independent draws (not fitted). By default the start model's
+        (:func:`default_start`: :data:`BLOB_START_PX`).
 
     Returns
     -------
@@ -908,7 +1019,12 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
     if dropout not in DROPOUT_FITS:
         raise ValueError(f"dropout must be one of {DROPOUT_FITS}, got {dropout!r}")
     samples = real["_dropout_samples"]
-    dropout = GradualDropout(**fit_dropout(samples if dropout == "full" else samples[:3]))
+    if blob_px is None:
+        blob_px = getattr(noise.dropout, "blob_px", 0.0)
+    # the curves give each pixel's chance of a loss (the marginal rate), the blob scale which
+    # pixels lose theirs together: fitted separately (the curves first, directly)
+    dropout = GradualDropout(**fit_dropout(samples if dropout == "full" else samples[:3]),
+                             blob_px=float(blob_px))
     fitted = _fit_pattern(np.array(real["pattern_blocks_px"], dtype=float), frames.spec)
     noise = replace(noise, border=border, dropout=dropout,
                     pattern=replace(noise.pattern, bowl_px=fitted["bowl_px"],
@@ -952,13 +1068,19 @@ def _replica_planes(frames: RealFrames, fitted: list) -> list:
     return planes
 
 
+#: The dropout's blob scale the calibration starts from, pixels (session 6; on the TUM sample
+#: 6-24 px span the real frames' blob count, ``floorbench calibrate --blob-px``).
+BLOB_START_PX = 8.0
+
+
 def default_start():
     """The first guess of the calibration: Nguyen's fit with correlated error, edge-only
-    lateral noise, gradual dropout, a zero pattern, no per-frame tilt, no border."""
+    lateral noise, gradual dropout in blobs (:data:`BLOB_START_PX`), a zero pattern, no
+    per-frame tilt, no border."""
     from kinect_model.noise import (CorrelatedAxialNoise, EdgeLateralNoise, FixedPattern,
                                     FrameTilt, GradualDropout, KinectNoise, RegistrationBorder)
 
-    return KinectNoise(lateral=EdgeLateralNoise(), dropout=GradualDropout(),
+    return KinectNoise(lateral=EdgeLateralNoise(), dropout=GradualDropout(blob_px=BLOB_START_PX),
                        axial=CorrelatedAxialNoise(), pattern=FixedPattern(),
                        border=RegistrationBorder(), tilt=FrameTilt())
 
@@ -1034,7 +1156,20 @@ def _update(noise, real: dict, sim: dict, history: list):
         if ratio is not None:
             dropout = replace(dropout, edge_probability=float(np.clip(
                 dropout.edge_probability * ratio, 0.0, 1.0)))
+        dropout = replace(dropout, blob_px=_blob_update(dropout.blob_px, real, sim))
     return replace(noise, axial=axial, pattern=pattern, dropout=dropout, tilt=tilt)
+
+
+def _blob_update(blob_px: float, real: dict, sim: dict) -> float:
+    """The dropout's blob scale from the blob count (``invalid_blobs_per_1000``): the count
+    falls about as ``1 / blob_px`` on the TUM replica (0.56, 0.25, 0.17 per 1000 at 6, 12,
+    24 px: the large losses at grazing incidence and far range are blobs at any scale), so the
+    scale moves by the ratio of simulated to real count, at most a factor 2 a round. A model
+    without blobs (0) stays so."""
+    ratio = _ratio(sim.get("invalid_blobs_per_1000"), real.get("invalid_blobs_per_1000"))
+    if not blob_px or ratio is None:
+        return blob_px
+    return float(np.clip(blob_px * np.clip(ratio, 0.5, 2.0), 0.5, 200.0))
 
 
 def _tilt_update(tilt, real: dict, sim: dict) -> dict:
@@ -1165,3 +1300,19 @@ def summary_row_values(stats: dict) -> dict:
     rows["invalid near depth edges, %"] = f(
         None if stats.get("edge_invalid") is None else 100 * stats["edge_invalid"], "{:.0f}")
     return rows
+
+
+#: The rows of :func:`blob_row_values`: label -> statistic (:data:`BLOB_KEYS`), format.
+BLOB_ROWS = {
+    "invalid blobs per 1000 plane readings": ("invalid_blobs_per_1000", "{:.2f}"),
+    "mean invalid blob size, px": ("invalid_blob_px_mean", "{:.0f}"),
+    "plane mesh: border edges per 1000 faces": ("mesh_border_per_1000_faces", "{:.1f}"),
+    "plane mesh: pieces per frame, median": ("mesh_pieces_median", "{:.0f}"),
+}
+
+
+def blob_row_values(stats: dict) -> dict:
+    """The dropout-structure rows (session 6, :data:`BLOB_ROWS`) of one statistics dict, as
+    display strings; kept apart from :func:`summary_row_values` (the issue's statistics)."""
+    return {label: "-" if stats.get(key) is None else fmt.format(stats[key])
+            for label, (key, fmt) in BLOB_ROWS.items()}

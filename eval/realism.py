@@ -32,12 +32,13 @@ from pathlib import Path
 import numpy as np
 
 from eval.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
-from eval.calibrate import (RealFrames, _replica_planes, load_frames, measure_statistics,
+from eval.calibrate import (BLOB_KEYS, BLOB_ROWS, RealFrames, _replica_planes,
+                            blob_row_values, load_frames, measure_statistics,
                             plane_replica_frames, real_occluders, summary_row_values)
 
 __all__ = ["TUM_CABINET", "REPLICAS", "REALISM_FOLDER", "tum_cabinet_scene", "ReplicaViews", "render_replica",
            "run_realism",
-           "check_targets", "report_markdown"]
+           "check_targets", "check_blob_targets", "BLOB_FLOORS", "report_markdown"]
 
 def _realism_kind():
     from eval.outputs import OutputKind
@@ -221,6 +222,21 @@ def check_targets(real: dict, sim: dict, *, tolerance: float = 0.2) -> dict:
     return out
 
 
+#: The dropout-structure statistics' absolute tolerance where the real value is small (a
+#: blob count near 0, one mesh piece): per 1000 readings, pixels, per 1000 faces, pieces.
+BLOB_FLOORS = {"invalid_blobs_per_1000": 0.05, "invalid_blob_px_mean": 5.0,
+               "mesh_border_per_1000_faces": 2.0, "mesh_pieces_median": 2.0}
+
+
+def check_blob_targets(real: dict, sim: dict, *, tolerance: float = 0.2) -> dict:
+    """Which dropout-structure statistics (session 6, :data:`eval.calibrate.BLOB_KEYS`) of
+    ``sim`` are within ``tolerance`` of ``real`` (relative, or the absolute
+    :data:`BLOB_FLOORS`); reported apart from the issue's statistics (:func:`check_targets`),
+    whose count stays comparable with earlier rounds. ``{statistic: True / False / None}``."""
+    return {key: _rel(real.get(key), sim.get(key), tolerance, BLOB_FLOORS[key])
+            for key in BLOB_KEYS}
+
+
 # --------------------------------------------------------------------------------------------
 # The experiment
 
@@ -320,6 +336,8 @@ def _run_realism(frames, real_path, out, target, models, noises, replica, seed, 
         "tolerance": tolerance, "noises": list(noises),
         "real": _public(real), "sim": {n: _public(s) for n, s in sims.items()},
         "targets": {n: check_targets(real, s, tolerance=tolerance) for n, s in sims.items()},
+        "blob_targets": {n: check_blob_targets(real, s, tolerance=tolerance)
+                         for n, s in sims.items()},
         "figure": str(target / "realism.png"),
     }
     if pipeline:
@@ -411,6 +429,8 @@ def report_markdown(summary: dict) -> str:
         checks = [v for v in summary["targets"][n].values() if v is not None]
         lines.append("")
         lines.append(f"`{n}`: {sum(checks)} of {len(checks)} measured statistics within target.")
+    if "blob_targets" in summary:
+        lines += _blob_table(summary, names)
     if "pipeline" in summary:
         p = summary["pipeline"]
         lines += ["", "The pipeline (`run real-tum`, plane poses) on the real and the simulated "
@@ -424,6 +444,32 @@ def report_markdown(summary: dict) -> str:
                 "-" if v[key] is None else f"{v[key]:.2f}" for v in p.values()) + " |")
     lines += ["", f"![real and simulated statistics]({Path(summary['figure']).name})"]
     return "\n".join(lines)
+
+
+def _blob_table(summary: dict, names: list) -> list:
+    """The dropout-structure rows (session 6), a table of their own after the issue's."""
+    real_rows = blob_row_values(summary["real"])
+    sim_rows = {n: blob_row_values(summary["sim"][n]) for n in names}
+    intro = ("The dropout's structure (not among the issue's statistics: blobs of the plane "
+             "pixels without a reading, and the plane's grid mesh; within "
+             f"{100 * summary['tolerance']:.0f} % or "
+             + ", ".join(f"{v:g}" for v in BLOB_FLOORS.values()) + " absolutely):")
+    lines = ["", intro, "",
+             "| statistic | real | " + " | ".join(f"`{n}`" for n in names) + " |",
+             "|---|---|" + "---|" * len(names)]
+    for label, (key, _) in BLOB_ROWS.items():
+        cells = []
+        for n in names:
+            cell = sim_rows[n][label]
+            if summary["blob_targets"][n].get(key) is False:
+                cell += " *"
+            cells.append(cell)
+        lines.append(f"| {label} | {real_rows[label]} | " + " | ".join(cells) + " |")
+    for n in names:
+        checks = [v for v in summary["blob_targets"][n].values() if v is not None]
+        lines += ["", f"`{n}`: {sum(checks)} of {len(checks)} dropout-structure statistics "
+                      "within target."]
+    return lines
 
 
 def _target_keys() -> dict:

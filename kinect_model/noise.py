@@ -29,7 +29,8 @@ as it was:
 - :class:`FixedPattern`: a per-device disparity offset (bowl plus vertical bands, from
   ``device_seed``), the same in every frame;
 - :class:`GradualDropout`: readings lost with a probability rising logistically with incidence
-  and range (no hard cut);
+  and range (no hard cut), optionally in blobs (``blob_px``, :func:`clumped_uniforms`: which
+  pixels drop is decided by a smooth seeded field, as the matching window fails over a region);
 - :class:`RegistrationBorder`: the always-invalid band along the edges;
 - :class:`EdgeLateralNoise`: the lateral error only near depth discontinuities.
 
@@ -55,7 +56,7 @@ from kinect_model.spec import KINECT_V1, KinectSpec
 __all__ = ["NoiseModel", "NoNoise", "GaussianNoise", "AxialNoise", "LateralNoise",
            "DisparityQuantisation", "ProjectorShadow", "Dropout", "ComposedNoise", "KinectNoise",
            "CorrelatedAxialNoise", "EdgeLateralNoise", "GradualDropout", "FixedPattern",
-           "FilledShadow", "FrameTilt",
+           "FilledShadow", "FrameTilt", "clumped_uniforms", "normal_cdf",
            "RegistrationBorder", "correlated_field", "fixed_pattern_px", "image_radius2",
            "incidence_angle", "axial_sigma", "lateral_sigma_px", "quantisation_step",
            "noise_from_name", "noise_from_dict", "NOISE_MODELS", "NOISE_PRESETS",
@@ -897,6 +898,112 @@ def _logistic(x: np.ndarray) -> np.ndarray:
     return np.reciprocal(out, out=out)
 
 
+#: Abramowitz & Stegun 7.1.26: ``erf(x) = 1 - (a1 t + ... + a5 t^5) exp(-x^2)``,
+#: ``t = 1 / (1 + p x)`` for ``x >= 0``, absolute error below 1.5e-7.
+_AS_P = 0.3275911
+_AS_A = (0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429)
+
+
+def normal_cdf(x: np.ndarray) -> np.ndarray:
+    """The standard normal distribution function ``Phi(x)``, a new array: float32 for float32
+    input (about 5x faster), float64 otherwise.
+
+    Abramowitz & Stegun's formula 7.1.26 for ``erf`` (absolute error below 1.5e-7 in ``erf``,
+    so below 7.5e-8 in ``Phi``; in float32 below 3e-7), numpy only: ``scipy.special.ndtr``
+    would cost about 0.4 s to import on the sensor's path, which imports no scipy.
+    """
+    x = np.asarray(x)
+    real = np.float32 if x.dtype == np.float32 else np.float64
+    x = x.astype(real, copy=False)
+    z = np.abs(x)
+    z *= real(1.0 / math.sqrt(2.0))
+    t = z * real(_AS_P)
+    t += real(1.0)
+    np.reciprocal(t, out=t)
+    poly = t * real(_AS_A[4])
+    for a in _AS_A[3::-1]:               # Horner: ((a5 t + a4) t + a3) t ... + a1) t
+        poly += real(a)
+        poly *= t
+    np.square(z, out=z)
+    np.negative(z, out=z)
+    np.exp(z, out=z)
+    poly *= z                            # erfc(|x| / sqrt 2) = 2 Phi(-|x|)
+    # Phi(x) = 1/2 + sign(x) (1/2 - Phi(-|x|))
+    np.multiply(poly, real(-0.5), out=poly)
+    poly += real(0.5)
+    np.copysign(poly, x, out=poly)
+    poly += real(0.5)
+    return poly
+
+
+@functools.lru_cache(maxsize=8)
+def _blob_weights(blob_px: float) -> tuple[int, int, np.ndarray]:
+    """The smoothing of :func:`clumped_uniforms` along one axis: ``(spacing, reach, w)``.
+    Nodes lie ``spacing`` pixels apart (``round(blob_px)``, at least 1); pixel ``q spacing +
+    r`` takes ``w[r, o]`` of node ``q + o - reach`` (``o = 0 .. 2 reach``), a Gaussian of sd
+    ``blob_px`` cut at about 3.5 sd, each row of ``w`` of unit length (so the smoothed field
+    has variance 1 at every pixel); read-only."""
+    spacing = max(1, round(blob_px))
+    reach = math.ceil(3.5 * blob_px / spacing)
+    offsets = (np.arange(2 * reach + 1) - reach) * spacing          # node minus pixel q s
+    w = np.exp(-0.5 * ((np.arange(spacing)[:, None] - offsets[None, :]) / blob_px) ** 2)
+    w /= np.sqrt(np.einsum("ij,ij->i", w, w))[:, None]
+    w = w.astype(np.float32)
+    w.flags.writeable = False
+    return spacing, reach, w
+
+
+def _smooth_nodes(nodes: np.ndarray, n: int, spacing: int, reach: int,
+                  w: np.ndarray) -> np.ndarray:
+    """Along axis 0: ``(count, M)`` node values to ``(n, M)`` pixel values, pixel ``q spacing
+    + r`` the sum over ``o`` of ``w[r, o] nodes[q + o]`` (a banded product; the dense one
+    would be mostly zeros)."""
+    blocks = -(-n // spacing)
+    out = np.zeros((blocks, spacing) + nodes.shape[1:], dtype=nodes.dtype)
+    for o in range(2 * reach + 1):
+        weight = w[:, o].reshape((1, spacing) + (1,) * (nodes.ndim - 1))
+        out += nodes[o:o + blocks, None] * weight
+    return out.reshape((blocks * spacing,) + nodes.shape[1:])[:n]
+
+
+def clumped_uniforms(rng: np.random.Generator, shape: tuple[int, int],
+                     blob_px: float) -> np.ndarray:
+    """Uniform(0, 1) values per pixel that are spatially correlated over ``blob_px`` pixels.
+
+    A Gaussian copula: independent standard normals on a grid of nodes about ``blob_px``
+    apart (``round(blob_px)`` pixels, reaching 3.5 ``blob_px`` beyond the image), smoothed
+    onto the pixels by a Gaussian kernel of sd ``blob_px`` (separable, banded) and normalised
+    to unit variance at every pixel, then put through the normal distribution function
+    (:func:`normal_cdf`). Each pixel's value is uniform, so a reading kept where the value is
+    below its keep probability is kept with exactly that probability; neighbours share their
+    value, so the readings lost come in blobs. Two pixels ``d`` apart are correlated by about
+    ``exp(-d^2 / (4 blob_px^2))`` in the underlying field.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Draws one normal per node (the node grid's size depends on the shape and ``blob_px``
+        only, never on the scene).
+    shape : (H, W)
+    blob_px : float, pixels, > 0
+        The sd of the smoothing kernel: the blobs' scale.
+
+    Returns
+    -------
+    u : (H, W) float32 in [0, 1]
+        Float32 throughout (five times faster than float64 on the sensor's path; the uniforms
+        are right to about 3e-7).
+    """
+    height, width = (int(v) for v in shape)
+    spacing, reach, w = _blob_weights(float(blob_px))
+    count = [-(-n // spacing) + 2 * reach for n in (height, width)]
+    white = rng.standard_normal(count, dtype=np.float32)
+    # along the rows (the smaller intermediate first), then along the columns
+    half = _smooth_nodes(white.T, width, spacing, reach, w).T       # (ny, W)
+    field = _smooth_nodes(np.ascontiguousarray(half), height, spacing, reach, w)
+    return normal_cdf(field)
+
+
 #: ``1 + exp(-x)`` is exactly 1.0 in float64 from here up (``exp(-37) < 2^-53``), so the
 #: logistic is exactly 1 and a factor of it can be left out.
 _LOGISTIC_ONE = 37.0
@@ -927,6 +1034,13 @@ class GradualDropout(Dropout):
     losses are independent). Until session 5 each loss had its own draw: the same law, other
     bytes.
 
+    With ``blob_px > 0`` (session 6) the uniforms are not independent but a smooth field
+    (:func:`clumped_uniforms`): each reading is still lost with the same probability (the
+    marginal rate), but neighbours lose theirs together, in blobs of about ``blob_px`` pixels'
+    scale, as a real Kinect's do (its matching window fails over a region; the TUM frames'
+    meshes have few holes, the independent draws' many one-pixel ones). ``blob_px = 0`` (the
+    default) keeps the independent draws and their bytes.
+
     Parameters
     ----------
     max_incidence_deg, edge_jump_ratio, edge_probability
@@ -945,6 +1059,9 @@ class GradualDropout(Dropout):
         ``rho2`` at which half the readings are lost towards the corners; None: no corner loss.
     corner_width : float, > 0
         Width of that rise in ``rho2``.
+    blob_px : float, pixels, >= 0
+        The scale of the dropout's blobs (the smoothing sd of :func:`clumped_uniforms`); 0:
+        independent draws per pixel.
     """
 
     name: ClassVar[str] = "dropout-gradual"
@@ -957,9 +1074,11 @@ class GradualDropout(Dropout):
     incidence_ceiling: float = 1.0
     corner50: float | None = None
     corner_width: float = 0.1
+    blob_px: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        _check_number("blob_px", self.blob_px, high=1000.0)
         _check_number("incidence50_deg", self.incidence50_deg, high=180.0)
         _check_number("incidence_width_deg", self.incidence_width_deg, strict=True)
         _check_number("range50_m", self.range50_m)
@@ -1009,8 +1128,12 @@ class GradualDropout(Dropout):
     def _perturb(self, depth, valid, rng, frame):
         # one uniform per pixel decides both losses: the edge's (edge_probability) and the
         # gradual one's are independent, so a reading is kept with the product of the two
-        # chances (the same law as one draw for each, at half the draws)
-        draw = rng.random(depth.shape)
+        # chances (the same law as one draw for each, at half the draws); with blob_px the
+        # uniforms are a smooth field, so the same chances are lost in blobs
+        if self.blob_px > 0:
+            draw = clumped_uniforms(rng, depth.shape, self.blob_px)
+        else:
+            draw = rng.random(depth.shape)
         rho2 = None if self.corner50 is None else image_radius2(frame.spec)
         keep = self.keep_probability(depth, frame.theta, rho2)
         if self.edge_probability > 0:
@@ -1021,6 +1144,14 @@ class GradualDropout(Dropout):
         if self.max_incidence_deg is not None:
             kept &= frame.theta <= math.radians(self.max_incidence_deg)
         return np.where(kept, depth, 0.0)
+
+    def to_dict(self) -> dict:
+        # blob_px = 0 (independent draws) is left out, so a model without blobs writes the
+        # same capture.json and preset as before the field existed
+        data = super().to_dict()
+        if not self.blob_px:
+            del data["blob_px"]
+        return data
 
 
 def image_radius2(spec: KinectSpec) -> np.ndarray:

@@ -80,8 +80,10 @@ TRUE = KinectNoise(
 
 def test_calibrating_on_the_models_own_frames_recovers_its_parameters():
     frames = _frames(TRUE)
-    # 4 rounds since session 5: the per-frame tilt's mean is fitted jointly with the offset
-    noise, real, sim = calibrate_noise(frames, iterations=4, seed=1)
+    # 4 rounds since session 5: the per-frame tilt's mean is fitted jointly with the offset;
+    # TRUE drops its readings independently, so the fit starts without blobs (session 6)
+    noise, real, sim = calibrate_noise(frames, iterations=4, seed=1, blob_px=0.0)
+    assert noise.dropout.blob_px == 0.0
     # measured at 160x120: the widths come back in that image's pixels
     assert noise.border == RegistrationBorder(left_px=0, right_px=6, top_px=2, bottom_px=2,
                                               reference_width=160, reference_height=120)

@@ -15,6 +15,7 @@ from eval.calibrate import _replica_planes, calibrate_noise, default_start, meas
 from kinect_model.noise import (
     FixedPattern,
     FrameTilt,
+    GradualDropout,
     KinectNoise,
     NoNoise,
     noise_from_dict,
@@ -123,8 +124,10 @@ def test_calibration_recovers_a_known_tilt_from_frames_drawn_with_the_same_seed(
     # the whole issue-18 model around it (the calibration fits every part); the same seed gives
     # the simulated frames the same three draws per frame as the true ones (every part before
     # the tilt draws a fixed count per pixel)
-    frames = _frames(replace(default_start(), tilt=truth), seed=5)
-    noise, real, sim = calibrate_noise(frames, iterations=3, seed=5)
+    # the tilt before the dropout's blobs (session 6): a blob scale the rounds move would change
+    # the node count it draws, and so the later parts' draws
+    frames = _frames(replace(default_start(), tilt=truth, dropout=GradualDropout()), seed=5)
+    noise, real, sim = calibrate_noise(frames, iterations=3, seed=5, blob_px=0.0)
     fitted = noise.tilt
     # the means are fitted (with the pattern's offset) to the floor normal's and height's
     # errors, which the other parts also move: within 0.01 px (0.04 px at 640 wide)

@@ -57,12 +57,14 @@ def _load_options(args) -> dict:
 
 
 def _stats_table(stats: dict) -> dict:
+    from eval.calibrate import BLOB_KEYS
+
     out = {"n_frames": stats["n_frames"], "border_share": stats["border_share"]}
     for key in ("autocorrelation_rows", "autocorrelation_columns"):
         if stats.get(key):
             out[key] = [round(v, 4) for v in stats[key]]
     for key in ("pattern_sd_px", "within_1p5cm_2p5_3p5", "quantisation_mm_at_2m",
-                "edge_invalid"):
+                "edge_invalid", *BLOB_KEYS):
         if stats.get(key) is not None:
             out[key] = round(stats[key], 5)
     for band, value in (stats.get("sd_mm") or {}).items():
@@ -87,7 +89,7 @@ def run(args) -> int:
     from dataclasses import replace
 
     from eval.atomic import write_json_atomic, write_text_atomic
-    from eval.calibrate import calibrate_noise, load_frames, summary_row_values
+    from eval.calibrate import blob_row_values, calibrate_noise, load_frames, summary_row_values
     from kinect_model.noise import noise_to_toml
 
     if args.every < 1:
@@ -123,7 +125,7 @@ def run(args) -> int:
     with progress_bar("calibrate", args.iterations + 1) as update:
         noise, real, sim = calibrate_noise(frames, iterations=args.iterations, seed=args.seed,
                                            progress=update, simulate=simulate,
-                                           dropout=args.dropout)
+                                           dropout=args.dropout, blob_px=args.blob_px)
     out = Path(out)
     header = _HEADER.format(
         source=Path(args.real_dir).name, n=len(frames.depths),
@@ -142,6 +144,9 @@ def run(args) -> int:
             "simulated": {k: v for k, v in sim.items() if not k.startswith("_")},
             "noise": noise.to_dict()})
     rows_real, rows_sim = summary_row_values(real), summary_row_values(sim)
+    # the dropout's structure (session 6) after the issue's statistics
+    rows_real.update(blob_row_values(real))
+    rows_sim.update(blob_row_values(sim))
     console.print(f"calibrated on {len(frames.depths)} frames of {args.real_dir}; wrote {out}")
     for key, value in rows_real.items():
         console.print(f"  {key}: real {value}, calibrated {rows_sim.get(key, '-')}")
@@ -161,6 +166,8 @@ def _command_line(args) -> str:
               "--replica", str(args.replica), "--seed", str(args.seed)]
     if args.dropout != "logistic":
         parts += ["--dropout", args.dropout]
+    if args.blob_px is not None:
+        parts += ["--blob-px", f"{args.blob_px:g}"]
     return " ".join(parts)
 
 
@@ -216,4 +223,8 @@ def add_parser(sub) -> None:
     p.add_argument("--dropout", choices=["logistic", "full"], default="logistic",
                    help="the dropout fitted: logistic in incidence and range (default), or "
                         "full: also the angle's ceiling and the image corners' fall-off")
+    p.add_argument("--blob-px", type=float, default=None, metavar="PX",
+                   help="the dropout's blob scale to start from, pixels (fitted to the real "
+                        "frames' count of invalid blobs); 0: independent per-pixel dropout, "
+                        "not fitted (default 8)")
     p.set_defaults(func=run)
