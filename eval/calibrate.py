@@ -76,7 +76,8 @@ real Kinect loses readings in blobs, and no share of pixels shows the difference
 these statistics by simulation: each frame's plane is rendered (analytically) at the frame's real
 pose through the model, the statistics measured again, and the parameters updated by the ratios
 of real to simulated statistics; the registration border and the dropout's logistic curves are
-fitted directly (maximum likelihood for the dropout).
+fitted directly (maximum likelihood for the dropout), and the dropout's blob scale follows the
+ratio of simulated to real ``invalid_blobs_per_1000`` (:func:`_blob_update`).
 """
 
 from __future__ import annotations

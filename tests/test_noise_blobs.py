@@ -153,3 +153,13 @@ def test_the_blob_update_moves_the_scale_by_the_count_ratio():
     assert _blob_update(8.0, real, {"invalid_blobs_per_1000": 0.01}) == pytest.approx(4.0)
     assert _blob_update(0.0, real, {"invalid_blobs_per_1000": 5.0}) == 0.0
     assert _blob_update(8.0, real, {"invalid_blobs_per_1000": None}) == 8.0
+
+
+def test_calibrate_refuses_a_negative_blob_scale_in_one_line(tmp_path, capsys):
+    from eval.cli import main
+
+    code = main(["calibrate", str(tmp_path), "--out", str(tmp_path / "p.toml"),
+                 "--blob-px", "-1"])
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--blob-px" in err, err

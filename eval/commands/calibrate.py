@@ -94,6 +94,8 @@ def run(args) -> int:
 
     if args.every < 1:
         raise ValueError(f"--every must be >= 1, got {args.every}")
+    if args.blob_px is not None and not args.blob_px >= 0:
+        raise ValueError(f"--blob-px must be >= 0 (0: independent dropout), got {args.blob_px}")
     # the output rule (eval/outputs.py), before any work: a preset replaces only an earlier
     # preset of this command (or anything with --force), never the frames it reads
     out = check_output_file(args.out, inputs=(args.real_dir,), force=args.force,
