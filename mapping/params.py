@@ -207,9 +207,11 @@ class RegionGrowingParams:
         and the crease guard and connect to them, are the frame's floor. Decimation's large
         triangles at the floor's edges fail the region's tests, so without it the floor stops
         a decimated triangle short of walls and obstacles. Off under both rule sets: on the
-        five library scenes (320x240, Kinect noise, seeds 0-2) it raises IoU on three, but
-        with the thesis's removal of common points (2.8) on it adds one-pixel holes inside the
-        map and the boundary error rises on most runs (session 5, helper F).
+        five library scenes (320x240, Kinect noise, seeds 0-2, common points ``test =
+        "floor"``) it raises IoU by 0.015 / 0.000 / 0.012 / 0.010 / 0.001 (cluttered office,
+        corridor, narrow door, T-junction, U-room; the T-junction to 0.954) with false floor
+        0.052 / 0.040 / 0.035 / 0.022 / 0.049 m^2 (0.052 / 0.038 / 0.032 / 0.027 / 0.050
+        without), but costs about 1.4 s a frame at 640x480 (session 6, helper A).
     refine_reach_m : float, metres
         How far beyond the grown decimated floor (on the floor plane) the full-resolution
         floor may reach.
@@ -219,6 +221,17 @@ class RegionGrowingParams:
     refine_min_island_area_m2 : float, square metres
         Smallest patch of full-resolution candidates not connected to the grown floor that is
         added (0: none).
+    refine_raised_margin_m : float, metres
+        No refined face has a corner within this distance (on the floor plane) of the foot of
+        something standing on the floor: a full-resolution vertex above the noise band and at
+        most ``refine_raised_max_height_m`` up (0: off). Depth noise pushes a wall's lowest
+        points a centimetre or two behind it, within the band, so without it the refined
+        floor reaches behind walls and obstacles where no wall plane clips it (a wall seen at
+        a grazing angle, a box's face): library false floor 0.071 / 0.061 / 0.056 / 0.037 /
+        0.088 m^2 without the margin, 0.052 / 0.040 / 0.035 / 0.022 / 0.049 with 2.5 cm
+        (1.5 cm gives the same within 0.002).
+    refine_raised_max_height_m : float, metres
+        How high the margin's "standing" vertices may be (a table top's edge is not a foot).
     """
 
     normal_threshold: float = 0.3
@@ -233,6 +246,8 @@ class RegionGrowingParams:
     refine_reach_m: float = 0.15
     refine_cell_m: float = 0.01
     refine_min_island_area_m2: float = 0.0
+    refine_raised_margin_m: float = 0.025
+    refine_raised_max_height_m: float = 0.3
 
     def __post_init__(self) -> None:
         _check_positive(self, "normal_threshold")
@@ -251,6 +266,8 @@ class RegionGrowingParams:
         _check_range(self, "refine_reach_m", 0.0, 10.0)
         _check_positive(self, "refine_cell_m")
         _check_range(self, "refine_min_island_area_m2", 0.0, math.inf)
+        _check_range(self, "refine_raised_margin_m", 0.0, 1.0)
+        _check_positive(self, "refine_raised_max_height_m")
 
 
 @dataclass(frozen=True)

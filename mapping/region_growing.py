@@ -9,6 +9,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from mapping.contour import rasterise
 from mapping.decimate import check_mesh
@@ -307,6 +308,15 @@ def refine_to_full_resolution(full_vertices: np.ndarray, full_faces: np.ndarray,
     inside = (rows >= 0) & (rows < mask.shape[0]) & (cols >= 0) & (cols < mask.shape[1])
     rows, cols = np.where(inside, rows, 0), np.where(inside, cols, 0)
     near = np.flatnonzero(inside & looked_at[rows, cols])
+    # only the faces low enough to matter: a candidate's edge neighbours share two of its
+    # in-band corners, and the raised margin looks no higher than refine_raised_max_height_m,
+    # so a wall's or an obstacle's faces above both change nothing (and were most of the work)
+    corners = full_vertices[full_faces[near]]
+    corner_height = corners @ abcd[:3] + abcd[3]
+    in_band = np.abs(corner_height) <= noise_band_m(corners.reshape(-1, 3),
+                                                    params).reshape(-1, 3)
+    near = near[in_band.any(axis=1) |
+                (corner_height.min(axis=1) <= params.refine_raised_max_height_m)]
     if len(near) == 0:
         return np.zeros(0, dtype=np.int64)
     rows, cols, centroids = rows[near], cols[near], centroids[near]
@@ -328,6 +338,18 @@ def refine_to_full_resolution(full_vertices: np.ndarray, full_faces: np.ndarray,
     beside_raised = np.bincount(face_rows, weights=raised[neighbours.indices],
                                 minlength=len(sub_faces)) > 0
     candidate &= ~beside_raised
+    if params.refine_raised_margin_m > 0 and raised.any():
+        # the foot of what stands on the floor (a wall, an obstacle, a sill: corners above the
+        # band up to refine_raised_max_height_m), projected on the plane: no candidate corner
+        # within the margin of it, so the refined floor stops short of the crease, as the
+        # decimated floor does, instead of reaching a noise's width behind it
+        standing = (height > band) & (height <= params.refine_raised_max_height_m)
+        if standing.any():
+            flat = sub_vertices @ basis
+            tree = cKDTree(flat[standing])
+            distance, _ = tree.query(flat, distance_upper_bound=params.refine_raised_margin_m)
+            close = np.isfinite(distance)
+            candidate &= ~close[sub_faces].any(axis=1)
     covered &= centroid_distance <= params.max_plane_distance_m
 
     # edges from a candidate to a candidate or a covered face

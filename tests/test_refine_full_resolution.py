@@ -60,7 +60,12 @@ def test_refined_floor_reaches_the_wall_the_decimated_floor_stops_short_of():
     vertices, faces = grid_mesh(xs, ds, floor_with_wall)
     coarse_v, coarse_f, region = coarse_floor(1.0, 1.9)   # stops 10 cm short of the wall
     added = refine_to_full_resolution(vertices, faces, coarse_v, coarse_f, region, FLOOR,
-                                      RegionGrowingParams())
+                                      RegionGrowingParams(refine_raised_margin_m=0.0))
+    # with the default 2.5 cm margin the corners stop 2.5 cm short of the wall's foot
+    margin = refine_to_full_resolution(vertices, faces, coarse_v, coarse_f, region, FLOOR,
+                                       RegionGrowingParams())
+    assert RegionGrowingParams().refine_raised_margin_m == 0.025
+    assert (-vertices[faces[margin]][:, :, 2]).max() == pytest.approx(1.97)   # 1 cm grid
     centroids = vertices[faces[added]].mean(axis=1)
     ahead = -centroids[:, 2]
     # the floor now reaches the wall's foot at 2.0 m within 2 cm, along the whole width
@@ -105,3 +110,33 @@ def test_thesis_rules_keep_the_refinement_off():
     assert RegionGrowingParams().refine_full_resolution is False
     thesis = PipelineParams.from_dict(RULE_PARAMS["thesis"])
     assert thesis.region_growing.refine_full_resolution is False
+
+
+def floor_with_pushed_wall_foot(x, d, wall_at=2.0, pushed=0.015, foot=0.01):
+    """``floor_with_wall``, but the wall's lowest ``foot`` metres lie ``pushed`` behind its face
+    (depth noise at a wall's foot, issue 19): floor-high points a noise's width behind it."""
+    ahead = np.minimum(d, wall_at)
+    up = np.maximum(d - wall_at, 0.0)
+    ahead = np.where((up > 0) & (up <= foot), wall_at + pushed, ahead)
+    return np.column_stack([x, -HEIGHT_M + up, -ahead])
+
+
+def test_raised_margin_keeps_the_refined_floor_off_a_wall_foot_pushed_behind_the_wall():
+    xs = np.arange(-0.5, 0.5 + 1e-9, 0.01)
+    ds = np.arange(1.0, 2.3 + 1e-9, 0.01)
+    vertices, faces = grid_mesh(xs, ds, floor_with_pushed_wall_foot)
+    coarse_v, coarse_f, region = coarse_floor(1.0, 1.9)
+    # the band at 2 m: 3 mm + 4 mm/m^2 * 4 m^2 = 1.9 cm; the pushed foot (0-1 cm up) is in it
+    plain = refine_to_full_resolution(vertices, faces, coarse_v, coarse_f, region, FLOOR,
+                                      RegionGrowingParams(refine_raised_margin_m=0.0))
+    assert (-vertices[faces[plain]][:, :, 2]).max() == pytest.approx(2.015)   # behind the wall
+    margin = RegionGrowingParams(refine_raised_margin_m=0.015)
+    kept = refine_to_full_resolution(vertices, faces, coarse_v, coarse_f, region, FLOOR, margin)
+    ahead = -vertices[faces[kept]][:, :, 2]
+    # the wall above the band stands at 2.00 m (1 cm grid): every corner 1.5 cm short of it
+    # (the nearest wall vertex is straight ahead: the grids' columns line up)
+    assert ahead.max() <= 2.0 - 0.015 + 1e-9
+    assert ahead.max() >= 1.98 - 1e-9                     # and the floor still reaches 1.98 m
+    assert set(kept) <= set(plain)
+    with pytest.raises(ValueError, match="refine_raised_margin_m"):
+        RegionGrowingParams(refine_raised_margin_m=-0.01)
