@@ -439,6 +439,13 @@ class PoseParams:
         the heading (``rotation_from="pose_planes"``), else the odometry's step is chained. Off
         by default: the thesis's experiments keep their rotations (issue 19: the T-junction's
         side walls fall below the thesis's 12 % consensus).
+    map_walls : bool
+        A step whose heading the previous used frame's walls do not fix (none matched, or with
+        a pose from planes none left to fix the rotation) takes it from the most recent earlier
+        used frame that shares a wall with it, matched the same way with the frame predicted
+        by the previous estimate and the odometry's step (``rotation_from="map_walls"``,
+        ``FrameResult.pose["anchor"]``; issue 19: a frame that sees only a wall seen two or
+        more frames before). On under floorbench rules, off under ``--rules thesis``.
     """
 
     min_angle_deg: float = 20.0
@@ -454,6 +461,7 @@ class PoseParams:
     heading_tolerance_deg: float = 1.0
     icp_free_heading: bool = False
     rotation_extra_planes: bool = False
+    map_walls: bool = True
 
     def __post_init__(self) -> None:
         _check_range(self, "min_angle_deg", 1.0, 89.0)
@@ -475,6 +483,8 @@ class PoseParams:
             _fail(self, "icp_free_heading", "a bool", self.icp_free_heading)
         if not isinstance(self.rotation_extra_planes, bool):
             _fail(self, "rotation_extra_planes", "a bool", self.rotation_extra_planes)
+        if not isinstance(self.map_walls, bool):
+            _fail(self, "map_walls", "a bool", self.map_walls)
 
 
 @dataclass(frozen=True)
@@ -857,13 +867,13 @@ RULE_PARAMS: dict[str, dict[str, Any]] = {
     "floorbench": {"raster": {"fill": "triangles"},
                    "contour": {"pixel_to_world": "edges", "subpixel": True},
                    "region_growing": {"noise_band": True}, "walls": {"clip_floor": True},
-                   "raised_floor": {"enabled": True},
+                   "raised_floor": {"enabled": True}, "pose": {"map_walls": True},
                    "common_points": {"test": "floor"}},
     "thesis": {"raster": {"fill": "points"},
                "contour": {"pixel_to_world": "thesis", "subpixel": False},
                "region_growing": {"noise_band": False, "refine_full_resolution": False},
                "walls": {"clip_floor": False}, "raised_floor": {"enabled": False},
-               "common_points": {"test": "all_vertices"}},
+               "pose": {"map_walls": False}, "common_points": {"test": "all_vertices"}},
 }
 
 #: The thesis's settings per experiment (chapter 3): 6000 faces in both (3.1.1, 3.2.1);

@@ -40,16 +40,17 @@ from mapping.floor import (
 )
 from mapping.map_io import read_map, write_map
 from mapping.map_planes import PlaneObservation, merge_planes
-from mapping.merge import WallMatch, match_walls, rotation_z, transform_to_map
+from mapping.merge import WallMatch, rotation_z, transform_to_map
 from mapping.params import PipelineParams
 from mapping.pose_step import (
     FrameSurfaces,
     extend_pose,
     frame_surfaces,
-    match_offsets,
     pose_record,
     previous_frame,
+    step_prior,
     subsample,
+    thesis_wall_pairs,
     trim_floor,
 )
 from mapping.raised_floor import RaisedEvidence
@@ -243,7 +244,9 @@ def map_frame(frame: FrameInput, params: PipelineParams, rng: np.random.Generato
                        icp_points_levelled=surfaces.icp_points,
                        pose_planes=_planes_list(surfaces.extra_planes),
                        pose_planes_levelled=surfaces.planes_levelled,
-                       pose_plane_sizes=surfaces.sizes, pose_plane_ends=surfaces.ends)
+                       pose_plane_sizes=surfaces.sizes, pose_plane_ends=surfaces.ends,
+                       mesh_map=((vertices_map, np.asarray(merged_faces, dtype=np.int64))
+                                 if params.raised_floor.enabled else None))
 
 
 def _wall_matches(previous: PreviousFrame | None, frame: FrameInput, planes_levelled: np.ndarray,
@@ -252,26 +255,11 @@ def _wall_matches(previous: PreviousFrame | None, frame: FrameInput, planes_leve
     """The thesis's wall pairs with the previous used frame (2.5, Tables 4 and 7), largest
     first: nearest normal given the odometry's heading change, parallel walls told apart by
     offset; only planes that may be walls, and only if one pair is of two long walls
-    (``WallParams``, issue 19)."""
+    (``WallParams``, issue 19; :func:`mapping.pose_step.thesis_wall_pairs`)."""
     if previous is None:
         return []
-    before = previous.result
-    translation_a, translation_b = match_offsets(previous, frame, params)
-    matches = match_walls(
-        before.planes_levelled, planes_levelled,
-        prior_deg=frame.rotation_deg - previous.odometry.rotation_deg,
-        gate_deg=params.merge.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
-        sizes_a=before.plane_sizes, sizes_b=plane_sizes,
-        min_wall_fraction=params.merge.min_wall_fraction,
-        translation_a=translation_a, translation_b=translation_b,
-        rotation_a_deg=before.rotation_deg or 0.0,
-        eligible_a=previous.walls[:len(before.planes_levelled)],
-        eligible_b=surfaces.walls[:len(planes_levelled)])
-    # A step's matches count only with one wall long enough to anchor them (a desk's front
-    # cut by the view joins a wall's match; alone it does not set the rotation).
-    if any(previous.anchors[m.plane_a] and surfaces.anchors[m.plane_b] for m in matches):
-        return matches
-    return []
+    return thesis_wall_pairs(step_prior(previous, frame, params), planes_levelled, plane_sizes,
+                             surfaces, params)
 
 
 def raster_geometry(triangles_map: np.ndarray, params: PipelineParams) -> np.ndarray:
@@ -404,8 +392,7 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     raised = RaisedEvidence(params)
     for index, frame in enumerate(frames_in):
         rng = np.random.default_rng([params.seed, index])
-        result = map_frame(frame, params, rng, previous,
-                           keep_artifacts=keep_artifacts or params.raised_floor.enabled)
+        result = map_frame(frame, params, rng, previous, keep_artifacts=keep_artifacts)
         if result.skipped is not None:
             warnings.append(f"frame {index} ({frame.file}) skipped: {result.skipped}")
         else:
@@ -413,6 +400,11 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                 notes.append(f"frame {index} ({frame.file}): no wall of the thesis's planes "
                              "matched the previous frame's; the heading from the walls among "
                              "the pose-only planes")
+            elif result.rotation_from == "map_walls":
+                anchor = result.pose["anchor"]
+                notes.append(f"frame {index} ({frame.file}): no wall matched the previous "
+                             f"frame's; the heading from a wall of {anchor['file']}, "
+                             f"{anchor['frames_back']} used frames back")
             elif previous is not None and params.rotation_source == "planes" and \
                     result.estimated_rotation_deg is None:
                 # The thesis's fallback, not a fault: consecutive frames may share no wall.
@@ -435,11 +427,12 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                                 "the manifest's tilt_deg")
             if params.raised_floor.enabled:  # issue 19: before common removal drops any
                 raised.add(index, result)
+                result = dataclasses.replace(result, mesh_map=None)
             result = _remove_common(result, kept, params)
             if not keep_artifacts and result.artifacts is not None:
                 result = dataclasses.replace(result, artifacts=None)
             kept.append(result.floor_triangles_map)
-            previous = previous_frame(result, frame, params)
+            previous = previous_frame(result, frame, params, previous)
         result = with_fingerprint(result)  # what each stage produced (for regress)
         results.append(result)
         if progress is not None:

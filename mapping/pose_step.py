@@ -9,6 +9,9 @@ the previous heading plus the angle between the normals of one wall both frames 
   and which are long enough to anchor a step (``WallParams``, issue 19: a pillar's plane is no
   wall), the floor and wall points for ICP, and the walls' segment ends;
 * :func:`match_offsets`: the translations the wall matching separates parallel walls with;
+* :func:`step_prior`: where the odometry puts a frame relative to the previous frame, or to an
+  earlier one whose walls the map holds (``PoseParams.map_walls``, issue 19);
+* :func:`thesis_wall_pairs`: the thesis's wall pairs (2.5) of a frame with such a reference;
 * :func:`extend_pose`: the heading chained when no wall matched (issue 19), or the whole step
   from the planes matched with the previous frame (:mod:`mapping.pose`, the thesis's future
   work, ch. 4), optionally refined by ICP;
@@ -43,6 +46,7 @@ from mapping.results import FrameResult, PreviousFrame
 __all__ = [
     "FrameSurfaces",
     "PoseStep",
+    "StepPrior",
     "extend_pose",
     "heading_consensus",
     "frame_surfaces",
@@ -50,7 +54,9 @@ __all__ = [
     "odometry_step",
     "pose_record",
     "previous_frame",
+    "step_prior",
     "subsample",
+    "thesis_wall_pairs",
     "trim_floor",
 ]
 
@@ -157,16 +163,20 @@ def frame_surfaces(raw_vertices: np.ndarray, levelled: np.ndarray, planes: list[
                          icp_points, ends)
 
 
-def previous_frame(result: FrameResult, frame: FrameInput,
-                   params: PipelineParams) -> PreviousFrame:
+def previous_frame(result: FrameResult, frame: FrameInput, params: PipelineParams,
+                   before: PreviousFrame | None = None) -> PreviousFrame:
     """The :class:`PreviousFrame` the next frame is matched with: ``result`` (a used frame),
     its capture reading ``frame`` and its planes' wall masks (from the stored inliers, as
-    :func:`frame_surfaces` computed them)."""
+    :func:`frame_surfaces` computed them); ``before``, the used frame before it, and its
+    ``earlier`` frames become ``earlier`` (the most recent first)."""
     walls = wall_mask(result.plane_points_levelled, result.pose_planes_levelled,
                       result.sensor_height_m, params.walls)
     anchors = anchor_mask(result.plane_points_levelled, result.pose_planes_levelled,
                           result.sensor_height_m, params)
-    return PreviousFrame(result=result, odometry=frame, walls=walls, anchors=anchors)
+    earlier = () if before is None else \
+        (dataclasses.replace(before, earlier=()),) + before.earlier
+    return PreviousFrame(result=result, odometry=frame, walls=walls, anchors=anchors,
+                         earlier=earlier)
 
 
 def odometry_step(before: FrameInput, after: FrameInput) -> tuple[float, np.ndarray]:
@@ -197,6 +207,108 @@ def match_offsets(previous: PreviousFrame, frame: FrameInput, params: PipelinePa
 
 
 @dataclass(frozen=True, eq=False)
+class StepPrior:
+    """Where the odometry puts a frame relative to a reference frame the map holds.
+
+    The reference is the previous used frame (``frames_back`` 1: the thesis's prior, the two
+    frames' odometry readings), or, for a step that shares no wall with it, an earlier used
+    frame (``PoseParams.map_walls``, issue 19): the frame is then predicted by the previous
+    frame's estimate plus the odometry's step, and related to the reference's estimate.
+
+    Attributes
+    ----------
+    reference : PreviousFrame
+    frames_back : int
+        1 for the previous used frame, k for the k-th used frame back.
+    rotation_deg : float, degrees
+        The frame's heading minus the reference's, predicted (the wall matching's prior).
+    translation_a, translation_b : (2,) tuple of float, metres
+        The reference's and the frame's map-frame translations the wall matching's offset test
+        uses (:func:`match_offsets` for the previous frame).
+    step : (float, (3,) ndarray)
+        The predicted step in the reference's levelled frame, ``(dtheta_deg, metres)``
+        (:func:`odometry_step` for the previous frame): the prior of the plane pose.
+    """
+
+    reference: PreviousFrame
+    frames_back: int
+    rotation_deg: float
+    translation_a: tuple
+    translation_b: tuple
+    step: tuple
+
+
+def step_prior(previous: PreviousFrame, frame: FrameInput, params: PipelineParams,
+               frames_back: int = 1) -> StepPrior:
+    """The :class:`StepPrior` of ``frame`` relative to the previous used frame
+    (``frames_back=1``) or to ``previous.earlier[frames_back - 2]``.
+
+    Raises
+    ------
+    ValueError
+        When ``frames_back`` is not in ``1 .. len(previous.earlier) + 1``.
+    """
+    if not 1 <= frames_back <= len(previous.earlier) + 1:
+        raise ValueError(f"frames_back must be in 1..{len(previous.earlier) + 1}, "
+                         f"got {frames_back!r}")
+    translation_a, translation_b = match_offsets(previous, frame, params)
+    heading_step = frame.rotation_deg - previous.odometry.rotation_deg
+    if frames_back == 1:
+        return StepPrior(previous, 1, heading_step, tuple(translation_a), tuple(translation_b),
+                         odometry_step(previous.odometry, frame))
+    reference = previous.earlier[frames_back - 2]
+    # the frame predicted from the previous frame's estimate and the odometry's step, related
+    # to the reference's estimate (both as the map holds them)
+    rotation = previous.result.rotation_deg + heading_step - reference.result.rotation_deg
+    translation_a = tuple(float(v) for v in reference.result.translation_m)
+    delta = np.asarray(translation_b, dtype=np.float64) - np.asarray(translation_a)
+    step = rotation_z(-reference.result.rotation_deg)[:2, :2] @ delta
+    return StepPrior(reference, frames_back, float(rotation), translation_a,
+                     tuple(float(v) for v in translation_b), (float(rotation), np.append(step, 0.0)))
+
+
+def earlier_priors(previous: PreviousFrame, frame: FrameInput, params: PipelineParams):
+    """:func:`step_prior` for each earlier used frame, the most recent first (two frames back,
+    three, ...)."""
+    for frames_back in range(2, len(previous.earlier) + 2):
+        yield step_prior(previous, frame, params, frames_back)
+
+
+def thesis_wall_pairs(prior: StepPrior, planes_levelled: np.ndarray, plane_sizes: np.ndarray,
+                      surfaces: FrameSurfaces, params: PipelineParams) -> list[WallMatch]:
+    """The thesis's wall pairs of a frame with the reference of ``prior`` (2.5, Tables 4 and
+    7), largest first: nearest normal given the prior's heading change, parallel walls told
+    apart by offset; only planes that may be walls, and only if one pair is of two long walls
+    (``WallParams``, issue 19: a desk's front cut by the view joins a wall's match; alone it
+    does not set the rotation).
+
+    Parameters
+    ----------
+    prior : StepPrior
+    planes_levelled : (p, 4) float
+        The frame's thesis planes, levelled.
+    plane_sizes : (p,) int
+    surfaces : FrameSurfaces
+        The frame's (its ``walls`` and ``anchors`` start with the thesis planes').
+    params : PipelineParams
+    """
+    reference = prior.reference
+    before = reference.result
+    matches = match_walls(
+        before.planes_levelled, planes_levelled, prior_deg=prior.rotation_deg,
+        gate_deg=params.merge.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
+        sizes_a=before.plane_sizes, sizes_b=plane_sizes,
+        min_wall_fraction=params.merge.min_wall_fraction,
+        translation_a=prior.translation_a, translation_b=prior.translation_b,
+        rotation_a_deg=before.rotation_deg or 0.0,
+        eligible_a=reference.walls[:len(before.planes_levelled)],
+        eligible_b=surfaces.walls[:len(planes_levelled)])
+    if any(reference.anchors[m.plane_a] and surfaces.anchors[m.plane_b] for m in matches):
+        return matches
+    return []
+
+
+@dataclass(frozen=True, eq=False)
 class PoseStep:
     """How :func:`extend_pose` placed a frame.
 
@@ -224,6 +336,10 @@ class PoseStep:
         Walls matched but left out before the estimate because their heading change was more
         than ``PoseParams.heading_tolerance_deg`` from the best-supported pair's
         (:func:`heading_consensus`); not in ``matches``.
+    anchor : StepPrior or None
+        The frame the heading was taken from when it is not the previous used frame
+        (``PoseParams.map_walls``: ``rotation_from="map_walls"``; ``relative`` and
+        ``components`` are then in that frame's levelled frame); None otherwise.
     """
 
     rotation_deg: float
@@ -235,6 +351,7 @@ class PoseStep:
     dropped: int = 0
     icp: bool = False
     disagreeing: int = 0
+    anchor: StepPrior | None = None
 
 
 def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
@@ -251,35 +368,34 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
     Else, with ``rotation_source="planes"`` and no wall matched (``estimated_deg`` None), the
     previous estimate plus the odometry's step (issue 19), not the odometry's absolute heading
     with all its drift.
+
+    With ``PoseParams.map_walls``, a step whose heading the previous frame's walls do not fix
+    takes it, the same way, from the most recent earlier used frame that shares a wall with
+    it (``rotation_from="map_walls"``; :func:`step_prior` predicts the frame there from the
+    previous estimate and the odometry's step).
     """
     if previous is None:
         return None
-    step = odometry_step(previous.odometry, frame)
     if _chained(previous, params):
-        prior = frame.rotation_deg - previous.odometry.rotation_deg
-        translation_a, translation_b = match_offsets(previous, frame, params)
-        matches = match_walls(
-            previous.result.pose_planes_levelled, surfaces.planes_levelled, prior_deg=prior,
-            gate_deg=params.pose.match_gate_deg, max_tilt_deg=params.merge.wall_max_tilt_deg,
-            translation_a=translation_a, translation_b=translation_b,
-            rotation_a_deg=previous.result.rotation_deg or 0.0,
-            max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global",
-            eligible_a=previous.walls, eligible_b=surfaces.walls)
-        matches, disagreeing = heading_consensus(
-            matches, thesis_matches or [], previous.anchors, surfaces.anchors,
-            previous.result.pose_plane_sizes, surfaces.sizes, params.pose.heading_tolerance_deg,
-            params.pose.match_offset_gate_m)
-        anchored = [bool(previous.anchors[m.plane_a] and surfaces.anchors[m.plane_b])
-                    for m in matches]
-        relative, source, components, dropped, refined = _pose_from_planes(
-            previous.result, floor.offset, surfaces.planes_levelled, matches, step, params,
-            surfaces.icp_points, surfaces.ends, anchored)
-        rotation = previous.result.rotation_deg + yaw_deg_of(relative.rotation)
-        translation = tuple(float(v) for v in np.asarray(previous.result.translation_m)
-                            + rotation_z(previous.result.rotation_deg)[:2, :2]
+        prior = step_prior(previous, frame, params)
+        found = _plane_step(prior, floor, surfaces, params, thesis_matches or [])
+        anchor = None
+        if found[0].rotation_axes_from_planes != 3 and params.pose.map_walls:
+            planes_levelled, sizes = _thesis_planes(surfaces)
+            for earlier in earlier_priors(previous, frame, params):
+                step = _plane_step(earlier, floor, surfaces, params, thesis_wall_pairs(
+                    earlier, planes_levelled, sizes, surfaces, params))
+                if step[0].rotation_axes_from_planes == 3:
+                    found, anchor = step, earlier
+                    break
+        relative, source, components, matches, dropped, refined, disagreeing = found
+        reference = (anchor or prior).reference.result
+        rotation = reference.rotation_deg + yaw_deg_of(relative.rotation)
+        translation = tuple(float(v) for v in np.asarray(reference.translation_m)
+                            + rotation_z(reference.rotation_deg)[:2, :2]
                             @ relative.translation[:2])
-        return PoseStep(rotation, source, translation, relative, components, matches, dropped,
-                        refined, disagreeing)
+        return PoseStep(rotation, "map_walls" if anchor is not None else source, translation,
+                        relative, components, matches, dropped, refined, disagreeing, anchor)
     if params.rotation_source == "planes" and estimated_deg is None:
         translation = tuple(float(v) for v in frame.translation_m)
         if _heading_from_pose_planes(params):
@@ -288,10 +404,52 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                 return PoseStep(previous.result.rotation_deg + matches[0].angle_deg,
                                 "pose_planes", translation, matches=matches,
                                 disagreeing=disagreeing)
+        if params.pose.map_walls:
+            planes_levelled, sizes = _thesis_planes(surfaces)
+            for earlier in earlier_priors(previous, frame, params):
+                matches = thesis_wall_pairs(earlier, planes_levelled, sizes, surfaces, params)
+                if matches:
+                    return PoseStep(earlier.reference.result.rotation_deg + matches[0].angle_deg,
+                                    "map_walls", translation, matches=matches, anchor=earlier)
         rotation = previous.result.rotation_deg + (frame.rotation_deg
                                                    - previous.odometry.rotation_deg)
         return PoseStep(rotation, "odometry_step", translation)
     return None
+
+
+def _thesis_planes(surfaces: FrameSurfaces) -> tuple[np.ndarray, np.ndarray]:
+    """The thesis's planes of a frame (levelled) and their sizes: the pose planes before the
+    pose-only ones."""
+    n = len(surfaces.planes_levelled) - len(surfaces.extra_planes)
+    return surfaces.planes_levelled[:n], surfaces.sizes[:n]
+
+
+def _plane_step(prior: StepPrior, floor: Plane, surfaces: FrameSurfaces, params: PipelineParams,
+                thesis_pairs: list[WallMatch]):
+    """The plane pose of a frame relative to ``prior.reference``: its walls matched with the
+    reference's (one global assignment within the gates), those agreeing on the heading
+    (:func:`heading_consensus`, with the thesis's pairs ``thesis_pairs``), and the estimate
+    (:func:`_pose_from_planes`). Returns ``(relative, source, components, matches, dropped,
+    refined, disagreeing)``."""
+    reference = prior.reference
+    matches = match_walls(
+        reference.result.pose_planes_levelled, surfaces.planes_levelled,
+        prior_deg=prior.rotation_deg, gate_deg=params.pose.match_gate_deg,
+        max_tilt_deg=params.merge.wall_max_tilt_deg,
+        translation_a=prior.translation_a, translation_b=prior.translation_b,
+        rotation_a_deg=reference.result.rotation_deg or 0.0,
+        max_offset_residual_m=params.pose.match_offset_gate_m, assignment="global",
+        eligible_a=reference.walls, eligible_b=surfaces.walls)
+    matches, disagreeing = heading_consensus(
+        matches, thesis_pairs, reference.anchors, surfaces.anchors,
+        reference.result.pose_plane_sizes, surfaces.sizes, params.pose.heading_tolerance_deg,
+        params.pose.match_offset_gate_m)
+    anchored = [bool(reference.anchors[m.plane_a] and surfaces.anchors[m.plane_b])
+                for m in matches]
+    relative, source, components, dropped, refined = _pose_from_planes(
+        reference.result, floor.offset, surfaces.planes_levelled, matches, prior.step, params,
+        surfaces.icp_points, surfaces.ends, anchored)
+    return relative, source, components, matches, dropped, refined, disagreeing
 
 
 def _heading_from_pose_planes(params: PipelineParams) -> bool:
@@ -571,7 +729,8 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
                len(step.matches) if step is not None and step.matches else len(thesis_matches))
     record = {"source": params.pose_source, "rotation_from": rotation_from,
               "translation_from": translation_from, "previous_file": before.file,
-              "n_walls": n_walls,
+              "n_walls": n_walls, "anchor": _anchor_record(previous, rotation_from, step,
+                                                           thesis_matches),
               "odometry": {"translation_m": [float(v) for v in frame.translation_m],
                            "rotation_deg": float(frame.rotation_deg)},
               "relative_camera": {"rotation": rotation_cam.tolist(),
@@ -589,3 +748,21 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
         record["translation_components"] = [{"direction": direction, "from": source}
                                             for direction, source in step.components]
     return record
+
+
+def _anchor_record(previous: PreviousFrame, rotation_from: str, step: PoseStep | None,
+                   thesis_matches: list[WallMatch]) -> dict | None:
+    """``FrameResult.pose["anchor"]``: which frame's walls fixed the step's heading, how many
+    used frames back, and the wall pairs (``[plane of that frame, plane of this one]``,
+    indices into the two frames' ``planes + pose_planes``); None where the heading is the
+    odometry's (or its step chained)."""
+    if rotation_from not in ("planes", "pose_planes", "map_walls"):
+        return None
+    if step is None:                               # the thesis's rotation (2.5)
+        pairs, reference, frames_back = thesis_matches[:1], previous, 1
+    else:
+        pairs = step.matches if step.relative is not None else step.matches[:1]
+        reference, frames_back = ((step.anchor.reference, step.anchor.frames_back)
+                                  if step.anchor is not None else (previous, 1))
+    return {"file": reference.result.file, "frames_back": int(frames_back),
+            "walls": [[int(m.plane_a), int(m.plane_b)] for m in pairs]}

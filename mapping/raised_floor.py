@@ -268,12 +268,16 @@ class RaisedEvidence:
 
     def add(self, index: int, result) -> None:
         """Keep a used frame's evidence: ``result`` before the removal of common points, with
-        its :class:`mapping.results.FrameArtifacts` (the decimated mesh in the map frame)."""
-        if not self.params.raised_floor.enabled or result.artifacts is None:
+        its decimated mesh in the map frame (``FrameResult.mesh_map``, else its
+        :class:`mapping.results.FrameArtifacts`)."""
+        mesh = getattr(result, "mesh_map", None)
+        if mesh is None and result.artifacts is not None:
+            mesh = (result.artifacts.vertices, result.artifacts.faces)
+        if not self.params.raised_floor.enabled or mesh is None:
             return
         sensor_xy = np.asarray(result.translation_m[:2], dtype=np.float64)
         band = self.params.region_growing
-        self.patches += raised_patches(result.artifacts.vertices, result.artifacts.faces,
+        self.patches += raised_patches(mesh[0], mesh[1],
                                        sensor_xy, float(result.sensor_height_m),
                                        self.params.raised_floor, band, frame=index)
         self.floors.append(floor_evidence(result.floor_triangles_map, sensor_xy, band))

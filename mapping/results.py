@@ -144,7 +144,9 @@ class FrameResult:
         or icp, the step's rotation chained onto the previous frame's: ``"planes"`` (the floor
         and a wall fixed it; ICP then refines only the translation), ``"icp"`` (they did not,
         and ICP, with ``PoseParams.icp_free_heading``, refined the odometry's) or
-        ``"odometry"`` (they did not: the odometry's heading change).
+        ``"odometry"`` (they did not: the odometry's heading change). With either,
+        ``"map_walls"`` (``PoseParams.map_walls``, issue 19): the previous frame's walls did
+        not fix the heading, a wall of an earlier used frame did (``pose["anchor"]``).
         None for a skipped frame.
     rotation_matches : list of dict
         The wall pairs matched with the previous used frame (thesis Tables 4 and 7):
@@ -169,11 +171,17 @@ class FrameResult:
         ``relative_levelled``: ``[{"direction": [x, y, z], "from": "floor" | "walls" |
         "wall_ends" | "odometry"}]``, the translation's directions in the previous frame's
         levelled frame and what fixed each, before any ICP), ``"previous_file"``, ``"n_walls"``
-        (walls matched with the previous used frame and kept: with a pose from planes those the
-        estimate used, not those it dropped; else the thesis's matches, ``rotation_matches``),
+        (walls matched with the previous used frame, or with the anchor frame, and kept: with a
+        pose from planes those the estimate used, not those it dropped; else the thesis's
+        matches, ``rotation_matches``), ``"anchor"`` (which frame's walls fixed the step's
+        heading: ``{"file", "frames_back"`` (1: the previous used frame; 2 or more:
+        ``rotation_from="map_walls"``), ``"walls": [[plane of that frame, plane of this
+        one], ...]}`` with indices into ``planes + pose_planes`` of each; None where the
+        heading is the odometry's or its step chained),
         ``"odometry": {"translation_m", "rotation_deg"}`` (the capture's, as read),
         ``"relative_levelled"`` (:meth:`mapping.pose.RelativePose.to_dict` in the previous
-        frame's levelled frame; absent with ``source="odometry"``),
+        frame's levelled frame, or the anchor frame's with ``rotation_from="map_walls"``, as
+        are the ``translation_components``; absent with ``source="odometry"``),
         ``"planes_constrain": {"rotation", "translation_axes", "walls_dropped",
         "walls_disagreeing"}`` (with it: did the floor and a wall fix the rotation, how many
         horizontal axes of the translation walls fixed, how many matched walls the estimate
@@ -235,6 +243,11 @@ class FrameResult:
     # Not serialised: the wall segment ends of those planes (mapping.pose.SegmentEnd, levelled
     # frame), for the translation along parallel walls; empty with ``pose_source="odometry"``.
     pose_plane_ends: list = field(default_factory=list, repr=False)
+    # Not serialised: the decimated mesh (with any faces the full-resolution refinement added)
+    # in the map frame, ``(vertices (n, 3) float64 metres, faces (m, 3) int64)``, for the
+    # raised-floor evidence (mapping.raised_floor.RaisedEvidence); set only with
+    # ``raised_floor.enabled``, and map_capture drops it once the evidence has read it.
+    mesh_map: tuple | None = field(default=None, repr=False)
     # What each stage produced for this frame (mapping.fingerprints.frame_fingerprint), for
     # ``floorbench regress``; None until the pipeline sets it.
     fingerprint: dict | None = None
@@ -274,12 +287,17 @@ class PreviousFrame:
     walls, anchors : (p,) bool
         Per plane of ``result.pose_planes_levelled``: may it be a wall, and is it long enough
         to anchor a step (``WallParams``; :func:`mapping.merge.wall_mask`).
+    earlier : tuple of PreviousFrame
+        The used frames before this one, the most recent first (their own ``earlier``
+        empty): the walls the map already holds, which a step that shares no wall with this
+        frame may take its heading from (``PoseParams.map_walls``, issue 19).
     """
 
     result: FrameResult
     odometry: object
     walls: np.ndarray
     anchors: np.ndarray
+    earlier: tuple = ()
 
     @property
     def rotation_deg(self) -> float:
