@@ -199,6 +199,14 @@ class RegionGrowingParams:
         ``max_plane_distance_m``: at 0.5 (4 mm at 1 m, 1 cm at 2 m, 2 cm at 3 m) a 2 cm door
         sill is no floor out to about 3 m (library scenes narrow_door and long_corridor at
         320x240 with Kinect noise: sill mapped as floor 0.08 -> 0.05 m^2 and 0.06 -> 0.03).
+    centroid_reference_size_m : float, metres
+        Issue 19 (0: off): a face larger than this (``sqrt(2 area)``) has its centroid held to
+        ``centroid_band_fraction * size / reference`` of the band, up to the whole band
+        (:func:`mapping.region_growing.centroid_fraction`): a coarse mesh's large floor faces
+        are no longer cut off. Table 8 with ``--noise kinect``, 1000 faces at 5 cm, seeds
+        0-2: boundary error 2.38 -> 1.61 cm (1.44 with the centroid test off); the library
+        scenes at 6000 faces move by at most 0.003 m^2 of false floor (narrow door 0.032 ->
+        0.033).
     refine_full_resolution : bool
         Issue 19, not in the thesis (``--rules thesis`` keeps it off): the floor grown on the
         decimated mesh is carried back to the frame's full-resolution mesh
@@ -242,6 +250,7 @@ class RegionGrowingParams:
     band_per_m2: float = 0.004
     min_island_area_m2: float = 0.01
     centroid_band_fraction: float = 0.5
+    centroid_reference_size_m: float = 0.07
     refine_full_resolution: bool = False
     refine_reach_m: float = 0.15
     refine_cell_m: float = 0.01
@@ -267,6 +276,7 @@ class RegionGrowingParams:
         _check_positive(self, "refine_cell_m")
         _check_range(self, "refine_min_island_area_m2", 0.0, math.inf)
         _check_range(self, "refine_raised_margin_m", 0.0, 1.0)
+        _check_range(self, "centroid_reference_size_m", 0.0, 10.0)
         _check_positive(self, "refine_raised_max_height_m")
 
 

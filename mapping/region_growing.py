@@ -17,8 +17,8 @@ from mapping.floor import face_normals
 from mapping.params import RegionGrowingParams
 from mapping.ransac import Plane
 
-__all__ = ["FaceAdjacency", "face_adjacency", "grow_region", "noise_band_m",
-           "refine_to_full_resolution"]
+__all__ = ["FaceAdjacency", "centroid_fraction", "face_adjacency", "grow_region",
+           "noise_band_m", "refine_to_full_resolution"]
 
 
 class FaceAdjacency:
@@ -110,6 +110,37 @@ def noise_band_m(vertices: np.ndarray, params: RegionGrowingParams) -> np.ndarra
     return params.band_base_m + params.band_per_m2 * depth ** 2
 
 
+def centroid_fraction(vertices: np.ndarray, faces: np.ndarray,
+                      params: RegionGrowingParams) -> np.ndarray | float:
+    """The share of the noise band a face's centroid may lie from the floor plane (issue 19).
+
+    ``params.centroid_band_fraction``, and with ``params.centroid_reference_size_m > 0``, for a
+    face whose size ``sqrt(2 area)`` is larger than that, the fraction times ``size /
+    reference``, up to the whole band: a coarse mesh's large floor face spans the noise of its
+    whole area and its centroid legitimately sits further from the plane, while the small
+    faces of a finer mesh, and those on a sill, keep the tight test.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, metres
+    faces : (m, 3) int
+    params : RegionGrowingParams
+
+    Returns
+    -------
+    float or (m,) float64
+    """
+    if params.centroid_reference_size_m <= 0:
+        return params.centroid_band_fraction
+    corners = vertices[faces]
+    # sqrt(2 area): the legs of the right isosceles triangle of the face's area (a sliver
+    # along a sill is long but small; decimation's floor faces are mostly slivers)
+    size = np.sqrt(np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
+                                           corners[:, 2] - corners[:, 0]), axis=1))
+    scale = np.maximum(1.0, size / params.centroid_reference_size_m)
+    return np.minimum(1.0, params.centroid_band_fraction * scale)
+
+
 def _in_band_islands(faces: np.ndarray, neighbours: FaceAdjacency, in_band: np.ndarray,
                      areas: np.ndarray, min_area_m2: float) -> np.ndarray:
     """The faces of every edge-connected patch of in-band faces of at least ``min_area_m2``."""
@@ -184,7 +215,7 @@ def grow_region(vertices: np.ndarray, faces: np.ndarray, seed_face: int,
             # A face's centroid averages its corners' noise: held to a fraction of the band,
             # it keeps a 2 cm door sill off the floor out to about 3 m.
             near_plane &= centroid_distance <= \
-                params.centroid_band_fraction * noise_band_m(centroids, params)
+                centroid_fraction(vertices, faces, params) * noise_band_m(centroids, params)
             in_band = (np.abs(height) <= band)[faces].all(axis=1) & near_plane
     neighbours = face_adjacency(faces)
     if in_band.any():
