@@ -456,6 +456,17 @@ class PoseParams:
         by the previous estimate and the odometry's step (``rotation_from="map_walls"``,
         ``FrameResult.pose["anchor"]``; issue 19: a frame that sees only a wall seen two or
         more frames before). On under floorbench rules, off under ``--rules thesis``.
+    share_closure : bool
+        With ``map_walls``: the difference between the heading a wall of an earlier frame
+        gives and the heading chained by the odometry is shared equally by the steps since
+        that frame whose heading change was the odometry's, and the frames between turn (with
+        a pose from planes, and move) by their shares (``pose["closure"]``), instead of the
+        closing step taking it all (:func:`mapping.pose_step.closure_moves`); the common
+        points of the frames moved are removed again. Equal shares are the least-squares
+        split for an odometry with the same heading error on every step; a step the odometry
+        happened to get right then takes a share of the others' error (issue 19, library 15
+        runs, ``--pose planes``: worst pair below the odometry's 13 -> 15, no pair 0.3 deg
+        worse 13 -> 14, boundary error no worse 13 -> 13, mean 7.75 -> 7.45 cm).
     """
 
     min_angle_deg: float = 20.0
@@ -472,6 +483,7 @@ class PoseParams:
     icp_free_heading: bool = False
     rotation_extra_planes: bool = False
     map_walls: bool = True
+    share_closure: bool = True
 
     def __post_init__(self) -> None:
         _check_range(self, "min_angle_deg", 1.0, 89.0)
@@ -495,6 +507,8 @@ class PoseParams:
             _fail(self, "rotation_extra_planes", "a bool", self.rotation_extra_planes)
         if not isinstance(self.map_walls, bool):
             _fail(self, "map_walls", "a bool", self.map_walls)
+        if not isinstance(self.share_closure, bool):
+            _fail(self, "share_closure", "a bool", self.share_closure)
 
 
 @dataclass(frozen=True)

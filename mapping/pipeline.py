@@ -44,8 +44,10 @@ from mapping.merge import WallMatch, rotation_z, transform_to_map
 from mapping.params import PipelineParams
 from mapping.pose_step import (
     FrameSurfaces,
+    closure_moves,
     extend_pose,
     frame_surfaces,
+    moved_in_map,
     pose_record,
     previous_frame,
     step_prior,
@@ -389,7 +391,8 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     notes: list[str] = []
     previous: PreviousFrame | None = None
     kept: list[np.ndarray] = []
-    raised = RaisedEvidence(params)
+    used_at: list[int] = []              # per used frame, its place in results (as kept)
+    unremoved: list[tuple[int, FrameResult]] = []  # per used frame, before 2.8 (as kept)
     for index, frame in enumerate(frames_in):
         rng = np.random.default_rng([params.seed, index])
         result = map_frame(frame, params, rng, previous, keep_artifacts=keep_artifacts)
@@ -425,19 +428,23 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
             if result.levelling == "manifest_tilt":
                 warnings.append(f"frame {index} ({frame.file}): no floor plane; levelled from "
                                 "the manifest's tilt_deg")
-            if params.raised_floor.enabled:  # issue 19: before common removal drops any
-                raised.add(index, result)
-                result = dataclasses.replace(result, mesh_map=None)
-            result = _remove_common(result, kept, params)
-            if not keep_artifacts and result.artifacts is not None:
-                result = dataclasses.replace(result, artifacts=None)
+            if result.rotation_from == "map_walls" and params.pose.share_closure:
+                previous = _share_closure(result, frame, previous, results, kept, used_at,
+                                          unremoved, params, keep_artifacts)
+            unremoved.append((index, result))
+            result = _removed(result, kept, params, keep_artifacts)
             kept.append(result.floor_triangles_map)
+            used_at.append(len(results))
             previous = previous_frame(result, frame, params, previous)
         result = with_fingerprint(result)  # what each stage produced (for regress)
         results.append(result)
         if progress is not None:
             progress(index, len(frames_in))
 
+    raised = RaisedEvidence(params)      # issue 19: the frames before common removal drops any
+    for index, result in unremoved if params.raised_floor.enabled else []:
+        raised.add(index, result)
+    del unremoved
     used = [r for r in results if r.skipped is None and r.n_floor_faces > 0]
     if not used or not any(len(t) for t in kept):
         raise NoFloorFound(f"{capture_dir}: no floor found in any of {len(results)} frames")
@@ -467,6 +474,50 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
                      params=params, contour_holes_m=contours.holes_m,
                      contour_subpixel_m=subpixel, notes=notes, map_planes=map_planes,
                      wall_clip=wall_clip, raised_floor=raised_floor)
+
+
+def _removed(result: FrameResult, kept: list[np.ndarray], params: PipelineParams,
+             keep_artifacts: bool) -> FrameResult:
+    """A used frame's result as the map keeps it: common points removed (2.8) against the
+    floor ``kept`` before it, without its decimated mesh (and artifacts, unless kept)."""
+    result = _remove_common(dataclasses.replace(result, mesh_map=None), kept, params)
+    if not keep_artifacts and result.artifacts is not None:
+        result = dataclasses.replace(result, artifacts=None)
+    return result
+
+
+def _share_closure(result: FrameResult, frame: FrameInput, previous: PreviousFrame,
+                   results: list[FrameResult], kept: list[np.ndarray], used_at: list[int],
+                   unremoved: list, params: PipelineParams,
+                   keep_artifacts: bool) -> PreviousFrame:
+    """A frame placed by a wall of an earlier frame (``rotation_from="map_walls"``): the frames
+    between turn (and with a chained pose move) by their shares of the closure
+    (:func:`mapping.pose_step.closure_moves`, ``PoseParams.share_closure``), and their common
+    points are removed again where they now lie; ``results``, ``kept`` and ``unremoved`` (the
+    frames before 2.8) are updated in place and ``result.pose["anchor"]`` gets
+    ``closure_deg`` and ``closure_steps``. Returns ``previous`` with the moved results."""
+    anchor = result.pose["anchor"]
+    first = len(used_at) - anchor["frames_back"]            # the anchor's place among used
+    between = range(first + 1, len(used_at))
+    predicted = previous.rotation_deg + frame.rotation_deg - previous.odometry.rotation_deg
+    residual, steps, moves = closure_moves(
+        results[used_at[first]], [results[used_at[p]] for p in between], result.rotation_deg,
+        predicted, chained=params.pose_source != "odometry")
+    anchor.update(closure_deg=residual, closure_steps=steps)
+    moved = {}
+    for p, (turn, translation) in zip(between, moves):
+        index, before_removal = unremoved[p]
+        before_removal = moved_in_map(before_removal, turn, translation, frame.file)
+        unremoved[p] = (index, before_removal)
+        new = with_fingerprint(_removed(before_removal, kept[:p], params, keep_artifacts))
+        results[used_at[p]], kept[p] = new, new.floor_triangles_map
+        moved[new.file] = new
+
+    def refreshed(earlier: PreviousFrame) -> PreviousFrame:
+        return dataclasses.replace(earlier, result=moved.get(earlier.result.file,
+                                                             earlier.result))
+    return dataclasses.replace(refreshed(previous),
+                               earlier=tuple(refreshed(e) for e in previous.earlier))
 
 
 def _plane_observations(results: list[FrameResult], params: PipelineParams

@@ -16,7 +16,10 @@ the previous heading plus the angle between the normals of one wall both frames 
   from the planes matched with the previous frame (:mod:`mapping.pose`, the thesis's future
   work, ch. 4), optionally refined by ICP;
 * :func:`trim_floor`: false floor beyond known walls trimmed (issue 19);
-* :func:`pose_record`: ``FrameResult.pose``.
+* :func:`pose_record`: ``FrameResult.pose``;
+* :func:`closure_moves` and :func:`moved_in_map`: when a step takes its heading from an earlier
+  frame's wall, the difference from the heading chained by the odometry shared by the steps
+  since that frame whose heading was the odometry's (``PoseParams.share_closure``, issue 19).
 """
 
 from __future__ import annotations
@@ -47,10 +50,12 @@ __all__ = [
     "FrameSurfaces",
     "PoseStep",
     "StepPrior",
+    "closure_moves",
     "extend_pose",
     "heading_consensus",
     "frame_surfaces",
     "match_offsets",
+    "moved_in_map",
     "odometry_step",
     "pose_record",
     "previous_frame",
@@ -766,3 +771,87 @@ def _anchor_record(previous: PreviousFrame, rotation_from: str, step: PoseStep |
                                   if step.anchor is not None else (previous, 1))
     return {"file": reference.result.file, "frames_back": int(frames_back),
             "walls": [[int(m.plane_a), int(m.plane_b)] for m in pairs]}
+
+
+#: ``rotation_from`` of a step whose heading change is the odometry's (the planes fixed none).
+ODOMETRY_HEADINGS = ("odometry", "odometry_step")
+
+
+def closure_moves(anchor: FrameResult, between: list[FrameResult], closing_deg: float,
+                  predicted_deg: float, chained: bool) -> tuple[float, int, list]:
+    """How the frames between an anchor and the frame a wall of the anchor placed move when the
+    closure is shared (``PoseParams.share_closure``, issue 19).
+
+    The frame's heading from the anchor's wall (``closing_deg``) differs from the one chained
+    by the odometry (``predicted_deg``) by the sum of the heading errors of the steps since the
+    anchor whose heading change was the odometry's (the planes fix the others); with the same
+    odometry error on every step, each of those steps, the closing one among them, takes an
+    equal share, and every frame after such a step turns by the shares before it. With a
+    chained pose (``chained``) each frame's step from the one before turns with that frame, so
+    the translations follow; else they are the odometry's and stay.
+
+    Parameters
+    ----------
+    anchor : FrameResult
+        The frame whose wall fixed the closing frame's heading.
+    between : list of FrameResult
+        The used frames after the anchor and before the closing frame, in order.
+    closing_deg, predicted_deg : float, degrees
+    chained : bool
+
+    Returns
+    -------
+    residual_deg : float, degrees
+        ``closing_deg - predicted_deg``, wrapped to [-180, 180).
+    steps : int
+        The steps sharing it (the closing one and those of ``between`` with an odometry
+        heading, ``ODOMETRY_HEADINGS``).
+    moves : list of (turn_deg, (2,) translation_m)
+        Per frame of ``between``: the turn added to its heading and its new translation.
+    """
+    residual = float((closing_deg - predicted_deg + 180.0) % 360.0 - 180.0)
+    free = [r.rotation_from in ODOMETRY_HEADINGS for r in between]
+    steps = sum(free) + 1
+    share = residual / steps
+    moves, turn = [], 0.0
+    old_before = np.asarray(anchor.translation_m, dtype=np.float64)
+    new_before, turn_before = old_before, 0.0
+    for result, odometry_heading in zip(between, free):
+        turn += share if odometry_heading else 0.0
+        old = np.asarray(result.translation_m, dtype=np.float64)
+        new = (new_before + rotation_z(turn_before)[:2, :2] @ (old - old_before)
+               if chained else old)
+        moves.append((turn, tuple(float(v) for v in new)))
+        old_before, new_before, turn_before = old, new, turn
+    return residual, steps, moves
+
+
+def moved_in_map(result: FrameResult, turn_deg: float, translation_m, closed_by: str
+                 ) -> FrameResult:
+    """``result`` turned by ``turn_deg`` about its sensor and put at ``translation_m``: its
+    rotation and translation, its floor triangles, decimated mesh and artifacts in the map
+    frame; ``pose["closure"] = {"turn_deg", "file"}`` (the closing frame's) records it
+    (:func:`closure_moves`)."""
+    old = np.asarray(result.translation_m, dtype=np.float64)
+    new = np.asarray(translation_m, dtype=np.float64)
+    turn = rotation_z(turn_deg)
+
+    def move(points):
+        points = np.asarray(points, dtype=np.float64)
+        shifted = points.copy()
+        shifted[..., :2] = (points[..., :2] - old) @ turn[:2, :2].T + new
+        return shifted
+
+    changes = {"rotation_deg": float(result.rotation_deg + turn_deg),
+               "translation_m": [float(v) for v in new],
+               "floor_triangles_map": move(result.floor_triangles_map)}
+    if result.mesh_map is not None:
+        changes["mesh_map"] = (move(result.mesh_map[0]), result.mesh_map[1])
+    if result.artifacts is not None:
+        changes["artifacts"] = dataclasses.replace(result.artifacts,
+                                                   vertices=move(result.artifacts.vertices))
+    if result.pose is not None:
+        closure = result.pose.get("closure") or {"turn_deg": 0.0}
+        changes["pose"] = {**result.pose, "closure": {
+            "turn_deg": float(closure["turn_deg"] + turn_deg), "file": closed_by}}
+    return dataclasses.replace(result, **changes)

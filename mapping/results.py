@@ -176,8 +176,14 @@ class FrameResult:
         matches, ``rotation_matches``), ``"anchor"`` (which frame's walls fixed the step's
         heading: ``{"file", "frames_back"`` (1: the previous used frame; 2 or more:
         ``rotation_from="map_walls"``), ``"walls": [[plane of that frame, plane of this
-        one], ...]}`` with indices into ``planes + pose_planes`` of each; None where the
-        heading is the odometry's or its step chained),
+        one], ...]`` with indices into ``planes + pose_planes`` of each, and with
+        ``PoseParams.share_closure`` and 2 or more frames back ``"closure_deg"``, the wall's
+        heading minus the one chained by the odometry, and ``"closure_steps"``, the steps that
+        shared it``}``; None where the heading is the odometry's or its step chained),
+        ``"closure"`` (only on a frame a later closure turned: ``{"turn_deg", "file"}``, the
+        turn added to its heading, with a chained pose its translation moved with its steps,
+        and the closing frame; ``rotation_deg``, ``translation_m`` and the map hold the moved
+        pose, ``relative_camera`` and ``relative_levelled`` the step as first estimated),
         ``"odometry": {"translation_m", "rotation_deg"}`` (the capture's, as read),
         ``"relative_levelled"`` (:meth:`mapping.pose.RelativePose.to_dict` in the previous
         frame's levelled frame, or the anchor frame's with ``rotation_from="map_walls"``, as

@@ -14,7 +14,7 @@ from kinect_model.spec import KinectSpec
 from mapping.capture_io import FrameInput
 from mapping.params import PipelineParams
 from mapping.pipeline import map_capture
-from mapping.pose_step import step_prior
+from mapping.pose_step import closure_moves, moved_in_map, step_prior
 from mapping.results import FrameResult, PreviousFrame
 from scenes.io import scene_from_dict
 from sim.capture import write_capture
@@ -53,15 +53,28 @@ def hall(tmp_path_factory):
     return out, true, odometry
 
 
+@pytest.mark.parametrize("share", [False, True])
 @pytest.mark.parametrize("source", [{"rotation_source": "planes"}, {"pose_source": "planes"}])
-def test_frame_that_shares_a_wall_only_with_the_frame_two_back_takes_its_heading(hall, source):
+def test_frame_that_shares_a_wall_only_with_the_frame_two_back_takes_its_heading(hall, source,
+                                                                                 share):
     capture, true, odometry = hall
     assert _wrap(odometry[2] - true[2]) == pytest.approx(2 * DRIFT_DEG)   # two drifting steps
-    result = map_capture(capture, PipelineParams.from_dict(source))
+    params = PipelineParams.from_dict({**source, "pose": {"share_closure": share}})
+    result = map_capture(capture, params)
     f1, f2 = result.frames[1], result.frames[2]
-    # frame 1 sees no wall: the odometry's step, one step's drift
+    # frame 1 sees no wall: the odometry's step, one step's drift ...
     assert f1.rotation_from in ("odometry_step", "odometry") and f1.pose["anchor"] is None
-    assert _wrap(f1.rotation_deg - true[1]) == pytest.approx(DRIFT_DEG, abs=0.5)
+    if share:
+        # ... until frame 2's wall closes the loop: the 6 deg between the wall's heading and
+        # the chained one shared by the two odometry steps, so frame 1 turns back by 3
+        assert f2.pose["anchor"]["closure_deg"] == pytest.approx(-2 * DRIFT_DEG, abs=0.5)
+        assert f2.pose["anchor"]["closure_steps"] == 2
+        assert f1.pose["closure"]["file"] == f2.file
+        assert f1.pose["closure"]["turn_deg"] == pytest.approx(-DRIFT_DEG, abs=0.25)
+        assert _wrap(f1.rotation_deg - true[1]) == pytest.approx(0.0, abs=0.25)
+    else:
+        assert "closure" not in f1.pose and "closure_deg" not in f2.pose["anchor"]
+        assert _wrap(f1.rotation_deg - true[1]) == pytest.approx(DRIFT_DEG, abs=0.5)
     # frame 2 shares the wall x = 0 with frame 0 alone: its heading from that wall
     assert f2.rotation_from == "map_walls"
     assert f2.pose["anchor"]["file"] == result.frames[0].file
@@ -140,3 +153,40 @@ def test_step_prior_relates_the_predicted_frame_to_an_earlier_estimate(pose_sour
                                          d[0] * math.sin(t) + d[1] * math.cos(t), 0.0])
     with pytest.raises(ValueError, match="frames_back"):
         step_prior(previous, frame, params, frames_back=3)
+
+
+def _placed(file: str, rotation_from: str, translation_m) -> FrameResult:
+    triangle = np.array([[[2.0, 0.0, -H], [2.0, 1.0, -H], [3.0, 0.0, -H]]])
+    return FrameResult(file=file, n_vertices=0, n_faces=0, n_faces_decimated=0, planes=[],
+                       floor_plane=[0.0, 1.0, 0.0, H], n_floor_faces=1, sensor_height_m=H,
+                       rotation_deg=0.0, estimated_rotation_deg=None,
+                       translation_m=list(translation_m), skipped=None, timings_s={},
+                       rotation_from=rotation_from, floor_triangles_map=triangle,
+                       pose={"rotation_from": rotation_from})
+
+
+@pytest.mark.parametrize("chained", [False, True])
+def test_closure_is_shared_by_the_odometry_steps_only(chained):
+    # anchor at the origin; f1's heading from the odometry's step, f2's from a wall shared with
+    # f1; the closing frame's wall says 6 deg less than the chained heading: two odometry
+    # steps (into f1 and the closing one) take -3 each, f2 turns with f1
+    anchor = _placed("a.ply", "planes", (0.0, 0.0))
+    f1, f2 = _placed("1.ply", "odometry_step", (1.0, 0.0)), _placed("2.ply", "planes", (2.0, 0.0))
+    residual, steps, moves = closure_moves(anchor, [f1, f2], 354.0, 0.0, chained)
+    assert residual == pytest.approx(-6.0) and steps == 2
+    assert [turn for turn, _ in moves] == pytest.approx([-3.0, -3.0])
+    assert moves[0][1] == pytest.approx((1.0, 0.0))
+    t = math.radians(-3.0)
+    expected = (1.0 + math.cos(t), math.sin(t)) if chained else (2.0, 0.0)
+    assert moves[1][1] == pytest.approx(expected)
+
+
+def test_moved_in_map_turns_a_frame_about_its_sensor():
+    frame = _placed("1.ply", "odometry_step", (1.0, 0.0))
+    moved = moved_in_map(frame, 90.0, (1.0, 1.0), "9.ply")
+    # (2, 0) is 1 m ahead of the sensor along x: turned 90 deg it is 1 m along y of (1, 1)
+    assert moved.floor_triangles_map[0] == pytest.approx(
+        np.array([[1.0, 2.0, -H], [0.0, 2.0, -H], [1.0, 3.0, -H]]))
+    assert moved.rotation_deg == 90.0 and moved.translation_m == [1.0, 1.0]
+    assert moved.pose["closure"] == {"turn_deg": 90.0, "file": "9.ply"}
+    assert frame.floor_triangles_map[0, 0, 0] == 2.0                 # the input is not modified
