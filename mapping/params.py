@@ -462,11 +462,14 @@ class PoseParams:
         that frame whose heading change was the odometry's, and the frames between turn (with
         a pose from planes, and move) by their shares (``pose["closure"]``), instead of the
         closing step taking it all (:func:`mapping.pose_step.closure_moves`); the common
-        points of the frames moved are removed again. Equal shares are the least-squares
-        split for an odometry with the same heading error on every step; a step the odometry
-        happened to get right then takes a share of the others' error (issue 19, library 15
-        runs, ``--pose planes``: worst pair below the odometry's 13 -> 15, no pair 0.3 deg
-        worse 13 -> 14, boundary error no worse 13 -> 13, mean 7.75 -> 7.45 cm).
+        points of the frames moved are removed again. With a pose from planes a step its
+        previous frame's walls fixed closes a loop too when it also shares a wall with an
+        earlier frame across a step whose heading was the odometry's (``pose["closes"]``).
+        Equal shares are the least-squares split for an odometry with the same heading error
+        on every step; a step the odometry happened to get right then takes a share of the
+        others' error (issue 19, library 15 runs, ``--pose planes``, against ``map_walls``
+        off: worst pair below the odometry's 13 -> 15 of 15, no pair 0.3 deg worse 15 -> 14,
+        boundary error no worse 12 -> 13, mean 8.34 -> 7.54 cm).
     """
 
     min_angle_deg: float = 20.0

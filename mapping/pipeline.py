@@ -428,9 +428,10 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
             if result.levelling == "manifest_tilt":
                 warnings.append(f"frame {index} ({frame.file}): no floor plane; levelled from "
                                 "the manifest's tilt_deg")
-            if result.rotation_from == "map_walls" and params.pose.share_closure:
-                previous = _share_closure(result, frame, previous, results, kept, used_at,
-                                          unremoved, params, keep_artifacts)
+            if params.pose.share_closure and (result.rotation_from == "map_walls" or
+                                              (result.pose or {}).get("closes")):
+                previous, result = _share_closure(result, frame, previous, results, kept,
+                                                  used_at, unremoved, params, keep_artifacts)
             unremoved.append((index, result))
             result = _removed(result, kept, params, keep_artifacts)
             kept.append(result.floor_triangles_map)
@@ -489,21 +490,35 @@ def _removed(result: FrameResult, kept: list[np.ndarray], params: PipelineParams
 def _share_closure(result: FrameResult, frame: FrameInput, previous: PreviousFrame,
                    results: list[FrameResult], kept: list[np.ndarray], used_at: list[int],
                    unremoved: list, params: PipelineParams,
-                   keep_artifacts: bool) -> PreviousFrame:
-    """A frame placed by a wall of an earlier frame (``rotation_from="map_walls"``): the frames
-    between turn (and with a chained pose move) by their shares of the closure
+                   keep_artifacts: bool) -> tuple[PreviousFrame, FrameResult]:
+    """A frame placed by a wall of an earlier frame (``rotation_from="map_walls"``), or whose
+    walls close a loop across an odometry step (``pose["closes"]``): the frames between turn
+    (and with a chained pose move) by their shares of the closure
     (:func:`mapping.pose_step.closure_moves`, ``PoseParams.share_closure``), and their common
     points are removed again where they now lie; ``results``, ``kept`` and ``unremoved`` (the
-    frames before 2.8) are updated in place and ``result.pose["anchor"]`` gets
-    ``closure_deg`` and ``closure_steps``. Returns ``previous`` with the moved results."""
-    anchor = result.pose["anchor"]
-    first = len(used_at) - anchor["frames_back"]            # the anchor's place among used
+    frames before 2.8) are updated in place and ``pose["anchor"]`` (``pose["closes"]``) gets
+    ``closure_deg`` and ``closure_steps``. Returns ``previous`` with the moved results, and
+    the frame's result (with a loop closed across earlier steps, itself turned with them)."""
+    closes = result.pose.get("closes")
+    record = closes or result.pose["anchor"]
+    first = len(used_at) - record["frames_back"]            # the anchor's place among used
     between = range(first + 1, len(used_at))
-    predicted = previous.rotation_deg + frame.rotation_deg - previous.odometry.rotation_deg
-    residual, steps, moves = closure_moves(
-        results[used_at[first]], [results[used_at[p]] for p in between], result.rotation_deg,
-        predicted, chained=params.pose_source != "odometry")
-    anchor.update(closure_deg=residual, closure_steps=steps)
+    chained = params.pose_source != "odometry"
+    if closes:
+        residual, steps, moves = closure_moves(
+            results[used_at[first]], [results[used_at[p]] for p in between] + [result],
+            closes["heading_deg"], result.rotation_deg, chained, closing_free=False)
+        if steps:
+            result = moved_in_map(result, *moves[-1], frame.file)
+        moves = moves[:-1]
+    else:
+        predicted = previous.rotation_deg + frame.rotation_deg - previous.odometry.rotation_deg
+        residual, steps, moves = closure_moves(
+            results[used_at[first]], [results[used_at[p]] for p in between],
+            result.rotation_deg, predicted, chained)
+    record.update(closure_deg=residual, closure_steps=steps)
+    if not steps:
+        return previous, result
     moved = {}
     for p, (turn, translation) in zip(between, moves):
         index, before_removal = unremoved[p]
@@ -516,8 +531,8 @@ def _share_closure(result: FrameResult, frame: FrameInput, previous: PreviousFra
     def refreshed(earlier: PreviousFrame) -> PreviousFrame:
         return dataclasses.replace(earlier, result=moved.get(earlier.result.file,
                                                              earlier.result))
-    return dataclasses.replace(refreshed(previous),
-                               earlier=tuple(refreshed(e) for e in previous.earlier))
+    return (dataclasses.replace(refreshed(previous),
+                                earlier=tuple(refreshed(e) for e in previous.earlier)), result)
 
 
 def _plane_observations(results: list[FrameResult], params: PipelineParams

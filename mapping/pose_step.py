@@ -18,8 +18,9 @@ the previous heading plus the angle between the normals of one wall both frames 
 * :func:`trim_floor`: false floor beyond known walls trimmed (issue 19);
 * :func:`pose_record`: ``FrameResult.pose``;
 * :func:`closure_moves` and :func:`moved_in_map`: when a step takes its heading from an earlier
-  frame's wall, the difference from the heading chained by the odometry shared by the steps
-  since that frame whose heading was the odometry's (``PoseParams.share_closure``, issue 19).
+  frame's wall (or, with a pose from planes, sees one across an odometry step), the difference
+  from the heading chained by the odometry shared by the steps since that frame whose heading
+  was the odometry's (``PoseParams.share_closure``, issue 19).
 """
 
 from __future__ import annotations
@@ -52,8 +53,8 @@ __all__ = [
     "StepPrior",
     "closure_moves",
     "extend_pose",
-    "heading_consensus",
     "frame_surfaces",
+    "heading_consensus",
     "match_offsets",
     "moved_in_map",
     "odometry_step",
@@ -345,6 +346,11 @@ class PoseStep:
         The frame the heading was taken from when it is not the previous used frame
         (``PoseParams.map_walls``: ``rotation_from="map_walls"``; ``relative`` and
         ``components`` are then in that frame's levelled frame); None otherwise.
+    closes : (StepPrior, float) or None
+        With a pose from planes and ``PoseParams.share_closure``, for a step the previous
+        frame's walls fixed: the most recent earlier frame that shares a wall with this one
+        across a step whose heading was the odometry's, and the heading that wall gives
+        (``pose["closes"]``; :func:`mapping.pipeline.map_capture` shares the difference).
     """
 
     rotation_deg: float
@@ -357,6 +363,7 @@ class PoseStep:
     icp: bool = False
     disagreeing: int = 0
     anchor: StepPrior | None = None
+    closes: tuple | None = None
 
 
 def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
@@ -393,6 +400,10 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                 if step[0].rotation_axes_from_planes == 3:
                     found, anchor = step, earlier
                     break
+        closes = None
+        if anchor is None and found[0].rotation_axes_from_planes == 3 and \
+                params.pose.map_walls and params.pose.share_closure:
+            closes = _loop_to_close(previous, frame, floor, surfaces, params)
         relative, source, components, matches, dropped, refined, disagreeing = found
         reference = (anchor or prior).reference.result
         rotation = reference.rotation_deg + yaw_deg_of(relative.rotation)
@@ -400,7 +411,8 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                             + rotation_z(reference.rotation_deg)[:2, :2]
                             @ relative.translation[:2])
         return PoseStep(rotation, "map_walls" if anchor is not None else source, translation,
-                        relative, components, matches, dropped, refined, disagreeing, anchor)
+                        relative, components, matches, dropped, refined, disagreeing, anchor,
+                        closes)
     if params.rotation_source == "planes" and estimated_deg is None:
         translation = tuple(float(v) for v in frame.translation_m)
         if _heading_from_pose_planes(params):
@@ -419,6 +431,29 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
         rotation = previous.result.rotation_deg + (frame.rotation_deg
                                                    - previous.odometry.rotation_deg)
         return PoseStep(rotation, "odometry_step", translation)
+    return None
+
+
+def _loop_to_close(previous: PreviousFrame, frame: FrameInput, floor: Plane,
+                   surfaces: FrameSurfaces, params: PipelineParams) -> tuple | None:
+    """For a step the previous frame's walls fixed: the most recent earlier frame beyond the
+    latest step whose heading was the odometry's that shares a wall with this frame, and the
+    heading that wall gives (:class:`PoseStep` ``closes``); None when the chain since has no
+    odometry heading or no such frame. The plane pose only (ICP does not turn the heading)."""
+    chain = [previous, *previous.earlier]
+    free = next((i for i, used in enumerate(chain)
+                 if used.result.rotation_from in ODOMETRY_HEADINGS), None)
+    if free is None or free + 1 >= len(chain):
+        return None
+    planes_only = dataclasses.replace(params, pose_source="planes")
+    planes_levelled, sizes = _thesis_planes(surfaces)
+    for frames_back in range(free + 2, len(chain) + 1):
+        earlier = step_prior(previous, frame, params, frames_back)
+        step = _plane_step(earlier, floor, surfaces, planes_only, thesis_wall_pairs(
+            earlier, planes_levelled, sizes, surfaces, params))
+        if step[0].rotation_axes_from_planes == 3:
+            return earlier, float(earlier.reference.result.rotation_deg
+                                  + yaw_deg_of(step[0].rotation))
     return None
 
 
@@ -740,6 +775,10 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
                            "rotation_deg": float(frame.rotation_deg)},
               "relative_camera": {"rotation": rotation_cam.tolist(),
                                   "translation_m": [float(v) for v in translation_cam]}}
+    if step is not None and step.closes is not None:
+        record["closes"] = {"file": step.closes[0].reference.result.file,
+                            "frames_back": int(step.closes[0].frames_back),
+                            "heading_deg": float(step.closes[1])}
     if relative is not None:
         # what the planes fixed of this step (issue 19): the rotation needs the floor and a
         # wall, each horizontal axis a wall across it; walls whose normals the estimate
@@ -778,7 +817,8 @@ ODOMETRY_HEADINGS = ("odometry", "odometry_step")
 
 
 def closure_moves(anchor: FrameResult, between: list[FrameResult], closing_deg: float,
-                  predicted_deg: float, chained: bool) -> tuple[float, int, list]:
+                  predicted_deg: float, chained: bool,
+                  closing_free: bool = True) -> tuple[float, int, list]:
     """How the frames between an anchor and the frame a wall of the anchor placed move when the
     closure is shared (``PoseParams.share_closure``, issue 19).
 
@@ -798,20 +838,27 @@ def closure_moves(anchor: FrameResult, between: list[FrameResult], closing_deg: 
         The used frames after the anchor and before the closing frame, in order.
     closing_deg, predicted_deg : float, degrees
     chained : bool
+    closing_free : bool
+        Whether the closing step's heading was the odometry's (``rotation_from="map_walls"``:
+        it takes a share), or the previous frame's walls fixed it (``pose["closes"]``: the
+        closing frame is then the last of ``between`` and turns with the frame before it).
 
     Returns
     -------
     residual_deg : float, degrees
         ``closing_deg - predicted_deg``, wrapped to [-180, 180).
     steps : int
-        The steps sharing it (the closing one and those of ``between`` with an odometry
-        heading, ``ODOMETRY_HEADINGS``).
+        The steps sharing it (those of ``between`` with an odometry heading,
+        ``ODOMETRY_HEADINGS``, and the closing one when ``closing_free``); with none, nothing
+        moves.
     moves : list of (turn_deg, (2,) translation_m)
         Per frame of ``between``: the turn added to its heading and its new translation.
     """
     residual = float((closing_deg - predicted_deg + 180.0) % 360.0 - 180.0)
     free = [r.rotation_from in ODOMETRY_HEADINGS for r in between]
-    steps = sum(free) + 1
+    steps = sum(free) + int(closing_free)
+    if steps == 0:
+        return residual, 0, [(0.0, tuple(r.translation_m)) for r in between]
     share = residual / steps
     moves, turn = [], 0.0
     old_before = np.asarray(anchor.translation_m, dtype=np.float64)

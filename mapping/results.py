@@ -180,7 +180,11 @@ class FrameResult:
         ``PoseParams.share_closure`` and 2 or more frames back ``"closure_deg"``, the wall's
         heading minus the one chained by the odometry, and ``"closure_steps"``, the steps that
         shared it``}``; None where the heading is the odometry's or its step chained),
-        ``"closure"`` (only on a frame a later closure turned: ``{"turn_deg", "file"}``, the
+        ``"closes"`` (with a pose from planes and ``PoseParams.share_closure``, on a step its
+        previous frame's walls fixed that also shares a wall with an earlier frame across an
+        odometry step: ``{"file", "frames_back", "heading_deg"`` (that wall's heading for this
+        frame), ``"closure_deg", "closure_steps"}``), ``"closure"`` (only on a frame a closure
+        turned: ``{"turn_deg", "file"}``, the
         turn added to its heading, with a chained pose its translation moved with its steps,
         and the closing frame; ``rotation_deg``, ``translation_m`` and the map hold the moved
         pose, ``relative_camera`` and ``relative_levelled`` the step as first estimated),

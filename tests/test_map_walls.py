@@ -190,3 +190,41 @@ def test_moved_in_map_turns_a_frame_about_its_sensor():
     assert moved.rotation_deg == 90.0 and moved.translation_m == [1.0, 1.0]
     assert moved.pose["closure"] == {"turn_deg": 90.0, "file": "9.ply"}
     assert frame.floor_triangles_map[0, 0, 0] == 2.0                 # the input is not modified
+
+
+#: The same hall: frame 1 walks 4 m and turns to the wall y = 12 (it sees no wall frame 0
+#: saw); frame 2 turns on the spot towards the corner and sees both y = 12 (shared with frame
+#: 1, which fixes its step) and x = 0 (frame 0's), across frame 1's odometry step.
+LOOP = {**HALL, "trajectories": [{"name": "t", "poses": [
+    {"x": 2.0, "y": 6.0, "yaw_deg": 180.0, "height_m": H, "tilt_deg": -15.0},
+    {"x": 2.0, "y": 10.0, "yaw_deg": 90.0, "height_m": H, "tilt_deg": -15.0},
+    {"x": 2.0, "y": 10.0, "yaw_deg": 135.0, "height_m": H, "tilt_deg": -15.0}]}]}
+
+
+@pytest.mark.parametrize("share", [False, True])
+def test_a_step_its_walls_fix_closes_a_loop_across_an_odometry_step(tmp_path, share):
+    capture = tmp_path / "capture"
+    write_capture(scene_from_dict(LOOP), capture, spec=SPEC, seed=0,
+                  odometry_noise=OdometryNoise(drift_rotation_deg=DRIFT_DEG))
+    manifest = json.loads((capture / "capture.json").read_text())
+    true = [f["true_pose"]["yaw_deg"] - 180.0 for f in manifest["frames"]]
+    params = PipelineParams.from_dict({"pose_source": "planes",
+                                       "pose": {"share_closure": share}})
+    f0, f1, f2 = map_capture(capture, params).frames
+    assert f1.rotation_from == "odometry"                           # no wall: one step's drift
+    assert f2.rotation_from == "planes" and f2.pose["anchor"]["frames_back"] == 1
+    if not share:
+        assert "closes" not in f2.pose
+        assert [_wrap(f.rotation_deg - t) for f, t in zip((f1, f2), true[1:])] == \
+            pytest.approx([DRIFT_DEG, DRIFT_DEG], abs=0.5)
+        return
+    # frame 2's wall x = 0 gives frame 0's heading back: the 3 deg of frame 1's odometry step
+    # (the only one in the loop) come out of frames 1 and 2 alike
+    closes = f2.pose["closes"]
+    assert closes["file"] == f0.file and closes["frames_back"] == 2
+    assert closes["closure_steps"] == 1
+    assert closes["closure_deg"] == pytest.approx(-DRIFT_DEG, abs=0.5)
+    assert [_wrap(f.rotation_deg - t) for f, t in zip((f1, f2), true[1:])] == \
+        pytest.approx([0.0, 0.0], abs=0.5)
+    assert f1.pose["closure"]["turn_deg"] == pytest.approx(closes["closure_deg"])
+    assert f2.rotation_deg - f1.rotation_deg == pytest.approx(true[2] - true[1], abs=0.5)
