@@ -201,11 +201,17 @@ LOOP = {**HALL, "trajectories": [{"name": "t", "poses": [
     {"x": 2.0, "y": 10.0, "yaw_deg": 135.0, "height_m": H, "tilt_deg": -15.0}]}]}
 
 
-@pytest.mark.parametrize("share", [False, True])
-def test_a_step_its_walls_fix_closes_a_loop_across_an_odometry_step(tmp_path, share):
-    capture = tmp_path / "capture"
+@pytest.fixture(scope="module")
+def loop(tmp_path_factory):
+    capture = tmp_path_factory.mktemp("hall_loop") / "capture"
     write_capture(scene_from_dict(LOOP), capture, spec=SPEC, seed=0,
                   odometry_noise=OdometryNoise(drift_rotation_deg=DRIFT_DEG))
+    return capture
+
+
+@pytest.mark.parametrize("share", [False, True])
+def test_a_step_its_walls_fix_closes_a_loop_across_an_odometry_step(loop, share):
+    capture = loop
     manifest = json.loads((capture / "capture.json").read_text())
     true = [f["true_pose"]["yaw_deg"] - 180.0 for f in manifest["frames"]]
     params = PipelineParams.from_dict({"pose_source": "planes",
