@@ -470,6 +470,12 @@ class PoseParams:
         others' error (issue 19, library 15 runs, ``--pose planes``, against ``map_walls``
         off: worst pair below the odometry's 13 -> 15 of 15, no pair 0.3 deg worse 15 -> 14,
         boundary error no worse 12 -> 13, mean 8.34 -> 7.54 cm).
+    rotation_map_walls : bool
+        Let ``map_walls`` (and so ``share_closure``) act with ``rotation_source="planes"`` and
+        the odometry's translation too. Off: on the same 15 library runs it made
+        ``--rotation planes`` worse on the pair test (no pair more than 0.3 deg worse than the
+        odometry: 15 -> 11 of 15 with the closure shared, 13 without), so that path keeps
+        chaining the odometry's step where the previous frame's walls match none.
     """
 
     min_angle_deg: float = 20.0
@@ -487,6 +493,7 @@ class PoseParams:
     rotation_extra_planes: bool = False
     map_walls: bool = True
     share_closure: bool = True
+    rotation_map_walls: bool = False
 
     def __post_init__(self) -> None:
         _check_range(self, "min_angle_deg", 1.0, 89.0)
@@ -512,6 +519,8 @@ class PoseParams:
             _fail(self, "map_walls", "a bool", self.map_walls)
         if not isinstance(self.share_closure, bool):
             _fail(self, "share_closure", "a bool", self.share_closure)
+        if not isinstance(self.rotation_map_walls, bool):
+            _fail(self, "rotation_map_walls", "a bool", self.rotation_map_walls)
 
 
 @dataclass(frozen=True)

@@ -384,7 +384,8 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
     With ``PoseParams.map_walls``, a step whose heading the previous frame's walls do not fix
     takes it, the same way, from the most recent earlier used frame that shares a wall with
     it (``rotation_from="map_walls"``; :func:`step_prior` predicts the frame there from the
-    previous estimate and the odometry's step).
+    previous estimate and the odometry's step); with ``rotation_source="planes"`` alone only
+    when ``PoseParams.rotation_map_walls`` is set.
     """
     if previous is None:
         return None
@@ -421,7 +422,7 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                 return PoseStep(previous.result.rotation_deg + matches[0].angle_deg,
                                 "pose_planes", translation, matches=matches,
                                 disagreeing=disagreeing)
-        if params.pose.map_walls:
+        if params.pose.map_walls and params.pose.rotation_map_walls:
             planes_levelled, sizes = _thesis_planes(surfaces)
             for earlier in earlier_priors(previous, frame, params):
                 matches = thesis_wall_pairs(earlier, planes_levelled, sizes, surfaces, params)

@@ -59,7 +59,10 @@ def test_frame_that_shares_a_wall_only_with_the_frame_two_back_takes_its_heading
                                                                                  share):
     capture, true, odometry = hall
     assert _wrap(odometry[2] - true[2]) == pytest.approx(2 * DRIFT_DEG)   # two drifting steps
-    params = PipelineParams.from_dict({**source, "pose": {"share_closure": share}})
+    # --rotation planes alone takes map walls only with rotation_map_walls
+    pose = {"share_closure": share, **({"rotation_map_walls": True}
+                                       if "rotation_source" in source else {})}
+    params = PipelineParams.from_dict({**source, "pose": pose})
     result = map_capture(capture, params)
     f1, f2 = result.frames[1], result.frames[2]
     # frame 1 sees no wall: the odometry's step, one step's drift ...
@@ -91,10 +94,14 @@ def test_frame_that_shares_a_wall_only_with_the_frame_two_back_takes_its_heading
         assert f2.translation_m[0] == pytest.approx(2.2 - 2.0, abs=0.003)
 
 
-@pytest.mark.parametrize("source", [{"rotation_source": "planes"}, {"pose_source": "planes"}])
+@pytest.mark.parametrize("source", [{"rotation_source": "planes", "pose": {"map_walls": False}},
+                                    {"pose_source": "planes", "pose": {"map_walls": False}},
+                                    {"rotation_source": "planes"}])
 def test_without_map_walls_the_drift_of_both_steps_stays(hall, source):
+    # the third case: --rotation planes alone keeps chaining the odometry's step by default
+    # (PoseParams.rotation_map_walls off)
     capture, true, _ = hall
-    params = PipelineParams.from_dict({**source, "pose": {"map_walls": False}})
+    params = PipelineParams.from_dict(source)
     f2 = map_capture(capture, params).frames[2]
     assert f2.rotation_from in ("odometry_step", "odometry") and f2.pose["anchor"] is None
     assert _wrap(f2.rotation_deg - true[2]) == pytest.approx(2 * DRIFT_DEG, abs=0.5)
