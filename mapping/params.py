@@ -571,7 +571,9 @@ class CommonPointsParams:
         (default, issue 19, not the thesis's; ``polygon`` is then unused) tests no contour: a
         triangle is dropped when the union of the floor triangles kept before covers it
         (:mod:`mapping.common_points`), so the kept floor's union, and with it the map's
-        raster (centre rule), contour and score, is that of ``enabled = false``.
+        raster (centre rule), contour and score, is that of ``enabled = false``. With
+        ``raster.fill = "points"`` the raster holds vertices, which a covered triangle would
+        take away, so ``"floor"`` then removes by ``"all_vertices"``.
     """
 
     enabled: bool = True

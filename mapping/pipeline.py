@@ -567,6 +567,11 @@ def _remove_common(result: FrameResult, kept: list[np.ndarray], params: Pipeline
                    ) -> FrameResult:
     if not params.common_points.enabled:
         return result
+    if params.common_points.test == "floor" and params.raster.fill == "points":
+        # the union's guarantee is for triangles: a points raster holds the vertices, and a
+        # covered triangle's vertices would leave it (exp2: 0.87 -> 18 cm), so the thesis's test
+        params = dataclasses.replace(params, common_points=dataclasses.replace(
+            params.common_points, test="all_vertices"))
     clock = time.perf_counter()
     triangles = result.floor_triangles_map
     if kept and params.common_points.test == "floor":   # issue 19: the kept floor's union

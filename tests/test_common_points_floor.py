@@ -96,6 +96,16 @@ def test_map_with_the_floor_test_is_the_map_without_removal(capture):
         sum(f.n_floor_faces_kept for f in floor.frames)
 
 
+def test_with_a_points_raster_the_floor_test_removes_as_the_thesis_does(capture):
+    # a points raster holds the triangles' vertices: dropping covered triangles would take
+    # them out of it, so "floor" falls back to the thesis's all_vertices there
+    floor = map_capture(capture, _with("floor", fill="points"))
+    thesis = map_capture(capture, _with("all_vertices", fill="points"))
+    assert [f.n_floor_faces_kept for f in floor.frames] == \
+        [f.n_floor_faces_kept for f in thesis.frames]
+    np.testing.assert_array_equal(floor.raster.mask, thesis.raster.mask)
+
+
 def _cells(n=40, size=0.05, hole=range(18, 21)):
     cells = []
     for i in range(n):
