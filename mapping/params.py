@@ -214,12 +214,15 @@ class RegionGrowingParams:
         it covers, and those within ``refine_reach_m`` of it that pass the noise-band tests
         and the crease guard and connect to them, are the frame's floor. Decimation's large
         triangles at the floor's edges fail the region's tests, so without it the floor stops
-        a decimated triangle short of walls and obstacles. Off under both rule sets: on the
-        five library scenes (320x240, Kinect noise, seeds 0-2, common points ``test =
-        "floor"``) it raises IoU by 0.015 / 0.000 / 0.012 / 0.010 / 0.001 (cluttered office,
-        corridor, narrow door, T-junction, U-room; the T-junction to 0.954) with false floor
-        0.052 / 0.040 / 0.035 / 0.022 / 0.049 m^2 (0.052 / 0.038 / 0.032 / 0.027 / 0.050
-        without), but costs about 1.4 s a frame at 640x480 (session 6, helper A).
+        a decimated triangle short of walls and obstacles. On under floorbench's rules, off under
+        the thesis's: on the five library scenes (320x240, Kinect noise, seeds 0-2, common
+        points ``test = "floor"``) it raises IoU by 0.015 / 0.000 / 0.012 / 0.010 / 0.000
+        (cluttered office, corridor, narrow door, T-junction, U-room; the T-junction to 0.954,
+        the target's 0.95) and lowers the boundary error in four (6.32 / 0.97 / 7.05 / 5.93 /
+        1.69 -> 5.48 / 0.97 / 6.96 / 5.61 / 1.63 cm), with false floor 0.052 / 0.041 / 0.036 /
+        0.022 / 0.050 m^2 (0.052 / 0.039 / 0.033 / 0.027 / 0.050 without); noise-free exp1
+        does not move, exp2 0.647 -> 0.644 cm; it costs about 0.55 s a frame at 640x480
+        (``floorbench run exp2``: 12.7 -> 16.6 s).
     refine_reach_m : float, metres
         How far beyond the grown decimated floor (on the floor plane) the full-resolution
         floor may reach.
@@ -251,7 +254,7 @@ class RegionGrowingParams:
     min_island_area_m2: float = 0.01
     centroid_band_fraction: float = 0.5
     centroid_reference_size_m: float = 0.07
-    refine_full_resolution: bool = False
+    refine_full_resolution: bool = True
     refine_reach_m: float = 0.15
     refine_cell_m: float = 0.01
     refine_min_island_area_m2: float = 0.0
@@ -904,7 +907,8 @@ def merge_params_dicts(base: dict[str, Any], override: dict[str, Any]) -> dict[s
 RULE_PARAMS: dict[str, dict[str, Any]] = {
     "floorbench": {"raster": {"fill": "triangles"},
                    "contour": {"pixel_to_world": "edges", "subpixel": True},
-                   "region_growing": {"noise_band": True}, "walls": {"clip_floor": True},
+                   "region_growing": {"noise_band": True, "refine_full_resolution": True},
+                   "walls": {"clip_floor": True},
                    "raised_floor": {"enabled": True}, "pose": {"map_walls": True},
                    "common_points": {"test": "floor"}},
     "thesis": {"raster": {"fill": "points"},

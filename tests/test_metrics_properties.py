@@ -198,11 +198,12 @@ def test_the_thesis_rules_give_the_figures_measured_on_exp2_seed_0(tmp_path, mon
                  str(tmp_path / "cap")]) == 0
     manifest, truth = _read_truth(tmp_path / "cap")
     pose = manifest["frames"][0]["true_pose"]
-    # The issue measured these before issue 19's wall test, trim, wall clip and raised-floor cut:
-    # with those off, the same map.
+    # The issue measured these before issue 19's wall test, trim, wall clip, raised-floor cut
+    # and full-resolution refinement: with those off, the same map.
     before_walls = {"walls": {"min_extent_m": 0.0, "min_points": 0, "min_anchor_extent_m": 0.0,
                               "trim_depth_m": 0.0, "clip_floor": False},
-                    "raised_floor": {"enabled": False}}
+                    "raised_floor": {"enabled": False},
+                    "region_growing": {"refine_full_resolution": False}}
     exp2 = experiment_params(get_experiment("exp2"), seed=0)
     base = PipelineParams.from_dict(merge_params_dicts(exp2.to_dict(), before_walls))
 

@@ -106,8 +106,10 @@ def test_no_grown_floor_adds_nothing_and_options_are_checked():
         RegionGrowingParams(refine_cell_m=0.0)
 
 
-def test_thesis_rules_keep_the_refinement_off():
-    assert RegionGrowingParams().refine_full_resolution is False
+def test_floorbench_rules_refine_and_thesis_rules_keep_the_refinement_off():
+    assert RegionGrowingParams().refine_full_resolution is True
+    floorbench = PipelineParams.from_dict(RULE_PARAMS["floorbench"])
+    assert floorbench.region_growing.refine_full_resolution is True
     thesis = PipelineParams.from_dict(RULE_PARAMS["thesis"])
     assert thesis.region_growing.refine_full_resolution is False
 
