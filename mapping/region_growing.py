@@ -88,9 +88,13 @@ def face_adjacency(faces: np.ndarray) -> FaceAdjacency:
     second = starts[group_of][first] + offset
     a, b = owner_sorted[first], owner_sorted[second]
     keep = a != b
-    pairs = np.unique(np.column_stack([a[keep], b[keep]]), axis=0)   # sorted by (a, b)
-    indptr = np.searchsorted(pairs[:, 0], np.arange(m + 1)).astype(np.int64)
-    return FaceAdjacency(indptr, pairs[:, 1].copy())
+    # distinct (a, b) pairs sorted by (a, b): one int64 key a m + b (b < m), sorted and
+    # deduplicated (several times faster than np.unique(..., axis=0) on the rows, or than
+    # np.unique's hashing of the keys)
+    pairs = np.sort(a[keep] * m + b[keep])
+    pairs = pairs[np.r_[True, pairs[1:] != pairs[:-1]]] if len(pairs) else pairs
+    indptr = np.searchsorted(pairs // m, np.arange(m + 1)).astype(np.int64)
+    return FaceAdjacency(indptr, pairs % m)
 
 
 def noise_band_m(vertices: np.ndarray, params: RegionGrowingParams) -> np.ndarray:
