@@ -221,8 +221,8 @@ class RegionGrowingParams:
         the target's 0.95) and lowers the boundary error in four (6.32 / 0.97 / 7.05 / 5.93 /
         1.69 -> 5.48 / 0.97 / 6.96 / 5.61 / 1.63 cm), with false floor 0.052 / 0.041 / 0.036 /
         0.022 / 0.050 m^2 (0.052 / 0.039 / 0.033 / 0.027 / 0.050 without); noise-free exp1
-        does not move, exp2 0.647 -> 0.644 cm; it costs about 0.55 s a frame at 640x480
-        (``floorbench run exp2``: 12.7 -> 16.6 s).
+        does not move, exp2 0.647 -> 0.644 cm; it costs about 0.35 s a frame at 640x480
+        (``floorbench run exp2``: 12.7 -> 14.9 s).
     refine_reach_m : float, metres
         How far beyond the grown decimated floor (on the floor plane) the full-resolution
         floor may reach.
