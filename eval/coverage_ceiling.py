@@ -20,7 +20,6 @@ a few cm covers anyway.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -127,8 +126,7 @@ def sensor_coverage(capture_dir: str | os.PathLike, *, pixel_size_m: float = 0.0
     from sim.render import make_renderer
 
     capture_dir = Path(capture_dir)
-    manifest = read_manifest(capture_dir, simulated=True)
-    raw = json.loads((capture_dir / "capture.json").read_text())
+    raw = read_manifest(capture_dir, simulated=True)      # the whole validated capture.json
     mesh = raw.get("mesh") or {}
     if mesh.get("mode", "grid") != "grid":
         raise CaptureError(f"{capture_dir / 'capture.json'}: mesh.mode is {mesh.get('mode')!r}; "
@@ -142,7 +140,7 @@ def sensor_coverage(capture_dir: str | os.PathLike, *, pixel_size_m: float = 0.0
     seed = int(raw["seed"])
     renderer = make_renderer(scene, spec, backend=raw.get("renderer", "raycast"))
     poses = scene.trajectory(raw["trajectory"]).poses
-    frames = manifest["frames"]
+    frames = raw["frames"]
     if len(poses) != len(frames):
         raise CaptureError(f"{capture_dir / 'capture.json'}: {len(frames)} frames, the "
                            f"trajectory {raw['trajectory']!r} has {len(poses)} poses")

@@ -199,6 +199,29 @@ def _check_fb_overrides(model) -> None:
             _check_number(name, getattr(model, name), strict=True)
 
 
+def _depth_from_disparity(fb: float, disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``z = fb / d`` in place where a reading (``valid``) has ``d > 0``, 0 elsewhere: the way
+    back from disparity (pixels) to depth (metres) of the disparity-domain noise models.
+
+    Parameters
+    ----------
+    fb : float, pixel-metres
+    disparity : (h, w) float64, pixels; overwritten with the depth
+    valid : (h, w) bool
+
+    Returns
+    -------
+    (h, w) float64, metres: ``disparity`` itself
+    """
+    lost = np.greater(disparity, 0.0)
+    lost &= valid
+    np.logical_not(lost, out=lost)
+    np.copyto(disparity, 1.0, where=lost)
+    np.divide(fb, disparity, out=disparity)
+    np.copyto(disparity, 0.0, where=lost)
+    return disparity
+
+
 def _focal_times_baseline(spec: KinectSpec, focal_px: float | None,
                           baseline_m: float | None) -> float:
     """``f * b`` in pixel-metres, disparity = f b / depth: the spec's unless overridden."""
@@ -498,13 +521,7 @@ class DisparityQuantisation(NoiseModel):
         work /= self.step_px
         np.rint(work, out=work)
         work *= self.step_px
-        ok = np.greater(work, 0.0)
-        ok &= valid
-        np.logical_not(ok, out=positive)
-        np.copyto(work, 1.0, where=positive)
-        np.divide(fb, work, out=work)
-        np.copyto(work, 0.0, where=positive)
-        return work
+        return _depth_from_disparity(fb, work, valid)
 
 
 @dataclass(frozen=True)
@@ -1273,13 +1290,7 @@ class FixedPattern(NoiseModel):
         disparity = np.where(valid, depth, 1.0)
         np.divide(fb, disparity, out=disparity)
         disparity += fixed_pattern_px(self, frame.spec)
-        lost = np.greater(disparity, 0.0)
-        lost &= valid
-        np.logical_not(lost, out=lost)
-        np.copyto(disparity, 1.0, where=lost)
-        np.divide(fb, disparity, out=disparity)
-        np.copyto(disparity, 0.0, where=lost)
-        return disparity
+        return _depth_from_disparity(fb, disparity, valid)
 
 
 @functools.lru_cache(maxsize=8)
@@ -1364,9 +1375,7 @@ class FrameTilt(NoiseModel):
         disparity = np.divide(fb, depth, out=np.ones_like(depth), where=valid)
         disparity += tilt_x * x
         disparity += tilt_y * y + offset
-        ok = valid & (disparity > 0)
-        out = np.divide(fb, disparity, out=np.zeros_like(depth), where=ok)
-        return out
+        return _depth_from_disparity(fb, disparity, valid)
 
 
 @dataclass(frozen=True)
