@@ -2,6 +2,7 @@
 
 import csv
 import json
+import tempfile
 import zipfile
 
 import numpy as np
@@ -22,11 +23,17 @@ TINY = {"steps": 64, "envs": 2, "resolution": (80, 60), "eval_every": 1000, "eva
 @pytest.fixture(scope="module")
 def tiny_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("train_rl")
-    return [(root / name, train(out=root / name, seed=3, **TINY)) for name in ("a", "b")]
+    scratch = tmp_path_factory.mktemp("tempdir")
+    # the system tempdir while training: test_training_leaves_no_files_in_the_tempdir
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tempfile, "tempdir", str(scratch))
+        patch.delenv("SB3_LOGDIR", raising=False)
+        runs = [(root / name, train(out=root / name, seed=3, **TINY)) for name in ("a", "b")]
+    return runs, scratch
 
 
 def test_training_writes_the_curve_files(tiny_runs):
-    out, _ = tiny_runs[0]
+    out, _ = tiny_runs[0][0]
     assert (out / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert zipfile.is_zipfile(out / "model.zip")
     with open(out / "curve.csv", newline="") as handle:
@@ -56,7 +63,7 @@ def test_training_writes_the_curve_files(tiny_runs):
 
 
 def test_training_is_deterministic_per_seed(tiny_runs):
-    (out_a, a), (out_b, b) = tiny_runs
+    (out_a, a), (out_b, b) = tiny_runs[0]
     assert a["training_episodes"] == b["training_episodes"]
     drop = ("wall_s", "cpu_s", "eval_cpu_s")
     assert [{k: v for k, v in e.items() if k not in drop} for e in a["evaluations"]] == \
@@ -67,6 +74,13 @@ def test_training_is_deterministic_per_seed(tiny_runs):
     pb = PPO.load(out_b / "model.zip", device="cpu").policy.state_dict()
     assert pa.keys() == pb.keys()
     assert all(np.array_equal(pa[k].numpy(), pb[k].numpy()) for k in pa)
+
+
+def test_training_leaves_no_files_in_the_tempdir(tiny_runs):
+    # stable_baselines3 makes tempdir/SB3-<date> on every learn() unless given a logger (torch
+    # keeps its compile cache, torchinductor_<user>, there too: not ours)
+    _, scratch = tiny_runs
+    assert [p.name for p in scratch.iterdir() if p.name.startswith("SB3-")] == []
 
 
 def test_curriculum_grows_to_the_fixed_episodes_range():

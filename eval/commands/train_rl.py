@@ -178,6 +178,7 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from eval.ppo_nav import NavObservation, SmallNavCNN, curriculum_range
@@ -234,6 +235,9 @@ def train(*, steps: int, out: str | Path, scene: str = "office", envs: int = 8,
                              net_arch={"pi": [128], "vf": [128]})
     model = PPO("MultiInputPolicy", vec_env, seed=seed, verbose=0, device="cpu",
                 policy_kwargs=policy_kwargs, **settings)
+    # Our own curve.json is the training log: without a logger of its own, learn() would make an
+    # empty tempdir/SB3-<date> folder on every run (stable_baselines3's configure()).
+    model.set_logger(Logger(folder=None, output_formats=[]))
     wall0, cpu0 = time.perf_counter(), _process_tree_cpu_s()
     description = ("SmallNavCNN (eval/ppo_nav.py)" if policy == "small" else
                    "MultiInputPolicy's NatureCNN on each image, normalize_images=False")
