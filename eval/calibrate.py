@@ -93,7 +93,8 @@ __all__ = ["RealFrames", "load_frames", "measure_statistics", "plane_replica_fra
            "calibrate_noise", "fit_dropout", "real_occluders", "DROPOUT_FITS", "LAGS", "INCIDENCE_BINS_DEG", "RANGE_BINS_M",
            "SD_BANDS_M", "FLOOR_BAND_M", "GATE_M", "LAYOUTS", "summary_row_values",
            "grid_mesh_topology", "BLOB_KEYS", "MESH_JUMP_RATIO", "BLOB_START_PX",
-           "BLOB_ROWS", "blob_row_values"]
+           "BLOB_ROWS", "blob_row_values", "TABLE_INCIDENCE_EDGES_DEG", "TABLE_RANGE_EDGES_M",
+           "TABLE_MIN_PIXELS", "table_counts", "fit_keep_table", "keep_table_update"]
 
 #: Lags of the autocorrelation, pixels.
 LAGS = (1, 2, 4, 8)
@@ -120,6 +121,17 @@ BLOB_KEYS = ("invalid_blobs_per_1000", "invalid_blob_px_mean", "mesh_border_per_
              "mesh_pieces_median")
 #: The grid mesh's depth-jump cut (``kinect_model.mesh.organized_mesh``'s default).
 MESH_JUMP_RATIO = 0.05
+#: The dropout's keep table (``floorbench calibrate --dropout table``, session 7): its bins'
+#: edges in incidence (degrees) and depth (metres); the table holds one keep chance per bin at
+#: the bin's centre (:class:`kinect_model.noise.GradualDropout`'s ``table_keep``). Finer where
+#: the TUM floor's dropout changes fast (70-85 deg, 3-5 m).
+TABLE_INCIDENCE_EDGES_DEG = (0.0, 50.0, 60.0, 65.0, 70.0, 72.5, 75.0, 77.5, 80.0, 82.5, 85.0,
+                             90.0)
+TABLE_RANGE_EDGES_M = (0.5, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 6.0, 8.0)
+#: A table cell is measured (fitted to the real frames) when the real frames hold at least
+#: this many expected-plane pixels in it (about 10 of the clumped dropout's blobs at the
+#: shipped preset's 18 px); the others keep the logistic model's chance at their centre.
+TABLE_MIN_PIXELS = 5000
 
 _OPTICAL_TO_KINECT = np.diag([1.0, -1.0, -1.0])
 _SD_BINS = tuple((0.5 * k, 0.5 * k + 0.5) for k in range(1, 12))
@@ -703,6 +715,7 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
     out["mesh_pieces_median"] = float(np.median(mesh_pieces)) if mesh_pieces else None
     out["invalid_by_incidence"] = shares(inc, INCIDENCE_BINS_DEG)
     out["invalid_by_range"] = shares(zz, RANGE_BINS_M)
+    out["invalid_table"] = table_counts(inc, zz, bad)
     means = np.where(pattern_n >= max(8, block * block // 4), pattern_sum / np.maximum(pattern_n, 1), np.nan)
     out["pattern_sd_px"] = float(np.nanstd(means)) if np.isfinite(means).sum() > 4 else None
     out["pattern_blocks_px"] = [[None if not math.isfinite(v) else float(v) for v in row]
@@ -742,6 +755,163 @@ def measure_statistics(frames: RealFrames, *, rng=0, planes: list | None = None,
     take = rng.choice(len(inc), min(len(inc), 200000), replace=False)
     out["_dropout_samples"] = (inc[take], zz[take], bad[take], np.concatenate(rho2_all)[take])
     return out
+
+
+def _table_cells(incidence_deg: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The keep table's cell (row-major over :data:`TABLE_INCIDENCE_EDGES_DEG` x
+    :data:`TABLE_RANGE_EDGES_M`) of each pixel, (n,) int64, -1 outside the table."""
+    rows = np.searchsorted(TABLE_INCIDENCE_EDGES_DEG, incidence_deg, side="right") - 1
+    columns = np.searchsorted(TABLE_RANGE_EDGES_M, z, side="right") - 1
+    n_rows, n_columns = len(TABLE_INCIDENCE_EDGES_DEG) - 1, len(TABLE_RANGE_EDGES_M) - 1
+    inside = (rows >= 0) & (rows < n_rows) & (columns >= 0) & (columns < n_columns)
+    return np.where(inside, rows * n_columns + columns, -1)
+
+
+def table_counts(incidence_deg: np.ndarray, z: np.ndarray, invalid: np.ndarray) -> dict:
+    """The expected-plane pixels and those without a reading per keep-table cell.
+
+    Parameters
+    ----------
+    incidence_deg, z : (n,) float, degrees / metres (the plane's depth at the pixel)
+    invalid : (n,) bool
+
+    Returns
+    -------
+    dict
+        ``incidence_edges_deg``, ``range_edges_m`` (:data:`TABLE_INCIDENCE_EDGES_DEG`,
+        :data:`TABLE_RANGE_EDGES_M`), ``n`` and ``invalid``: (rows, columns) lists of ints.
+    """
+    shape = (len(TABLE_INCIDENCE_EDGES_DEG) - 1, len(TABLE_RANGE_EDGES_M) - 1)
+    cells = _table_cells(np.asarray(incidence_deg, float), np.asarray(z, float))
+    inside = cells >= 0
+    size = shape[0] * shape[1]
+    n = np.bincount(cells[inside], minlength=size).reshape(shape)
+    bad = np.bincount(cells[inside], weights=np.asarray(invalid, bool)[inside].astype(float),
+                      minlength=size).reshape(shape)
+    return {"incidence_edges_deg": list(TABLE_INCIDENCE_EDGES_DEG),
+            "range_edges_m": list(TABLE_RANGE_EDGES_M),
+            "n": n.astype(int).tolist(), "invalid": np.rint(bad).astype(int).tolist()}
+
+
+def _table_centres() -> tuple[tuple, tuple]:
+    edges_i, edges_z = TABLE_INCIDENCE_EDGES_DEG, TABLE_RANGE_EDGES_M
+    return (tuple(0.5 * (a + b) for a, b in zip(edges_i, edges_i[1:])),
+            tuple(0.5 * (a + b) for a, b in zip(edges_z, edges_z[1:])))
+
+
+#: How strongly :func:`fit_keep_table` pulls a measured cell towards its own kept share (a
+#: share of the cell's pixel count): enough to pin a cell whose pixels lie near a neighbour's
+#: centre, little against the bilinear fit elsewhere.
+_TABLE_RIDGE = 0.1
+
+
+def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
+                   min_pixels: int = TABLE_MIN_PIXELS) -> dict:
+    """The dropout's keep table fitted to the real frames' expected-plane pixels.
+
+    Cells with at least ``min_pixels`` real pixels (``counts["n"]``) are *measured*: their
+    values are the bounded least-squares fit of the pixels' kept indicator (1 with a reading)
+    by the table's bilinear interpolant (:func:`kinect_model.noise.table_keep_probability`,
+    linear in the cells), each also pulled towards its own kept share (:data:`_TABLE_RIDGE`).
+    The others fall back to the logistic model (``logistic``, :func:`fit_dropout`'s fields):
+    its keep chance at the cell's centre, base rate included, and are not fitted.
+
+    Parameters
+    ----------
+    samples : (incidence_deg (n,), depth_m (n,), invalid (n,) bool[, ...])
+        The real pixels (``measure_statistics``'s ``_dropout_samples``).
+    counts : dict
+        :func:`table_counts` of the real frames (all their pixels).
+    logistic : dict
+        The logistic curves (``incidence50_deg`` ... ``base_probability``).
+    min_pixels : int
+
+    Returns
+    -------
+    dict
+        ``table_incidence_deg``, ``table_range_m`` (the cells' centres), ``table_keep``
+        ((rows, columns) tuples, rounded to 1e-5) for :class:`kinect_model.noise.
+        GradualDropout`, and ``measured`` ((rows, columns) bool lists).
+    """
+    from scipy.optimize import lsq_linear
+    from scipy.sparse import csr_matrix, vstack
+
+    from kinect_model.noise import GradualDropout
+
+    inc, z, bad = (np.asarray(a) for a in samples[:3])
+    centres_i, centres_z = _table_centres()
+    rows, columns = len(centres_i), len(centres_z)
+    curves = GradualDropout(**logistic)
+    ii, zz = np.meshgrid(centres_i, centres_z, indexing="ij")
+    fallback = curves.keep_probability(zz, np.radians(ii))
+    n_real = np.asarray(counts["n"], dtype=float)
+    kept_real = n_real - np.asarray(counts["invalid"], dtype=float)
+    measured = n_real >= min_pixels
+    table = fallback.copy()
+    if measured.any():
+        # the bilinear weights of every sample on the four cells around it
+        design = _bilinear_design(inc, z, centres_i, centres_z)
+        free = np.flatnonzero(measured.ravel())
+        fixed = np.flatnonzero(~measured.ravel())
+        target = (~bad.astype(bool)).astype(float) - design[:, fixed] @ table.ravel()[fixed]
+        share = kept_real.ravel()[free] / n_real.ravel()[free]
+        # the ridge rows: sqrt(ridge * the cell's share of the samples) (T_c - share_c)
+        sample_n = np.asarray(design[:, free].sum(axis=0)).ravel()
+        ridge = np.sqrt(_TABLE_RIDGE * np.maximum(sample_n, 1.0))
+        a = vstack([design[:, free], csr_matrix(np.diag(ridge))]).tocsr()
+        b = np.concatenate([target, ridge * share])
+        solution = lsq_linear(a, b, bounds=(0.0, 1.0), method="trf", lsmr_tol="auto")
+        table.flat[free] = solution.x
+    table = np.clip(np.round(table, 5), 0.0, 1.0)
+    return {"table_incidence_deg": centres_i, "table_range_m": centres_z,
+            "table_keep": tuple(tuple(float(v) for v in row) for row in table),
+            "measured": measured.tolist()}
+
+
+def _bilinear_design(inc: np.ndarray, z: np.ndarray, centres_i: tuple, centres_z: tuple):
+    """The (n, cells) sparse matrix of each sample's bilinear weights on the table's cells
+    (row-major), the same interpolation as :func:`kinect_model.noise.table_keep_probability`."""
+    from scipy.sparse import csr_matrix
+
+    from kinect_model.noise import _bilinear_axis
+
+    i0, i1, ti = _bilinear_axis(np.asarray(inc, float), centres_i)
+    j0, j1, tj = _bilinear_axis(np.asarray(z, float), centres_z)
+    columns = len(centres_z)
+    cells = np.concatenate([i0 * columns + j0, i0 * columns + j1, i1 * columns + j0,
+                            i1 * columns + j1])
+    values = np.concatenate([(1 - ti) * (1 - tj), (1 - ti) * tj, ti * (1 - tj), ti * tj])
+    rows = np.tile(np.arange(len(inc)), 4)
+    return csr_matrix((values, (rows, cells)), shape=(len(inc), len(centres_i) * columns))
+
+
+#: The most one round of :func:`keep_table_update` changes a cell by (a factor).
+_TABLE_STEP = 1.5
+
+
+def keep_table_update(dropout, real: dict, sim: dict, *,
+                      min_pixels: int = TABLE_MIN_PIXELS) -> tuple:
+    """One round of the keep table: each measured cell (at least ``min_pixels`` pixels in
+    the real frames, as :func:`fit_keep_table`; and as many in the simulated) is multiplied by the ratio of the real
+    to the simulated kept share in it (``invalid_table`` of :func:`measure_statistics`), at
+    most a factor :data:`_TABLE_STEP` either way, and kept in [0, 1]; the other cells stay.
+
+    Returns
+    -------
+    tuple of tuples
+        The new ``table_keep``.
+    """
+    table = np.array(dropout.table_keep, dtype=float)
+    r, m = real.get("invalid_table"), sim.get("invalid_table")
+    if r is None or m is None:
+        return dropout.table_keep
+    n_real, n_sim = np.asarray(r["n"], float), np.asarray(m["n"], float)
+    kept_real = (n_real - np.asarray(r["invalid"], float)) / np.maximum(n_real, 1.0)
+    kept_sim = (n_sim - np.asarray(m["invalid"], float)) / np.maximum(n_sim, 1.0)
+    use = (n_real >= min_pixels) & (n_sim >= min_pixels) & (kept_sim > 0)
+    ratio = np.clip(kept_real / np.where(use, kept_sim, 1.0), 1.0 / _TABLE_STEP, _TABLE_STEP)
+    table = np.where(use, np.clip(table * ratio, 0.0, 1.0), table)
+    return tuple(tuple(float(v) for v in row) for row in np.round(table, 5))
 
 
 def real_occluders(frames: RealFrames, planes: list) -> list:
@@ -962,8 +1132,9 @@ def _length_update(real: list, sim: list, length: float) -> float:
 
 
 #: The dropout models :func:`calibrate_noise` fits: ``logistic`` (incidence and range, 5
-#: parameters) or ``full`` (also the angle's ceiling and the corner fall-off, 8).
-DROPOUT_FITS = ("logistic", "full")
+#: parameters), ``full`` (also the angle's ceiling and the corner fall-off, 8) or ``table``
+#: (a keep chance per incidence x depth cell, :func:`fit_keep_table`; session 7).
+DROPOUT_FITS = ("logistic", "full", "table")
 
 
 def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
@@ -986,10 +1157,13 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
         (:func:`plane_replica_frames`) by default. A replica with the scene's objects (e.g.
         :func:`eval.realism.render_replica` of the TUM cabinet) lets shadows and depth edges
         come from the geometry rather than from the dropout's base rate.
-    dropout : {"logistic", "full"}
+    dropout : {"logistic", "full", "table"}
         The dropout fitted (:data:`DROPOUT_FITS`): ``full`` adds the angle's ceiling and the
         corner fall-off (maximum likelihood with the pixels' image radius; then only the base
-        rate follows the simulation).
+        rate follows the simulation); ``table`` fits the logistic curves, then a keep table
+        over incidence x depth from them and the real pixels (:func:`fit_keep_table`), whose
+        measured cells follow the simulation round by round (:func:`keep_table_update`);
+        the base rate is then in the table (0 apart).
     blob_px : float, optional
         The dropout's blob scale to start from (pixels; :class:`kinect_model.noise.
         GradualDropout`), fitted in the rounds to the real frames' ``invalid_blobs_per_1000``;
@@ -1024,8 +1198,12 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
         blob_px = getattr(noise.dropout, "blob_px", 0.0)
     # the curves give each pixel's chance of a loss (the marginal rate), the blob scale which
     # pixels lose theirs together: fitted separately (the curves first, directly)
-    dropout = GradualDropout(**fit_dropout(samples if dropout == "full" else samples[:3]),
-                             blob_px=float(blob_px))
+    curves = fit_dropout(samples if dropout == "full" else samples[:3])
+    if dropout == "table":
+        table = fit_keep_table(samples, real["invalid_table"], curves)
+        del table["measured"]
+        curves = {**curves, **table, "base_probability": 0.0}
+    dropout = GradualDropout(**curves, blob_px=float(blob_px))
     fitted = _fit_pattern(np.array(real["pattern_blocks_px"], dtype=float), frames.spec)
     noise = replace(noise, border=border, dropout=dropout,
                     pattern=replace(noise.pattern, bowl_px=fitted["bowl_px"],
@@ -1151,8 +1329,12 @@ def _update(noise, real: dict, sim: dict, history: list):
     if r8 is not None and s8 is not None and pattern.band_px > 0 and abs(s8 - r8) > 0.03:
         pattern = replace(pattern, band_px=pattern.band_px * (0.7 if s8 > r8 else 1.25))
     dropout = noise.dropout
-    if isinstance(dropout, GradualDropout):
+    if isinstance(dropout, GradualDropout) and dropout.table_keep is not None:
+        # the keep table holds the angle's, the range's and the base rate's losses together
+        dropout = replace(dropout, table_keep=keep_table_update(dropout, real, sim))
+    elif isinstance(dropout, GradualDropout):
         dropout = replace(dropout, **_dropout_shift(dropout, real, sim))
+    if isinstance(dropout, GradualDropout):
         ratio = _ratio(real.get("edge_invalid"), sim.get("edge_invalid"))
         if ratio is not None:
             dropout = replace(dropout, edge_probability=float(np.clip(
@@ -1175,22 +1357,44 @@ def _blob_update(blob_px: float, real: dict, sim: dict) -> float:
 
 def _tilt_update(tilt, real: dict, sim: dict) -> dict:
     """The per-frame tilt's spread (:func:`measure_statistics`'s ``disparity_plane_px`` of the
-    real and the simulated frames), fitted in the sensor's own terms: each variance (the
-    offset's, the tilts') moves by the real less the simulated variance of the per-frame
-    disparity plane (the other parts' share of the simulated spread, e.g. the fit's own
-    scatter under correlated noise, stays), floored at 0.
+    real and the simulated frames), fitted in the sensor's own terms: the covariance of the
+    three draws (offset, tilt_x, tilt_y) moves by the real less the simulated covariance of the
+    per-frame disparity plane (the other parts' share of the simulated spread, e.g. the fit's
+    own scatter under correlated noise, stays), its eigenvalues floored at 1e-6 px^2; the
+    variances give the sds, the rest the correlations (session 7: on the TUM sample the
+    offset and ``tilt_y`` go together at -0.74, which independent draws turned into a
+    frame-to-frame height error of 0.95 cm against the real 0.58 and a worst frame of 3.8 cm
+    against 2.7). Without per-frame planes on both sides only the variances move.
 
     The floor normal's own frame-to-frame spread is not fitted: on the TUM sample it asks for
     about twice the disparity tilt the real frames show, with height errors the real frames do
     not have, so part of it is the motion capture's (README, issue 18). The means are fitted
     with the pattern's offset (:func:`_offset_and_tilt_step`).
     """
-    out = {}
-    for key, field in (("offset", "offset_sd_px"), ("tilt_x", "tilt_x_sd_px"),
-                       ("tilt_y", "tilt_y_sd_px")):
-        variance = (getattr(tilt, field) ** 2 + real["disparity_plane_px"][key]["sd"] ** 2
-                    - sim["disparity_plane_px"][key]["sd"] ** 2)
-        out[field] = float(math.sqrt(max(variance, 0.0)))
+    keys = ("offset", "tilt_x", "tilt_y")
+    fields = ("offset_sd_px", "tilt_x_sd_px", "tilt_y_sd_px")
+    sd = np.array([getattr(tilt, field) for field in fields])
+    model = tilt.correlation() * np.outer(sd, sd)
+    per_frame = [np.asarray(stats["disparity_plane_px"].get("per_frame") or [], float)
+                 for stats in (real, sim)]
+    if all(len(rows) >= 3 for rows in per_frame):
+        measured = [np.cov(rows.T, bias=True) for rows in per_frame]
+    else:
+        measured = [np.diag([stats["disparity_plane_px"][key]["sd"] ** 2 for key in keys])
+                    for stats in (real, sim)]
+        measured[0] = measured[0] + model - np.diag(np.diag(model))   # keep the correlations
+    covariance = model + measured[0] - measured[1]
+    values, vectors = np.linalg.eigh(0.5 * (covariance + covariance.T))
+    covariance = (vectors * np.maximum(values, 1e-6)) @ vectors.T
+    new_sd = np.sqrt(np.diag(covariance))
+    correlation = np.clip(covariance / np.outer(new_sd, new_sd), -0.99, 0.99)
+    off_diagonal = ~np.eye(3, dtype=bool)
+    while np.linalg.eigvalsh(np.where(off_diagonal, correlation, 1.0)).min() <= 1e-9:
+        correlation = correlation * 0.95          # the clip can leave it indefinite
+    out = {field: float(v) for field, v in zip(fields, new_sd)}
+    out.update(offset_tilt_x_corr=float(correlation[0, 1]),
+               offset_tilt_y_corr=float(correlation[0, 2]),
+               tilt_x_tilt_y_corr=float(correlation[1, 2]))
     return out
 
 

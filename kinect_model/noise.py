@@ -56,7 +56,7 @@ from kinect_model.spec import KINECT_V1, KinectSpec
 __all__ = ["NoiseModel", "NoNoise", "GaussianNoise", "AxialNoise", "LateralNoise",
            "DisparityQuantisation", "ProjectorShadow", "Dropout", "ComposedNoise", "KinectNoise",
            "CorrelatedAxialNoise", "EdgeLateralNoise", "GradualDropout", "FixedPattern",
-           "FilledShadow", "FrameTilt", "clumped_uniforms", "normal_cdf",
+           "FilledShadow", "FrameTilt", "clumped_uniforms", "normal_cdf", "table_keep_probability",
            "RegistrationBorder", "correlated_field", "fixed_pattern_px", "image_radius2",
            "incidence_angle", "axial_sigma", "lateral_sigma_px", "quantisation_step",
            "noise_from_name", "noise_from_dict", "NOISE_MODELS", "NOISE_PRESETS",
@@ -1079,6 +1079,20 @@ class GradualDropout(Dropout):
     blob_px : float, pixels, >= 0
         The scale of the dropout's blobs (the smoothing sd of :func:`clumped_uniforms`); 0:
         independent draws per pixel.
+    table_incidence_deg : tuple of float or None, degrees
+        The incidence angles of the keep table's rows (its bins' centres), increasing.
+    table_range_m : tuple of float or None, metres
+        The depths of its columns, increasing.
+    table_keep : tuple of tuples of float in [0, 1] or None, (rows, columns)
+        A measured keep chance over (incidence, depth) (session 7): with it the angle's and
+        the range's logistic curves (``incidence50_deg`` ... ``incidence_ceiling``) are not
+        used; the chance is the table's, bilinear between its centres and constant beyond
+        the outermost ones (:func:`table_keep_probability`), times ``1 -
+        base_probability`` and the corner term. On a floor the angle and the depth go
+        together, so a product of one curve in each (the logistic model) trades one against
+        the other; a table over both follows the real frames' joint shares
+        (``floorbench calibrate --dropout table``). ``None`` (the default) keeps the curves
+        and the bytes they gave; the three are given together or not at all.
     """
 
     name: ClassVar[str] = "dropout-gradual"
@@ -1092,10 +1106,14 @@ class GradualDropout(Dropout):
     corner50: float | None = None
     corner_width: float = 0.1
     blob_px: float = 0.0
+    table_incidence_deg: tuple | None = None
+    table_range_m: tuple | None = None
+    table_keep: tuple | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
         _check_number("blob_px", self.blob_px, high=1000.0)
+        _check_keep_table(self)
         _check_number("incidence50_deg", self.incidence50_deg, high=180.0)
         _check_number("incidence_width_deg", self.incidence_width_deg, strict=True)
         _check_number("range50_m", self.range50_m)
@@ -1119,6 +1137,9 @@ class GradualDropout(Dropout):
         argument. ``rho2`` is needed only with ``corner50`` set."""
         theta = np.asarray(theta, dtype=np.float64)
         z = np.asarray(z, dtype=np.float64)
+        if self.table_keep is not None:
+            keep = table_keep_probability(self, np.degrees(theta), z)
+            return self._corner_and_base(keep, rho2)
         argument = np.subtract(math.radians(self.incidence50_deg), theta)
         argument *= 180.0 / math.pi / self.incidence_width_deg
         if self.incidence_ceiling == 1.0:
@@ -1133,6 +1154,11 @@ class GradualDropout(Dropout):
             argument = np.subtract(self.range50_m, z)
             argument /= self.range_width_m
             keep = keep * _logistic(argument)
+        return self._corner_and_base(keep, rho2)
+
+    def _corner_and_base(self, keep: np.ndarray, rho2) -> np.ndarray:
+        """``keep`` times the corner fall-off (with ``corner50``) and ``1 -
+        base_probability``."""
         if self.corner50 is not None:
             if rho2 is None:
                 raise ValueError("keep_probability needs rho2 when corner50 is set")
@@ -1168,7 +1194,90 @@ class GradualDropout(Dropout):
         data = super().to_dict()
         if not self.blob_px:
             del data["blob_px"]
+        # likewise the keep table (session 7) when there is none
+        for key in _TABLE_FIELDS:
+            if data[key] is None:
+                del data[key]
         return data
+
+
+#: :class:`GradualDropout`'s keep-table fields (session 7).
+_TABLE_FIELDS = ("table_incidence_deg", "table_range_m", "table_keep")
+
+
+def _check_keep_table(model: "GradualDropout") -> None:
+    """Check a :class:`GradualDropout`'s keep table (all three fields or none) and store it
+    as tuples (a preset file gives lists)."""
+    given = [getattr(model, key) is not None for key in _TABLE_FIELDS]
+    if not any(given):
+        return
+    if not all(given):
+        missing = [key for key, ok in zip(_TABLE_FIELDS, given) if not ok]
+        raise ValueError(f"table_keep needs table_incidence_deg, table_range_m and table_keep "
+                         f"together; {missing[0]} is missing")
+    axes = {}
+    for key in ("table_incidence_deg", "table_range_m"):
+        try:
+            values = tuple(float(v) for v in getattr(model, key))
+        except (TypeError, ValueError):
+            raise ValueError(f"{key} must be a list of numbers, got "
+                             f"{getattr(model, key)!r:.80}") from None
+        if not values or not all(math.isfinite(v) for v in values) \
+                or any(b <= a for a, b in zip(values, values[1:])):
+            raise ValueError(f"{key} must be a non-empty list of finite, increasing numbers, "
+                             f"got {list(values)!r:.80}")
+        axes[key] = values
+        object.__setattr__(model, key, values)
+    rows, columns = len(axes["table_incidence_deg"]), len(axes["table_range_m"])
+    try:
+        table = tuple(tuple(float(v) for v in row) for row in model.table_keep)
+    except (TypeError, ValueError):
+        raise ValueError(f"table_keep must be a list of lists of numbers, got "
+                         f"{model.table_keep!r:.80}") from None
+    if len(table) != rows or any(len(row) != columns for row in table):
+        raise ValueError(f"table_keep must have {rows} rows (table_incidence_deg) of {columns} "
+                         f"values (table_range_m), got "
+                         f"{[len(row) for row in table]!r:.80} values per row")
+    bad = [(i, j) for i, row in enumerate(table) for j, v in enumerate(row)
+           if not (math.isfinite(v) and 0.0 <= v <= 1.0)]
+    if bad:
+        i, j = bad[0]
+        raise ValueError(f"table_keep[{i}][{j}] must be a keep chance in [0, 1], got "
+                         f"{table[i][j]!r}")
+    object.__setattr__(model, "table_keep", table)
+
+
+def _bilinear_axis(values: np.ndarray, centres: tuple) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray]:
+    """Where ``values`` fall between the increasing ``centres``: the lower and upper
+    centre's index (int64) and the weight of the upper one (float64 in [0, 1]), constant
+    beyond the outermost centres (one centre: weight 0)."""
+    n = len(centres)
+    if n == 1:
+        zero = np.zeros(np.shape(values), dtype=np.int64)
+        return zero, zero, np.zeros(np.shape(values))
+    position = np.interp(values, np.asarray(centres, dtype=np.float64),
+                         np.arange(n, dtype=np.float64))
+    low = np.minimum(position.astype(np.int64), n - 2)
+    return low, low + 1, position - low
+
+
+def table_keep_probability(model: "GradualDropout", incidence_deg: np.ndarray,
+                           z: np.ndarray) -> np.ndarray:
+    """The keep chance of :class:`GradualDropout`'s table at incidence angles
+    ``incidence_deg`` (degrees) and depths ``z`` (metres), broadcast, float64: bilinear
+    between the table's centres (``table_incidence_deg`` x ``table_range_m``), constant
+    beyond the outermost ones; neither the base rate nor the corners."""
+    incidence_deg, z = np.broadcast_arrays(np.asarray(incidence_deg, dtype=np.float64),
+                                           np.asarray(z, dtype=np.float64))
+    table = np.asarray(model.table_keep, dtype=np.float64)
+    i0, i1, ti = _bilinear_axis(incidence_deg, model.table_incidence_deg)
+    j0, j1, tj = _bilinear_axis(z, model.table_range_m)
+    flat = table.reshape(-1)
+    columns = table.shape[1]
+    low = flat[i0 * columns + j0] * (1.0 - tj) + flat[i0 * columns + j1] * tj
+    high = flat[i1 * columns + j0] * (1.0 - tj) + flat[i1 * columns + j1] * tj
+    return low * (1.0 - ti) + high * ti
 
 
 def image_radius2(spec: KinectSpec) -> np.ndarray:
@@ -1304,6 +1413,10 @@ def _image_xy(width: int, height: int, cx: float, cy: float) -> tuple[np.ndarray
     return x, y
 
 
+#: :class:`FrameTilt`'s correlations of its three draws (session 7).
+_TILT_CORRELATIONS = ("offset_tilt_x_corr", "offset_tilt_y_corr", "tilt_x_tilt_y_corr")
+
+
 @dataclass(frozen=True)
 class FrameTilt(NoiseModel):
     """A disparity offset and tilt that change from frame to frame (issue 18).
@@ -1339,6 +1452,15 @@ class FrameTilt(NoiseModel):
         Their frame-to-frame sd.
     focal_px, baseline_m : float, optional
         ``f`` and ``b``; the spec's by default.
+    offset_tilt_x_corr, offset_tilt_y_corr, tilt_x_tilt_y_corr : float in [-1, 1]
+        The correlations of the three draws (session 7): ``(n0, n1, n2)`` are then ``L m``,
+        ``m`` three standard normals and ``L`` the Cholesky factor of the correlation matrix
+        (positive definite, else refused). On the TUM sample the offset and ``tilt_y`` go
+        together at -0.74: a turn of the floor about the camera, which moves the normal and
+        barely the height (frame-to-frame sd 0.58 cm), where independent draws of the same
+        spreads move the height by 0.95 cm (and the worst frame by 3.8 cm against 2.7).
+        All 0 (the default): independent draws, the bytes they gave, left out of
+        ``to_dict``.
     """
 
     name: ClassVar[str] = "frame-tilt"
@@ -1349,20 +1471,59 @@ class FrameTilt(NoiseModel):
     tilt_y_sd_px: float = 0.0
     focal_px: float | None = None
     baseline_m: float | None = None
+    offset_tilt_x_corr: float = 0.0
+    offset_tilt_y_corr: float = 0.0
+    tilt_x_tilt_y_corr: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("offset_sd_px", "tilt_x_sd_px", "tilt_y_sd_px"):
             _check_number(name, getattr(self, name))
         for name in ("tilt_x_px", "tilt_y_px"):
             _check_number(name, getattr(self, name), low=-math.inf)
+        for name in _TILT_CORRELATIONS:
+            _check_number(name, getattr(self, name), low=-1.0, high=1.0)
         _check_fb_overrides(self)
+        if self.correlated and self.cholesky() is None:
+            raise ValueError(f"offset_tilt_x_corr, offset_tilt_y_corr and tilt_x_tilt_y_corr "
+                             f"({self.offset_tilt_x_corr:g}, {self.offset_tilt_y_corr:g}, "
+                             f"{self.tilt_x_tilt_y_corr:g}) must make a positive definite "
+                             "correlation matrix")
+
+    @property
+    def correlated(self) -> bool:
+        """Whether any of the three correlations is set."""
+        return any(getattr(self, name) for name in _TILT_CORRELATIONS)
+
+    def correlation(self) -> np.ndarray:
+        """The (3, 3) correlation matrix of ``(offset, tilt_x, tilt_y)``."""
+        a, b, c = (float(getattr(self, name)) for name in _TILT_CORRELATIONS)
+        return np.array([[1.0, a, b], [a, 1.0, c], [b, c, 1.0]])
+
+    def cholesky(self) -> np.ndarray | None:
+        """The lower Cholesky factor of :meth:`correlation`, (3, 3), or None if it is not
+        positive definite."""
+        try:
+            return np.linalg.cholesky(self.correlation())
+        except np.linalg.LinAlgError:
+            return None
 
     def draw(self, rng) -> tuple[float, float, float]:
         """``(offset, tilt_x, tilt_y)`` of one frame, pixels (three normal draws)."""
         n = np.random.default_rng(rng).standard_normal(3)
+        if self.correlated:
+            n = self.cholesky() @ n
         return (self.offset_sd_px * float(n[0]),
                 self.tilt_x_px + self.tilt_x_sd_px * float(n[1]),
                 self.tilt_y_px + self.tilt_y_sd_px * float(n[2]))
+
+    def to_dict(self) -> dict:
+        # no correlations (the default, and every preset before session 7): not written, so
+        # capture.json and the preset files stay as they were
+        data = super().to_dict()
+        for name in _TILT_CORRELATIONS:
+            if not data[name]:
+                del data[name]
+        return data
 
     def _perturb(self, depth, valid, rng, frame):
         spec = frame.spec

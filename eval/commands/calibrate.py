@@ -222,9 +222,11 @@ def add_parser(sub) -> None:
                         "tum-cabinet for tum_fr3_cabinet, else plane")
     p.add_argument("--renderer", choices=["raycast", "gl"], default="raycast",
                    help="depth backend of the tum-cabinet replica (default raycast)")
-    p.add_argument("--dropout", choices=["logistic", "full"], default="logistic",
-                   help="the dropout fitted: logistic in incidence and range (default), or "
-                        "full: also the angle's ceiling and the image corners' fall-off")
+    p.add_argument("--dropout", choices=["logistic", "full", "table"], default="logistic",
+                   help="the dropout fitted: logistic in incidence and range (default); full: "
+                        "also the angle's ceiling and the image corners' fall-off; table: a "
+                        "keep chance per incidence x range cell, fitted to the real frames "
+                        "(cells with too few real readings keep the logistic curves' chance)")
     p.add_argument("--blob-px", type=float, default=None, metavar="PX",
                    help="the dropout's blob scale to start from, pixels (fitted to the real "
                         "frames' count of invalid blobs); 0: independent per-pixel dropout, "
