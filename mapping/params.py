@@ -460,19 +460,25 @@ class PoseParams:
         ``FrameResult.pose["anchor"]``; issue 19: a frame that sees only a wall seen two or
         more frames before). On under floorbench rules, off under ``--rules thesis``.
     share_closure : bool
-        With ``map_walls``: the difference between the heading a wall of an earlier frame
-        gives and the heading chained by the odometry is shared equally by the steps since
-        that frame whose heading change was the odometry's, and the frames between turn (with
-        a pose from planes, and move) by their shares (``pose["closure"]``), instead of the
-        closing step taking it all (:func:`mapping.pose_step.closure_moves`); the common
-        points of the frames moved are removed again. With a pose from planes a step its
-        previous frame's walls fixed closes a loop too when it also shares a wall with an
-        earlier frame across a step whose heading was the odometry's (``pose["closes"]``).
-        Equal shares are the least-squares split for an odometry with the same heading error
-        on every step; a step the odometry happened to get right then takes a share of the
-        others' error (issue 19, library 15 runs, ``--pose planes``, against ``map_walls``
-        off: worst pair below the odometry's 13 -> 15 of 15, no pair 0.3 deg worse 15 -> 14,
-        boundary error no worse 12 -> 13, mean 8.34 -> 7.54 cm).
+        With ``map_walls``: the headings of the used frames so far are solved by least squares
+        over the chain each time a frame's walls link it to an earlier frame beyond the
+        previous one (:mod:`mapping.heading_chain`): the odometry's steps where the walls of
+        the step's two frames fix none (``odometry_heading_sigma_deg``), the walls' heading
+        changes, between consecutive frames and across the chain (``wall_heading_sigma_deg``);
+        the frames turn (with a pose from planes, and move) to the solved headings
+        (``pose["closure"]``) and their common points are removed where they then lie.
+        Replaces last round's equal shares per closure (the last closure through a step won).
+    odometry_heading_sigma_deg : float, degrees
+        The odometry's heading error per capture step (independent from step to step, as
+        ``--odometry-noise``'s 2 deg), a link over skipped frames ``sqrt(steps)`` times it.
+    wall_heading_sigma_deg : float, degrees
+        The heading error of a heading change the floor and a wall fix (the normals of one
+        wall seen in two frames; a quarter of ``heading_tolerance_deg``, the widest two walls
+        may disagree by and both be kept).
+    link_gate_sigma : float
+        A link across the chain further from what the links before it say than this many of
+        its standard deviations is left out of the solve (``pose["heading_links"][k]["used"]``
+        false): its walls are not the same surface.
     rotation_map_walls : bool
         Let ``map_walls`` (and so ``share_closure``) act with ``rotation_source="planes"`` and
         the odometry's translation too. Off: on the same 15 library runs it made
@@ -497,6 +503,9 @@ class PoseParams:
     map_walls: bool = True
     share_closure: bool = True
     rotation_map_walls: bool = False
+    odometry_heading_sigma_deg: float = 2.0
+    wall_heading_sigma_deg: float = 0.25
+    link_gate_sigma: float = 3.0
 
     def __post_init__(self) -> None:
         _check_range(self, "min_angle_deg", 1.0, 89.0)
@@ -522,6 +531,9 @@ class PoseParams:
             _fail(self, "map_walls", "a bool", self.map_walls)
         if not isinstance(self.share_closure, bool):
             _fail(self, "share_closure", "a bool", self.share_closure)
+        _check_positive(self, "odometry_heading_sigma_deg")
+        _check_positive(self, "wall_heading_sigma_deg")
+        _check_positive(self, "link_gate_sigma")
         if not isinstance(self.rotation_map_walls, bool):
             _fail(self, "rotation_map_walls", "a bool", self.rotation_map_walls)
 

@@ -4,9 +4,11 @@ Per frame: read the PLY -> decimate (2.2) -> RANSAC planes (2.3) -> identify the
 with no floor plane, the manifest's ``tilt_deg`` / ``height_m`` when given) -> seed point and
 triangle (2.4.1) -> region growing (2.4) -> level -> rotation from matched walls (2.5) -> merge
 into the map frame (2.5) -> removal of the floor already inside the contour of the frames before
-(2.8, the contour recomputed after each frame). Then all floor triangles kept together:
-rasterise, trace the contour and its holes (2.6), build the floor polygon, and the sub-pixel
-contour.
+(2.8, the contour recomputed after each frame; run once every frame is placed, in frame
+order, so a frame the pose extension's solve of the chain's headings moves later,
+:mod:`mapping.heading_chain`, is removed where it finally lies). Then all floor triangles kept
+together: rasterise, trace the contour and its holes (2.6), build the floor polygon, and the
+sub-pixel contour.
 """
 
 from __future__ import annotations
@@ -38,16 +40,15 @@ from mapping.floor import (
     select_seed,
     sensor_tilt_deg,
 )
+from mapping.heading_chain import HeadingChain
 from mapping.map_io import read_map, write_map
 from mapping.map_planes import PlaneObservation, merge_planes
 from mapping.merge import WallMatch, rotation_z, transform_to_map
 from mapping.params import PipelineParams
 from mapping.pose_step import (
     FrameSurfaces,
-    closure_moves,
     extend_pose,
     frame_surfaces,
-    moved_in_map,
     pose_record,
     previous_frame,
     step_prior,
@@ -386,61 +387,40 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
 
         return map_capture_fast(capture_dir, params, progress)
     frames_in = read_capture(capture_dir)
-    results: list[FrameResult] = []
+    results: list[FrameResult | None] = []
     warnings: list[str] = []
     notes: list[str] = []
     previous: PreviousFrame | None = None
-    kept: list[np.ndarray] = []
-    used_at: list[int] = []              # per used frame, its place in results (as kept)
-    unremoved: list[tuple[int, FrameResult]] = []  # per used frame, before 2.8 (as kept)
+    used_at: list[int] = []              # per used frame, its place in results
+    unremoved: list[tuple[int, FrameResult]] = []  # per used frame, before 2.8
+    chain = HeadingChain(params) if _solves_chain(params) else None
     for index, frame in enumerate(frames_in):
         rng = np.random.default_rng([params.seed, index])
         result = map_frame(frame, params, rng, previous, keep_artifacts=keep_artifacts)
         if result.skipped is not None:
             warnings.append(f"frame {index} ({frame.file}) skipped: {result.skipped}")
+            results.append(with_fingerprint(result))
         else:
-            if result.rotation_from == "pose_planes":
-                notes.append(f"frame {index} ({frame.file}): no wall of the thesis's planes "
-                             "matched the previous frame's; the heading from the walls among "
-                             "the pose-only planes")
-            elif result.rotation_from == "map_walls":
-                anchor = result.pose["anchor"]
-                notes.append(f"frame {index} ({frame.file}): no wall matched the previous "
-                             f"frame's; the heading from a wall of {anchor['file']}, "
-                             f"{anchor['frames_back']} used frames back")
-            elif previous is not None and params.rotation_source == "planes" and \
-                    result.estimated_rotation_deg is None:
-                # The thesis's fallback, not a fault: consecutive frames may share no wall.
-                notes.append(f"frame {index} ({frame.file}): no wall matched the previous "
-                             "frame's; the previous rotation plus the odometry's step used")
-            if result.pose is not None and result.pose.get("planes_constrain") is not None \
-                    and not result.pose["planes_constrain"]["rotation"]:
-                notes.append(f"frame {index} ({frame.file}): the planes do not constrain the "
-                             f"pose step ({result.pose['n_walls']} walls matched); the "
-                             "odometry's step used")
-            if result.pose is not None and \
-                    (result.pose.get("planes_constrain") or {}).get("walls_disagreeing"):
-                notes.append(f"frame {index} ({frame.file}): "
-                             f"{result.pose['planes_constrain']['walls_disagreeing']} matched "
-                             "walls left out of the pose step, their heading change more than "
-                             f"{params.pose.heading_tolerance_deg:g} deg from the best-supported "
-                             "wall's")
+            notes.extend(_frame_notes(index, frame, result, previous, params))
             if result.levelling == "manifest_tilt":
                 warnings.append(f"frame {index} ({frame.file}): no floor plane; levelled from "
                                 "the manifest's tilt_deg")
-            if params.pose.share_closure and (result.rotation_from == "map_walls" or
-                                              (result.pose or {}).get("closes")):
-                previous, result = _share_closure(result, frame, previous, results, kept,
-                                                  used_at, unremoved, params, keep_artifacts)
+            if chain is not None:
+                previous, result = chain.add(index, frame, result, previous, unremoved, notes)
             unremoved.append((index, result))
-            result = _removed(result, kept, params, keep_artifacts)
-            kept.append(result.floor_triangles_map)
             used_at.append(len(results))
+            results.append(None)          # common points removed below, in frame order
             previous = previous_frame(result, frame, params, previous)
-        result = with_fingerprint(result)  # what each stage produced (for regress)
-        results.append(result)
         if progress is not None:
             progress(index, len(frames_in))
+
+    # 2.8 Removal of common points, each frame against the floor kept from the frames before
+    # it, where the frames finally lie (the chain's solve may move earlier frames).
+    kept: list[np.ndarray] = []
+    for place, (_, before_removal) in zip(used_at, unremoved):
+        result = _removed(before_removal, kept, params, keep_artifacts)
+        kept.append(result.floor_triangles_map)
+        results[place] = with_fingerprint(result)  # what each stage produced (for regress)
 
     raised = RaisedEvidence(params)      # issue 19: the frames before common removal drops any
     for index, result in unremoved if params.raised_floor.enabled else []:
@@ -487,52 +467,47 @@ def _removed(result: FrameResult, kept: list[np.ndarray], params: PipelineParams
     return result
 
 
-def _share_closure(result: FrameResult, frame: FrameInput, previous: PreviousFrame,
-                   results: list[FrameResult], kept: list[np.ndarray], used_at: list[int],
-                   unremoved: list, params: PipelineParams,
-                   keep_artifacts: bool) -> tuple[PreviousFrame, FrameResult]:
-    """A frame placed by a wall of an earlier frame (``rotation_from="map_walls"``), or whose
-    walls close a loop across an odometry step (``pose["closes"]``): the frames between turn
-    (and with a chained pose move) by their shares of the closure
-    (:func:`mapping.pose_step.closure_moves`, ``PoseParams.share_closure``), and their common
-    points are removed again where they now lie; ``results``, ``kept`` and ``unremoved`` (the
-    frames before 2.8) are updated in place and ``pose["anchor"]`` (``pose["closes"]``) gets
-    ``closure_deg`` and ``closure_steps``. Returns ``previous`` with the moved results, and
-    the frame's result (with a loop closed across earlier steps, itself turned with them)."""
-    closes = result.pose.get("closes")
-    record = closes or result.pose["anchor"]
-    first = len(used_at) - record["frames_back"]            # the anchor's place among used
-    between = range(first + 1, len(used_at))
-    chained = params.pose_source != "odometry"
-    if closes:
-        residual, steps, moves = closure_moves(
-            results[used_at[first]], [results[used_at[p]] for p in between] + [result],
-            closes["heading_deg"], result.rotation_deg, chained, closing_free=False)
-        if steps:
-            result = moved_in_map(result, *moves[-1], frame.file)
-        moves = moves[:-1]
-    else:
-        predicted = previous.rotation_deg + frame.rotation_deg - previous.odometry.rotation_deg
-        residual, steps, moves = closure_moves(
-            results[used_at[first]], [results[used_at[p]] for p in between],
-            result.rotation_deg, predicted, chained)
-    record.update(closure_deg=residual, closure_steps=steps)
-    if not steps:
-        return previous, result
-    moved = {}
-    for p, (turn, translation) in zip(between, moves):
-        index, before_removal = unremoved[p]
-        before_removal = moved_in_map(before_removal, turn, translation, frame.file)
-        unremoved[p] = (index, before_removal)
-        new = with_fingerprint(_removed(before_removal, kept[:p], params, keep_artifacts))
-        results[used_at[p]], kept[p] = new, new.floor_triangles_map
-        moved[new.file] = new
+def _solves_chain(params: PipelineParams) -> bool:
+    """Are the headings solved over the chain (:mod:`mapping.heading_chain`)? With
+    ``PoseParams.map_walls`` and ``share_closure``, for a pose from planes, or for
+    ``rotation_source="planes"`` with ``rotation_map_walls``."""
+    p = params.pose
+    return p.map_walls and p.share_closure and (
+        params.pose_source != "odometry" or
+        (params.rotation_source == "planes" and p.rotation_map_walls))
 
-    def refreshed(earlier: PreviousFrame) -> PreviousFrame:
-        return dataclasses.replace(earlier, result=moved.get(earlier.result.file,
-                                                             earlier.result))
-    return (dataclasses.replace(refreshed(previous),
-                                earlier=tuple(refreshed(e) for e in previous.earlier)), result)
+
+def _frame_notes(index: int, frame: FrameInput, result: FrameResult,
+                 previous: PreviousFrame | None, params: PipelineParams) -> list[str]:
+    """What map.json's notes say of a used frame's rotation and pose step."""
+    notes = []
+    if result.rotation_from == "pose_planes":
+        notes.append(f"frame {index} ({frame.file}): no wall of the thesis's planes "
+                     "matched the previous frame's; the heading from the walls among "
+                     "the pose-only planes")
+    elif result.rotation_from == "map_walls":
+        anchor = result.pose["anchor"]
+        notes.append(f"frame {index} ({frame.file}): no wall matched the previous "
+                     f"frame's; the heading from a wall of {anchor['file']}, "
+                     f"{anchor['frames_back']} used frames back")
+    elif previous is not None and params.rotation_source == "planes" and \
+            result.estimated_rotation_deg is None:
+        # The thesis's fallback, not a fault: consecutive frames may share no wall.
+        notes.append(f"frame {index} ({frame.file}): no wall matched the previous "
+                     "frame's; the previous rotation plus the odometry's step used")
+    if result.pose is not None and result.pose.get("planes_constrain") is not None \
+            and not result.pose["planes_constrain"]["rotation"]:
+        notes.append(f"frame {index} ({frame.file}): the planes do not constrain the "
+                     f"pose step ({result.pose['n_walls']} walls matched); the "
+                     "odometry's step used")
+    if result.pose is not None and \
+            (result.pose.get("planes_constrain") or {}).get("walls_disagreeing"):
+        notes.append(f"frame {index} ({frame.file}): "
+                     f"{result.pose['planes_constrain']['walls_disagreeing']} matched "
+                     "walls left out of the pose step, their heading change more than "
+                     f"{params.pose.heading_tolerance_deg:g} deg from the best-supported "
+                     "wall's")
+    return notes
 
 
 def _plane_observations(results: list[FrameResult], params: PipelineParams

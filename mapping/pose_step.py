@@ -17,10 +17,10 @@ the previous heading plus the angle between the normals of one wall both frames 
   work, ch. 4), optionally refined by ICP;
 * :func:`trim_floor`: false floor beyond known walls trimmed (issue 19);
 * :func:`pose_record`: ``FrameResult.pose``;
-* :func:`closure_moves` and :func:`moved_in_map`: when a step takes its heading from an earlier
-  frame's wall (or, with a pose from planes, sees one across an odometry step), the difference
-  from the heading chained by the odometry shared by the steps since that frame whose heading
-  was the odometry's (``PoseParams.share_closure``, issue 19).
+* :func:`wall_links` and :func:`moved_in_map`: the earlier frames that share a wall with a frame
+  and the heading change each wall gives (links across the chain, ``PoseParams.map_walls``),
+  and a frame turned (and moved) where the chain's least-squares headings put it
+  (:mod:`mapping.heading_chain`, ``PoseParams.share_closure``, issue 19).
 """
 
 from __future__ import annotations
@@ -51,7 +51,6 @@ __all__ = [
     "FrameSurfaces",
     "PoseStep",
     "StepPrior",
-    "closure_moves",
     "extend_pose",
     "frame_surfaces",
     "heading_consensus",
@@ -64,6 +63,7 @@ __all__ = [
     "subsample",
     "thesis_wall_pairs",
     "trim_floor",
+    "wall_links",
 ]
 
 
@@ -346,11 +346,11 @@ class PoseStep:
         The frame the heading was taken from when it is not the previous used frame
         (``PoseParams.map_walls``: ``rotation_from="map_walls"``; ``relative`` and
         ``components`` are then in that frame's levelled frame); None otherwise.
-    closes : (StepPrior, float) or None
-        With a pose from planes and ``PoseParams.share_closure``, for a step the previous
-        frame's walls fixed: the most recent earlier frame that shares a wall with this one
-        across a step whose heading was the odometry's, and the heading that wall gives
-        (``pose["closes"]``; :func:`mapping.pipeline.map_capture` shares the difference).
+    links : list of (StepPrior, float, int)
+        With ``PoseParams.map_walls`` and ``share_closure``: every earlier used frame beyond the
+        previous one whose walls fix this frame's heading, the heading change from it they give
+        (degrees, this frame's minus that frame's) and the walls kept (:func:`wall_links`;
+        ``pose["heading_links"]``, the links of :mod:`mapping.heading_chain`).
     """
 
     rotation_deg: float
@@ -363,7 +363,7 @@ class PoseStep:
     icp: bool = False
     disagreeing: int = 0
     anchor: StepPrior | None = None
-    closes: tuple | None = None
+    links: list = dataclasses.field(default_factory=list)
 
 
 def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
@@ -385,7 +385,10 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
     takes it, the same way, from the most recent earlier used frame that shares a wall with
     it (``rotation_from="map_walls"``; :func:`step_prior` predicts the frame there from the
     previous estimate and the odometry's step); with ``rotation_source="planes"`` alone only
-    when ``PoseParams.rotation_map_walls`` is set.
+    when ``PoseParams.rotation_map_walls`` is set. With ``share_closure`` too, every earlier
+    used frame beyond the previous one whose walls fix the heading gives a link across the
+    chain (``PoseStep.links``, :func:`wall_links`), which :mod:`mapping.heading_chain` solves
+    with the steps' links.
     """
     if previous is None:
         return None
@@ -401,10 +404,8 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                 if step[0].rotation_axes_from_planes == 3:
                     found, anchor = step, earlier
                     break
-        closes = None
-        if anchor is None and found[0].rotation_axes_from_planes == 3 and \
-                params.pose.map_walls and params.pose.share_closure:
-            closes = _loop_to_close(previous, frame, floor, surfaces, params)
+        links = (wall_links(previous, frame, floor, surfaces, params)
+                 if params.pose.map_walls and params.pose.share_closure else [])
         relative, source, components, matches, dropped, refined, disagreeing = found
         reference = (anchor or prior).reference.result
         rotation = reference.rotation_deg + yaw_deg_of(relative.rotation)
@@ -413,7 +414,16 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                             @ relative.translation[:2])
         return PoseStep(rotation, "map_walls" if anchor is not None else source, translation,
                         relative, components, matches, dropped, refined, disagreeing, anchor,
-                        closes)
+                        links)
+    rotation_links = (params.rotation_source == "planes" and params.pose.map_walls
+                      and params.pose.rotation_map_walls and params.pose.share_closure)
+    if rotation_links and estimated_deg is not None:
+        # the thesis's step stands; the links across the chain join it (mapping.heading_chain)
+        links = wall_links(previous, frame, floor, surfaces, params)
+        if links:
+            return PoseStep(previous.result.rotation_deg + estimated_deg, "planes",
+                            tuple(float(v) for v in frame.translation_m),
+                            matches=list(thesis_matches or []), links=links)
     if params.rotation_source == "planes" and estimated_deg is None:
         translation = tuple(float(v) for v in frame.translation_m)
         if _heading_from_pose_planes(params):
@@ -424,38 +434,45 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                                 disagreeing=disagreeing)
         if params.pose.map_walls and params.pose.rotation_map_walls:
             planes_levelled, sizes = _thesis_planes(surfaces)
+            links = wall_links(previous, frame, floor, surfaces, params) if rotation_links else []
             for earlier in earlier_priors(previous, frame, params):
                 matches = thesis_wall_pairs(earlier, planes_levelled, sizes, surfaces, params)
                 if matches:
                     return PoseStep(earlier.reference.result.rotation_deg + matches[0].angle_deg,
-                                    "map_walls", translation, matches=matches, anchor=earlier)
+                                    "map_walls", translation, matches=matches, anchor=earlier,
+                                    links=links)
         rotation = previous.result.rotation_deg + (frame.rotation_deg
                                                    - previous.odometry.rotation_deg)
         return PoseStep(rotation, "odometry_step", translation)
     return None
 
 
-def _loop_to_close(previous: PreviousFrame, frame: FrameInput, floor: Plane,
-                   surfaces: FrameSurfaces, params: PipelineParams) -> tuple | None:
-    """For a step the previous frame's walls fixed: the most recent earlier frame beyond the
-    latest step whose heading was the odometry's that shares a wall with this frame, and the
-    heading that wall gives (:class:`PoseStep` ``closes``); None when the chain since has no
-    odometry heading or no such frame. The plane pose only (ICP does not turn the heading)."""
-    chain = [previous, *previous.earlier]
-    free = next((i for i, used in enumerate(chain)
-                 if used.result.rotation_from in ODOMETRY_HEADINGS), None)
-    if free is None or free + 1 >= len(chain):
-        return None
-    planes_only = dataclasses.replace(params, pose_source="planes")
+def wall_links(previous: PreviousFrame, frame: FrameInput, floor: Plane,
+               surfaces: FrameSurfaces, params: PipelineParams) -> list[tuple]:
+    """The earlier used frames beyond the previous one whose walls fix this frame's heading,
+    the most recent first: ``(StepPrior, heading change in degrees, walls kept)`` each, the
+    heading change this frame's heading minus that frame's (:class:`PoseStep` ``links``).
+
+    With a pose from planes, each earlier frame's walls are matched and the rotation estimated
+    as for the previous frame (:func:`_plane_step`, the plane pose alone: ICP does not turn
+    the heading), and a link is kept where the floor and a wall fix it; with
+    ``rotation_source="planes"`` alone, the thesis's wall pairs (:func:`thesis_wall_pairs`)
+    and the best pair's angle. The frame is predicted at each from the previous estimate and
+    the odometry's step (:func:`step_prior`)."""
     planes_levelled, sizes = _thesis_planes(surfaces)
-    for frames_back in range(free + 2, len(chain) + 1):
-        earlier = step_prior(previous, frame, params, frames_back)
-        step = _plane_step(earlier, floor, surfaces, planes_only, thesis_wall_pairs(
-            earlier, planes_levelled, sizes, surfaces, params))
+    planes_only = dataclasses.replace(params, pose_source="planes")
+    links = []
+    for earlier in earlier_priors(previous, frame, params):
+        pairs = thesis_wall_pairs(earlier, planes_levelled, sizes, surfaces, params)
+        if params.pose_source == "odometry":
+            if pairs:
+                links.append((earlier, float(pairs[0].angle_deg), len(pairs)))
+            continue
+        step = _plane_step(earlier, floor, surfaces, planes_only, pairs)
         if step[0].rotation_axes_from_planes == 3:
-            return earlier, float(earlier.reference.result.rotation_deg
-                                  + yaw_deg_of(step[0].rotation))
-    return None
+            links.append((earlier, float(yaw_deg_of(step[0].rotation)),
+                          len(step[3]) - step[4]))
+    return links
 
 
 def _thesis_planes(surfaces: FrameSurfaces) -> tuple[np.ndarray, np.ndarray]:
@@ -776,10 +793,13 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
                            "rotation_deg": float(frame.rotation_deg)},
               "relative_camera": {"rotation": rotation_cam.tolist(),
                                   "translation_m": [float(v) for v in translation_cam]}}
-    if step is not None and step.closes is not None:
-        record["closes"] = {"file": step.closes[0].reference.result.file,
-                            "frames_back": int(step.closes[0].frames_back),
-                            "heading_deg": float(step.closes[1])}
+    if step is not None and step.links:
+        # what the links across the chain measured (mapping.heading_chain): the pipeline adds
+        # whether each joined the chain's solve
+        record["heading_links"] = [
+            {"file": prior.reference.result.file, "frames_back": int(prior.frames_back),
+             "heading_change_deg": float(change), "walls": int(walls)}
+            for prior, change, walls in step.links]
     if relative is not None:
         # what the planes fixed of this step (issue 19): the rotation needs the floor and a
         # wall, each horizontal axis a wall across it; walls whose normals the estimate
@@ -813,73 +833,13 @@ def _anchor_record(previous: PreviousFrame, rotation_from: str, step: PoseStep |
             "walls": [[int(m.plane_a), int(m.plane_b)] for m in pairs]}
 
 
-#: ``rotation_from`` of a step whose heading change is the odometry's (the planes fixed none).
-ODOMETRY_HEADINGS = ("odometry", "odometry_step")
-
-
-def closure_moves(anchor: FrameResult, between: list[FrameResult], closing_deg: float,
-                  predicted_deg: float, chained: bool,
-                  closing_free: bool = True) -> tuple[float, int, list]:
-    """How the frames between an anchor and the frame a wall of the anchor placed move when the
-    closure is shared (``PoseParams.share_closure``, issue 19).
-
-    The frame's heading from the anchor's wall (``closing_deg``) differs from the one chained
-    by the odometry (``predicted_deg``) by the sum of the heading errors of the steps since the
-    anchor whose heading change was the odometry's (the planes fix the others); with the same
-    odometry error on every step, each of those steps, the closing one among them, takes an
-    equal share, and every frame after such a step turns by the shares before it. With a
-    chained pose (``chained``) each frame's step from the one before turns with that frame, so
-    the translations follow; else they are the odometry's and stay.
-
-    Parameters
-    ----------
-    anchor : FrameResult
-        The frame whose wall fixed the closing frame's heading.
-    between : list of FrameResult
-        The used frames after the anchor and before the closing frame, in order.
-    closing_deg, predicted_deg : float, degrees
-    chained : bool
-    closing_free : bool
-        Whether the closing step's heading was the odometry's (``rotation_from="map_walls"``:
-        it takes a share), or the previous frame's walls fixed it (``pose["closes"]``: the
-        closing frame is then the last of ``between`` and turns with the frame before it).
-
-    Returns
-    -------
-    residual_deg : float, degrees
-        ``closing_deg - predicted_deg``, wrapped to [-180, 180).
-    steps : int
-        The steps sharing it (those of ``between`` with an odometry heading,
-        ``ODOMETRY_HEADINGS``, and the closing one when ``closing_free``); with none, nothing
-        moves.
-    moves : list of (turn_deg, (2,) translation_m)
-        Per frame of ``between``: the turn added to its heading and its new translation.
-    """
-    residual = float((closing_deg - predicted_deg + 180.0) % 360.0 - 180.0)
-    free = [r.rotation_from in ODOMETRY_HEADINGS for r in between]
-    steps = sum(free) + int(closing_free)
-    if steps == 0:
-        return residual, 0, [(0.0, tuple(r.translation_m)) for r in between]
-    share = residual / steps
-    moves, turn = [], 0.0
-    old_before = np.asarray(anchor.translation_m, dtype=np.float64)
-    new_before, turn_before = old_before, 0.0
-    for result, odometry_heading in zip(between, free):
-        turn += share if odometry_heading else 0.0
-        old = np.asarray(result.translation_m, dtype=np.float64)
-        new = (new_before + rotation_z(turn_before)[:2, :2] @ (old - old_before)
-               if chained else old)
-        moves.append((turn, tuple(float(v) for v in new)))
-        old_before, new_before, turn_before = old, new, turn
-    return residual, steps, moves
-
-
 def moved_in_map(result: FrameResult, turn_deg: float, translation_m, closed_by: str
                  ) -> FrameResult:
     """``result`` turned by ``turn_deg`` about its sensor and put at ``translation_m``: its
     rotation and translation, its floor triangles, decimated mesh and artifacts in the map
-    frame; ``pose["closure"] = {"turn_deg", "file"}`` (the closing frame's) records it
-    (:func:`closure_moves`)."""
+    frame; ``pose["closure"] = {"turn_deg", "file"}`` records it, the turn summed over every
+    solve of the chain that moved it and the file of the frame whose links set off the last
+    (:mod:`mapping.heading_chain`)."""
     old = np.asarray(result.translation_m, dtype=np.float64)
     new = np.asarray(translation_m, dtype=np.float64)
     turn = rotation_z(turn_deg)

@@ -176,18 +176,21 @@ class FrameResult:
         matches, ``rotation_matches``), ``"anchor"`` (which frame's walls fixed the step's
         heading: ``{"file", "frames_back"`` (1: the previous used frame; 2 or more:
         ``rotation_from="map_walls"``), ``"walls": [[plane of that frame, plane of this
-        one], ...]`` with indices into ``planes + pose_planes`` of each, and with
-        ``PoseParams.share_closure`` and 2 or more frames back ``"closure_deg"``, the wall's
-        heading minus the one chained by the odometry, and ``"closure_steps"``, the steps that
-        shared it``}``; None where the heading is the odometry's or its step chained),
-        ``"closes"`` (with a pose from planes and ``PoseParams.share_closure``, on a step its
-        previous frame's walls fixed that also shares a wall with an earlier frame across an
-        odometry step: ``{"file", "frames_back", "heading_deg"`` (that wall's heading for this
-        frame), ``"closure_deg", "closure_steps"}``), ``"closure"`` (only on a frame a closure
-        turned: ``{"turn_deg", "file"}``, the
-        turn added to its heading, with a chained pose its translation moved with its steps,
-        and the closing frame; ``rotation_deg``, ``translation_m`` and the map hold the moved
-        pose, ``relative_camera`` and ``relative_levelled`` the step as first estimated),
+        one], ...]`` with indices into ``planes + pose_planes`` of each``}``; None where the
+        heading is the odometry's or its step chained), ``"heading_links"`` (with
+        ``PoseParams.share_closure``, :mod:`mapping.heading_chain`: every earlier used frame
+        beyond the previous one whose walls fix this frame's heading, ``[{"file",
+        "frames_back", "heading_change_deg"`` (this frame's heading minus that frame's, as the
+        walls give it), ``"walls"`` (the wall pairs kept), ``"used"`` (whether it joined the
+        chain's least-squares headings, or the gate left it out), ``"innovation_deg",
+        "sd_deg"}]`` (how far it was from the chain before it, and that misfit's standard
+        deviation); absent where there is none: the step's link is then the previous frame's
+        walls where ``rotation_from`` is theirs, else the odometry's step), ``"closure"`` (only
+        on a frame a solve of the chain turned: ``{"turn_deg", "file"}``, the turn added to
+        its heading, summed over the solves, with a chained pose its translation moved with
+        its steps, and the frame whose links set off the last; ``rotation_deg``,
+        ``translation_m`` and the map hold the moved pose, ``relative_camera`` and
+        ``relative_levelled`` the step as first estimated),
         ``"odometry": {"translation_m", "rotation_deg"}`` (the capture's, as read),
         ``"relative_levelled"`` (:meth:`mapping.pose.RelativePose.to_dict` in the previous
         frame's levelled frame, or the anchor frame's with ``rotation_from="map_walls"``, as

@@ -14,7 +14,7 @@ from kinect_model.spec import KinectSpec
 from mapping.capture_io import FrameInput
 from mapping.params import PipelineParams
 from mapping.pipeline import map_capture
-from mapping.pose_step import closure_moves, moved_in_map, step_prior
+from mapping.pose_step import moved_in_map, step_prior
 from mapping.results import FrameResult, PreviousFrame
 from scenes.io import scene_from_dict
 from sim.capture import write_capture
@@ -69,14 +69,18 @@ def test_frame_that_shares_a_wall_only_with_the_frame_two_back_takes_its_heading
     assert f1.rotation_from in ("odometry_step", "odometry") and f1.pose["anchor"] is None
     if share:
         # ... until frame 2's wall closes the loop: the 6 deg between the wall's heading and
-        # the chained one shared by the two odometry steps, so frame 1 turns back by 3
-        assert f2.pose["anchor"]["closure_deg"] == pytest.approx(-2 * DRIFT_DEG, abs=0.5)
-        assert f2.pose["anchor"]["closure_steps"] == 2
+        # the chained one go to the two odometry steps alike (the chain's least squares), so
+        # frame 1 turns back by 3
+        link, = f2.pose["heading_links"]
+        assert link["file"] == result.frames[0].file and link["frames_back"] == 2
+        assert link["used"] is True
+        assert link["innovation_deg"] == pytest.approx(-2 * DRIFT_DEG, abs=0.5)
+        assert link["sd_deg"] == pytest.approx(math.hypot(0.25, 2.0 * math.sqrt(2)))
         assert f1.pose["closure"]["file"] == f2.file
         assert f1.pose["closure"]["turn_deg"] == pytest.approx(-DRIFT_DEG, abs=0.25)
         assert _wrap(f1.rotation_deg - true[1]) == pytest.approx(0.0, abs=0.25)
     else:
-        assert "closure" not in f1.pose and "closure_deg" not in f2.pose["anchor"]
+        assert "closure" not in f1.pose and "heading_links" not in f2.pose
         assert _wrap(f1.rotation_deg - true[1]) == pytest.approx(DRIFT_DEG, abs=0.5)
     # frame 2 shares the wall x = 0 with frame 0 alone: its heading from that wall
     assert f2.rotation_from == "map_walls"
@@ -172,22 +176,6 @@ def _placed(file: str, rotation_from: str, translation_m) -> FrameResult:
                        pose={"rotation_from": rotation_from})
 
 
-@pytest.mark.parametrize("chained", [False, True])
-def test_closure_is_shared_by_the_odometry_steps_only(chained):
-    # anchor at the origin; f1's heading from the odometry's step, f2's from a wall shared with
-    # f1; the closing frame's wall says 6 deg less than the chained heading: two odometry
-    # steps (into f1 and the closing one) take -3 each, f2 turns with f1
-    anchor = _placed("a.ply", "planes", (0.0, 0.0))
-    f1, f2 = _placed("1.ply", "odometry_step", (1.0, 0.0)), _placed("2.ply", "planes", (2.0, 0.0))
-    residual, steps, moves = closure_moves(anchor, [f1, f2], 354.0, 0.0, chained)
-    assert residual == pytest.approx(-6.0) and steps == 2
-    assert [turn for turn, _ in moves] == pytest.approx([-3.0, -3.0])
-    assert moves[0][1] == pytest.approx((1.0, 0.0))
-    t = math.radians(-3.0)
-    expected = (1.0 + math.cos(t), math.sin(t)) if chained else (2.0, 0.0)
-    assert moves[1][1] == pytest.approx(expected)
-
-
 def test_moved_in_map_turns_a_frame_about_its_sensor():
     frame = _placed("1.ply", "odometry_step", (1.0, 0.0))
     moved = moved_in_map(frame, 90.0, (1.0, 1.0), "9.ply")
@@ -227,17 +215,21 @@ def test_a_step_its_walls_fix_closes_a_loop_across_an_odometry_step(loop, share)
     assert f1.rotation_from == "odometry"                           # no wall: one step's drift
     assert f2.rotation_from == "planes" and f2.pose["anchor"]["frames_back"] == 1
     if not share:
-        assert "closes" not in f2.pose
+        assert "heading_links" not in f2.pose
         assert [_wrap(f.rotation_deg - t) for f, t in zip((f1, f2), true[1:])] == \
             pytest.approx([DRIFT_DEG, DRIFT_DEG], abs=0.5)
         return
     # frame 2's wall x = 0 gives frame 0's heading back: the 3 deg of frame 1's odometry step
     # (the only one in the loop) come out of frames 1 and 2 alike
-    closes = f2.pose["closes"]
-    assert closes["file"] == f0.file and closes["frames_back"] == 2
-    assert closes["closure_steps"] == 1
-    assert closes["closure_deg"] == pytest.approx(-DRIFT_DEG, abs=0.5)
+    link, = f2.pose["heading_links"]
+    assert link["file"] == f0.file and link["frames_back"] == 2 and link["used"] is True
+    assert link["innovation_deg"] == pytest.approx(-DRIFT_DEG, abs=0.5)
     assert [_wrap(f.rotation_deg - t) for f, t in zip((f1, f2), true[1:])] == \
         pytest.approx([0.0, 0.0], abs=0.5)
-    assert f1.pose["closure"]["turn_deg"] == pytest.approx(closes["closure_deg"])
+    # the loop's misfit r by the least squares: the odometry step (sigma 2) takes
+    # r 2^2 / (2^2 + 2 x 0.25^2), each wall link (sigma 0.25) r 0.25^2 / (...): frame 1 turns
+    # by the odometry step's share, frame 2 by it and the link 1 -> 2's
+    odometry_share, wall_share = 4.0 / 4.125, 0.0625 / 4.125
+    assert f1.pose["closure"]["turn_deg"] / f2.pose["closure"]["turn_deg"] == \
+        pytest.approx(odometry_share / (odometry_share + wall_share))
     assert f2.rotation_deg - f1.rotation_deg == pytest.approx(true[2] - true[1], abs=0.5)

@@ -1,0 +1,344 @@
+"""The headings of a capture's used frames by one least-squares solve over the chain (issue 19).
+
+The pose extension measures heading changes between frames in two ways: the odometry's step
+between consecutive used frames, and the walls two frames share (the thesis's angle between
+the normals of one wall both frames see, 2.5, or the plane pose's rotation, ch. 4), between
+consecutive frames or across the chain (a wall the map already holds). Each is a *link*
+``theta_later - theta_earlier = delta_deg`` with a standard deviation ``sigma_deg``.
+
+The rule: **the headings are those that minimise the sum of the links' squared residuals, each
+divided by its variance, with the first used frame's heading fixed**; a step whose frames share
+no wall with any frame has only its odometry link and keeps the odometry's step unless a loop
+through it closes, and a chain without loops (every frame linked only to the one before) is
+the chain itself, unchanged.
+
+With the odometry's heading error independent from step to step and the same on every step,
+a loop's misfit is shared by its odometry steps equally (more to a step over skipped frames),
+the wall links taking ``sigma_walls^2 / sigma_odometry^2`` as much each. Before a wall link
+across the chain joins, :func:`link_innovation` compares it with what the links so far
+predict; one further off than ``gate`` of its standard deviations (the walls are not the same
+surface) is left out (``PoseParams.link_gate_sigma``).
+
+:class:`HeadingChain` keeps the links of a capture's used frames as they are mapped
+(:func:`mapping.pipeline.map_capture`) and turns, and with a pose from planes moves, the frames
+to the solved headings each time a frame brings links across the chain.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapping.merge import rotation_z
+from mapping.params import PipelineParams
+from mapping.pose_step import moved_in_map
+from mapping.results import FrameResult, PreviousFrame
+
+__all__ = ["HeadingChain", "HeadingLink", "link_innovation", "solve_headings"]
+
+#: What measured a link: the odometry's step, or walls both frames share.
+LINK_SOURCES = ("odometry", "walls")
+
+
+@dataclass(frozen=True)
+class HeadingLink:
+    """One measured heading change between two used frames.
+
+    Attributes
+    ----------
+    earlier, later : int
+        The frames' places among the used frames (``earlier < later``).
+    delta_deg : float, degrees
+        ``theta_later - theta_earlier`` as measured.
+    sigma_deg : float, degrees
+        Its standard deviation (> 0).
+    source : {"odometry", "walls"}
+    """
+
+    earlier: int
+    later: int
+    delta_deg: float
+    sigma_deg: float
+    source: str
+
+    def __post_init__(self) -> None:
+        for name in ("earlier", "later"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise ValueError(f"HeadingLink.{name} must be an int >= 0, got {value!r}")
+        if self.earlier >= self.later:
+            raise ValueError(f"HeadingLink.earlier must be < later, got {self.earlier!r} and "
+                             f"{self.later!r}")
+        if not math.isfinite(self.delta_deg):
+            raise ValueError(f"HeadingLink.delta_deg must be finite, got {self.delta_deg!r}")
+        if not (math.isfinite(self.sigma_deg) and self.sigma_deg > 0):
+            raise ValueError(f"HeadingLink.sigma_deg must be a finite number > 0, got "
+                             f"{self.sigma_deg!r}")
+        if self.source not in LINK_SOURCES:
+            raise ValueError(f"HeadingLink.source must be one of {LINK_SOURCES}, got "
+                             f"{self.source!r}")
+
+
+def _wrap_deg(angle):
+    return (np.asarray(angle, dtype=np.float64) + 180.0) % 360.0 - 180.0
+
+
+def _system(n_frames: int, links: list[HeadingLink], headings: np.ndarray):
+    """The weighted rows of the corrections to ``headings`` (frame 0 fixed): ``(A, b)`` with
+    ``A (m, n - 1)`` and ``b (m,)``, each row divided by its link's sigma."""
+    a = np.zeros((len(links), n_frames - 1))
+    b = np.zeros(len(links))
+    for row, link in enumerate(links):
+        if link.later >= n_frames:
+            raise ValueError(f"links[{row}].later must be < n_frames = {n_frames}, got "
+                             f"{link.later!r}")
+        if link.earlier > 0:
+            a[row, link.earlier - 1] = -1.0 / link.sigma_deg
+        a[row, link.later - 1] = 1.0 / link.sigma_deg
+        # the misfit as wrapped (the headings are unwrapped reals, a link's delta may differ
+        # by a whole turn), the system linear in the corrections
+        b[row] = _wrap_deg(link.delta_deg - (headings[link.later] - headings[link.earlier])) \
+            / link.sigma_deg
+    return a, b
+
+
+def _checked(headings, links) -> tuple[np.ndarray, list[HeadingLink]]:
+    headings = np.asarray(headings, dtype=np.float64)
+    if headings.ndim != 1 or len(headings) < 1 or not np.all(np.isfinite(headings)):
+        raise ValueError(f"headings must be a non-empty 1-d array of finite degrees, got shape "
+                         f"{headings.shape}")
+    links = list(links)
+    for k, link in enumerate(links):
+        if not isinstance(link, HeadingLink):
+            raise TypeError(f"links[{k}] must be a HeadingLink, got {type(link).__name__}")
+    linked = {link.later for link in links}
+    missing = [k for k in range(1, len(headings)) if k not in linked]
+    if missing:
+        raise ValueError(f"frame {missing[0]} has no link to an earlier frame")
+    return headings, links
+
+
+def solve_headings(headings, links) -> np.ndarray:
+    """The least-squares headings of a chain of used frames (see the module docstring).
+
+    Parameters
+    ----------
+    headings : (n,) float, degrees
+        The frames' headings so far (the first is kept; the others only set which whole turn
+        each solved heading is given in).
+    links : list of HeadingLink
+        Every frame after the first needs one to an earlier frame (its odometry step at least).
+
+    Returns
+    -------
+    (n,) float, degrees
+        ``headings[0]`` and the headings minimising ``sum ((theta_j - theta_i - delta) /
+        sigma)^2`` over the links.
+
+    Raises
+    ------
+    ValueError
+        When a frame has no link to an earlier one, or a link names a frame beyond ``n``.
+
+    Examples
+    --------
+    Two odometry steps of 10 deg (sigma 2) and a wall link from frame 0 to frame 2 of 14 deg
+    (sigma 0.2): the 6 deg misfit goes to the steps, 100 : 100 : 1 against the wall.
+
+    >>> links = [HeadingLink(0, 1, 10.0, 2.0, "odometry"),
+    ...          HeadingLink(1, 2, 10.0, 2.0, "odometry"),
+    ...          HeadingLink(0, 2, 14.0, 0.2, "walls")]
+    >>> solve_headings([0.0, 10.0, 20.0], links).round(4).tolist()
+    [0.0, 7.0149, 14.0299]
+    """
+    headings, links = _checked(headings, links)
+    if len(headings) == 1:
+        return headings.copy()
+    a, b = _system(len(headings), links, headings)
+    correction = np.linalg.lstsq(a, b, rcond=None)[0]
+    return np.concatenate([headings[:1], headings[1:] + correction])
+
+
+def link_innovation(headings, links, candidate: HeadingLink) -> tuple[float, float]:
+    """How far a new link is from what the links so far say, and that difference's standard
+    deviation.
+
+    Parameters
+    ----------
+    headings : (n,) float, degrees
+        The headings :func:`solve_headings` gives for ``links`` (``n > candidate.later``).
+    links : list of HeadingLink
+    candidate : HeadingLink
+
+    Returns
+    -------
+    innovation_deg : float, degrees
+        ``candidate.delta_deg - (theta_later - theta_earlier)``, wrapped to [-180, 180).
+    sd_deg : float, degrees
+        ``sqrt(sigma^2 + var(theta_later - theta_earlier))``, the variance from the links'
+        (the inverse of the normal equations' matrix).
+    """
+    headings, links = _checked(headings, links)
+    if not isinstance(candidate, HeadingLink):
+        raise TypeError(f"candidate must be a HeadingLink, got {type(candidate).__name__}")
+    if candidate.later >= len(headings):
+        raise ValueError(f"candidate.later must be < {len(headings)}, got {candidate.later!r}")
+    a, _ = _system(len(headings), links, headings)
+    covariance = np.linalg.inv(a.T @ a)
+    e = np.zeros(len(headings) - 1)
+    if candidate.earlier > 0:
+        e[candidate.earlier - 1] = -1.0
+    e[candidate.later - 1] = 1.0
+    innovation = float(_wrap_deg(candidate.delta_deg - (headings[candidate.later]
+                                                        - headings[candidate.earlier])))
+    return innovation, math.sqrt(candidate.sigma_deg ** 2 + float(e @ covariance @ e))
+
+
+#: ``rotation_from`` of a step whose heading change the walls of its two frames measured.
+WALL_HEADINGS = ("planes", "pose_planes", "icp")
+
+#: Turns smaller than this (degrees) are rounding, not moves: the frame stays as it was.
+_NO_TURN_DEG = 1e-9
+
+
+class HeadingChain:
+    """The heading links of a capture's used frames so far, solved by least squares over the
+    chain whenever a frame brings links across it (see the module docstring).
+
+    Parameters
+    ----------
+    params : PipelineParams
+        ``PoseParams.odometry_heading_sigma_deg``, ``wall_heading_sigma_deg`` and
+        ``link_gate_sigma``; with ``pose_source`` planes or icp the frames' translations are
+        chained and move with the headings, else they are the odometry's and stay.
+    """
+
+    def __init__(self, params: PipelineParams) -> None:
+        if not isinstance(params, PipelineParams):
+            raise TypeError(f"params must be a PipelineParams, got {type(params).__name__}")
+        self.params = params
+        self.headings: list[float] = []
+        self.links: list[HeadingLink] = []
+        self._readings: list = []          # per used frame, its capture reading
+        self._indices: list[int] = []      # ... and its place in the capture
+
+    def step_link(self, index: int, frame, result: FrameResult) -> HeadingLink:
+        """The link of a new used frame to the one before it: the walls' heading change where
+        the walls of the two frames fixed the step (``rotation_from`` in ``WALL_HEADINGS``),
+        else the odometry's, its sigma growing with the capture steps it spans."""
+        p, pose = len(self.headings), self.params.pose
+        if result.rotation_from in WALL_HEADINGS:
+            return HeadingLink(p - 1, p, float(result.rotation_deg - self.headings[-1]),
+                               pose.wall_heading_sigma_deg, "walls")
+        steps = index - self._indices[-1]
+        return HeadingLink(p - 1, p, float(frame.rotation_deg - self._readings[-1].rotation_deg),
+                           pose.odometry_heading_sigma_deg * math.sqrt(steps), "odometry")
+
+    def add(self, index: int, frame, result: FrameResult, previous: PreviousFrame | None,
+            unremoved: list, notes: list) -> tuple[PreviousFrame | None, FrameResult]:
+        """Link a new used frame (before its common points are removed) and, when its walls
+        link it across the chain (``result.pose["heading_links"]``), solve the chain and move
+        the frames.
+
+        Parameters
+        ----------
+        index : int
+            The frame's place in the capture.
+        frame : mapping.capture_io.FrameInput
+        result : FrameResult
+        previous : PreviousFrame or None
+            The previous used frame (its ``earlier`` the ones before).
+        unremoved : list of (int, FrameResult)
+            The used frames so far before 2.8, in order; the moved ones are replaced in place.
+        notes : list of str
+            A link the gate leaves out is noted here.
+
+        Returns
+        -------
+        previous : PreviousFrame or None
+            With the moved frames' results.
+        result : FrameResult
+            The frame, turned and moved to its solved heading; ``pose["heading_links"][k]``
+            gains ``used``, ``innovation_deg`` and ``sd_deg``.
+        """
+        if not self.headings:
+            self._append(index, frame, result)
+            return previous, result
+        p, pose = len(self.headings), self.params.pose
+        records = [dict(r) for r in (result.pose or {}).get("heading_links") or []]
+        self.links.append(self.step_link(index, frame, result))
+        self._append(index, frame, result)
+        if not records:
+            return previous, result
+        solved = solve_headings(self.headings, self.links)
+        for record in records:
+            link = HeadingLink(p - record["frames_back"], p, record["heading_change_deg"],
+                               pose.wall_heading_sigma_deg, "walls")
+            innovation, sd = link_innovation(solved, self.links, link)
+            used = abs(innovation) <= pose.link_gate_sigma * sd
+            record.update(used=bool(used), innovation_deg=innovation, sd_deg=sd)
+            if used:
+                self.links.append(link)
+                solved = solve_headings(solved, self.links)
+            else:
+                notes.append(f"frame {index} ({frame.file}): the walls shared with "
+                             f"{record['file']} ({record['frames_back']} used frames back) "
+                             f"left out of the chain's headings: {innovation:+.2f} deg from "
+                             f"the chain's, more than {pose.link_gate_sigma:g} x its "
+                             f"{sd:.2f} deg")
+        result = dataclasses.replace(result, pose={**result.pose, "heading_links": records})
+        turns = solved - np.asarray(self.headings)
+        turns[np.abs(turns) < _NO_TURN_DEG] = 0.0
+        if not turns.any():
+            return previous, result
+        frames = [before for _, before in unremoved] + [result]
+        moved = self._moved(frames, turns, frame.file)
+        for q, new in enumerate(moved[:-1]):
+            if new is not frames[q]:
+                unremoved[q] = (unremoved[q][0], new)
+        self.headings = [float(r.rotation_deg) for r in moved]
+        by_file = {new.file: new for q, new in enumerate(moved[:-1]) if new is not frames[q]}
+
+        def refreshed(earlier: PreviousFrame) -> PreviousFrame:
+            return dataclasses.replace(earlier, result=by_file.get(earlier.result.file,
+                                                                   earlier.result))
+        previous = dataclasses.replace(refreshed(previous),
+                                       earlier=tuple(refreshed(e) for e in previous.earlier))
+        return previous, moved[-1]
+
+    def _append(self, index: int, frame, result: FrameResult) -> None:
+        self.headings.append(float(result.rotation_deg))
+        self._readings.append(frame)
+        self._indices.append(index)
+
+    def _moved(self, frames: list[FrameResult], turns: np.ndarray, closed_by: str
+               ) -> list[FrameResult]:
+        """The frames turned by ``turns`` about their sensors; with a chained pose each frame's
+        step from the frame it was placed from (the one before, or for
+        ``rotation_from="map_walls"`` the anchor) turns with that frame, so the translations
+        follow (a frame neither turned nor shifted is returned as it is)."""
+        chained = self.params.pose_source != "odometry"
+        out, shifts = [], np.zeros((len(frames), 2))
+        for q, result in enumerate(frames):
+            old = np.asarray(result.translation_m, dtype=np.float64)
+            r = q - _placed_from(result)
+            if chained and q > 0 and (turns[r] or shifts[r].any()):
+                step = old - np.asarray(frames[r].translation_m, dtype=np.float64)
+                shifts[q] = shifts[r] + (rotation_z(turns[r])[:2, :2] - np.eye(2)) @ step
+            if turns[q] or shifts[q].any():
+                out.append(moved_in_map(result, float(turns[q]), tuple(old + shifts[q]),
+                                        closed_by))
+            else:
+                out.append(result)
+        return out
+
+
+def _placed_from(result: FrameResult) -> int:
+    """How many used frames back the frame a result's translation was chained from is: its
+    anchor's for ``rotation_from="map_walls"``, else 1."""
+    if result.rotation_from == "map_walls" and (result.pose or {}).get("anchor"):
+        return int(result.pose["anchor"]["frames_back"])
+    return 1

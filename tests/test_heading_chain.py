@@ -1,0 +1,149 @@
+"""The headings of the used frames by one least-squares solve over the chain (issue 19,
+mapping.heading_chain): known answers worked out by hand."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mapping.capture_io import FrameInput
+from mapping.heading_chain import HeadingChain, HeadingLink, link_innovation, solve_headings
+from mapping.params import PipelineParams
+from mapping.results import FrameResult, PreviousFrame
+
+H = 0.64
+
+
+def test_two_closures_through_one_odometry_step_are_solved_together():
+    # 4 frames: the odometry's step 0 -> 1 (sigma 2), the walls' 1 -> 2 and 2 -> 3 (sigma 1)
+    # and two closures through the odometry step, walls 0 -> 2 and 0 -> 3 (sigma 1). The
+    # normal equations, by hand (x0 = 0):
+    #   x1:  (x1 - 10) / 4 - (x2 - x1 - 20)                   = 0  ->  1.25 x1 - x2 = -17.5
+    #   x2:  (x2 - x1 - 20) - (x3 - x2 - 30) + (x2 - 26)      = 0  ->  -x1 + 3 x2 - x3 = 16
+    #   x3:  (x3 - x2 - 30) + (x3 - 58)                       = 0  ->  -x2 + 2 x3 = 88
+    # so x2 = 460/17, x1 = 130/17, x3 = 978/17 (the last closure alone would give x3 = 58 and
+    # the first x2 = 26: neither wins, both pull)
+    links = [HeadingLink(0, 1, 10.0, 2.0, "odometry"), HeadingLink(1, 2, 20.0, 1.0, "walls"),
+             HeadingLink(2, 3, 30.0, 1.0, "walls"), HeadingLink(0, 2, 26.0, 1.0, "walls"),
+             HeadingLink(0, 3, 58.0, 1.0, "walls")]
+    solved = solve_headings([0.0, 10.0, 30.0, 60.0], links)
+    assert solved == pytest.approx([0.0, 130 / 17, 460 / 17, 978 / 17], abs=1e-9)
+    # the starting headings only pick the whole turn: a link given 360 deg off is the same
+    wrapped = links[:4] + [HeadingLink(0, 3, 58.0 - 360.0, 1.0, "walls")]
+    assert solve_headings([0.0, 10.0, 30.0, 60.0], wrapped) == pytest.approx(solved, abs=1e-9)
+
+
+def test_a_chain_without_loops_is_the_chain():
+    links = [HeadingLink(0, 1, 10.0, 2.0, "odometry"), HeadingLink(1, 2, -4.5, 0.25, "walls"),
+             HeadingLink(2, 3, 1.25, 2.0, "odometry")]
+    solved = solve_headings([3.0, 0.0, 0.0, 0.0], links)
+    assert solved == pytest.approx([3.0, 13.0, 8.5, 9.75], abs=1e-12)
+    assert solve_headings([7.0], []) == pytest.approx([7.0])
+
+
+def test_link_innovation_is_the_misfit_over_its_standard_deviation():
+    # the chain 0 -> 1 (sigma 2), 1 -> 2 (sigma 1) puts frame 2 at 30 with variance 4 + 1; a
+    # link 0 -> 2 of 26 (sigma 1) is 4 deg off with sd sqrt(1 + 5)
+    links = [HeadingLink(0, 1, 10.0, 2.0, "odometry"), HeadingLink(1, 2, 20.0, 1.0, "walls")]
+    headings = solve_headings([0.0, 0.0, 0.0], links)
+    innovation, sd = link_innovation(headings, links, HeadingLink(0, 2, 26.0, 1.0, "walls"))
+    assert innovation == pytest.approx(-4.0) and sd == pytest.approx(math.sqrt(6.0))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"earlier": 2, "later": 2}, "earlier must be < later"),
+    ({"earlier": -1}, "earlier must be an int"),
+    ({"sigma_deg": 0.0}, "sigma_deg"),
+    ({"delta_deg": math.nan}, "delta_deg"),
+    ({"source": "icp"}, "source"),
+])
+def test_bad_links_are_refused(kwargs, match):
+    link = {"earlier": 0, "later": 1, "delta_deg": 1.0, "sigma_deg": 1.0, "source": "walls"}
+    with pytest.raises(ValueError, match=match):
+        HeadingLink(**{**link, **kwargs})
+
+
+def test_a_frame_without_a_link_is_refused():
+    with pytest.raises(ValueError, match="frame 2 has no link"):
+        solve_headings([0.0, 1.0, 2.0], [HeadingLink(0, 1, 1.0, 1.0, "odometry")])
+    with pytest.raises(ValueError, match=r"links\[0\].later must be < n_frames"):
+        solve_headings([0.0, 1.0], [HeadingLink(0, 1, 1.0, 1.0, "odometry"),
+                                    HeadingLink(0, 2, 1.0, 1.0, "odometry")][::-1])
+
+
+def _frame(k: int, rotation_from: str, links=None) -> tuple[FrameInput, FrameResult]:
+    """Frame k 1 m along x of frame k - 1, heading 0, one floor triangle 1 m ahead."""
+    triangle = np.array([[[k + 1.0, 0.0, -H], [k + 1.0, 1.0, -H], [k + 2.0, 0.0, -H]]])
+    pose = {"rotation_from": rotation_from, "anchor": None}
+    if links:
+        pose["heading_links"] = links
+    result = FrameResult(file=f"{k}.ply", n_vertices=0, n_faces=0, n_faces_decimated=0,
+                         planes=[], floor_plane=[0.0, 1.0, 0.0, H], n_floor_faces=1,
+                         sensor_height_m=H, rotation_deg=0.0, estimated_rotation_deg=None,
+                         translation_m=[float(k), 0.0], skipped=None, timings_s={},
+                         rotation_from=rotation_from, floor_triangles_map=triangle,
+                         pose=pose if k else None)
+    reading = FrameInput(file=result.file, path=Path(result.file), translation_m=(k, 0.0),
+                         rotation_deg=0.0)
+    return reading, result
+
+
+def _run(change_deg: float, pose_source: str = "planes"):
+    chain = HeadingChain(PipelineParams(pose_source=pose_source))
+    previous, unremoved, notes = None, [], []
+    link = {"file": "0.ply", "frames_back": 2, "heading_change_deg": change_deg, "walls": 1}
+    for k, rotation_from, links in [(0, "odometry", None), (1, "odometry", None),
+                                    (2, "planes", [link])]:
+        reading, result = _frame(k, rotation_from, links)
+        previous, result = chain.add(k, reading, result, previous, unremoved, notes)
+        unremoved.append((k, result))
+        earlier = () if previous is None else (previous,) + previous.earlier
+        previous = PreviousFrame(result, reading, np.ones(0, bool), np.ones(0, bool),
+                                 earlier=tuple(PreviousFrame(e.result, e.odometry, e.walls,
+                                                             e.anchors) for e in earlier))
+    return [r for _, r in unremoved], previous, notes
+
+
+@pytest.mark.parametrize("pose_source", ["planes", "odometry"])
+def test_heading_chain_turns_and_moves_the_frames_to_the_solved_headings(pose_source):
+    # the odometry step 0 -> 1 (sigma 2 deg), the walls' 1 -> 2 (0 deg, sigma 0.25) and a wall
+    # of frame 0 seen by frame 2 that says -3 deg (sigma 0.25): the misfit -3 goes to the
+    # links in proportion to their variances, 4 : 0.0625 : 0.0625
+    frames, previous, notes = _run(-3.0, pose_source)
+    turn_1, turn_2 = -3.0 * 4.0 / 4.125, -3.0 * 4.0625 / 4.125
+    assert [f.rotation_deg for f in frames] == pytest.approx([0.0, turn_1, turn_2])
+    assert frames[0].pose is None and frames[1].pose["closure"] == {
+        "turn_deg": pytest.approx(turn_1), "file": "2.ply"}
+    link, = frames[2].pose["heading_links"]
+    assert link["used"] is True and link["innovation_deg"] == pytest.approx(-3.0)
+    assert link["sd_deg"] == pytest.approx(math.sqrt(0.0625 + 4.0 + 0.0625))
+    assert notes == []
+    # with a chained pose frame 2's 1 m step from frame 1 turns with frame 1; else the
+    # odometry's translations stay
+    t = math.radians(turn_1)
+    expected = (1.0 + math.cos(t), math.sin(t)) if pose_source == "planes" else (2.0, 0.0)
+    assert frames[1].translation_m == pytest.approx([1.0, 0.0])
+    assert frames[2].translation_m == pytest.approx(expected)
+    # each frame's floor turns about its sensor: frame 1's triangle corner 1 m ahead of it
+    assert frames[1].floor_triangles_map[0, 0, :2] == pytest.approx(
+        [1.0 + math.cos(t), math.sin(t)])
+    assert previous.result is frames[2] and previous.earlier[0].result is frames[1]
+
+
+def test_a_link_far_off_the_chain_is_left_out_and_noted():
+    # 8 deg against the chain's sd sqrt(4.125) = 2.03: more than 3 sds, not the same wall
+    frames, _, notes = _run(-8.0)
+    assert [f.rotation_deg for f in frames] == [0.0, 0.0, 0.0]
+    link, = frames[2].pose["heading_links"]
+    assert link["used"] is False and link["innovation_deg"] == pytest.approx(-8.0)
+    assert "closure" not in frames[1].pose
+    assert len(notes) == 1 and "frame 2 (2.ply)" in notes[0] and "0.ply" in notes[0]
+
+
+def test_pose_params_check_the_chain_settings():
+    for name in ("odometry_heading_sigma_deg", "wall_heading_sigma_deg", "link_gate_sigma"):
+        with pytest.raises(ValueError, match=name):
+            PipelineParams.from_dict({"pose": {name: 0.0}})
