@@ -34,10 +34,11 @@ import numpy as np
 
 from mapping.merge import rotation_z
 from mapping.params import PipelineParams
-from mapping.pose_step import moved_in_map
+from mapping.pose_step import moved_in_map, odometry_step
 from mapping.results import FrameResult, PreviousFrame
 
-__all__ = ["HeadingChain", "HeadingLink", "link_innovation", "solve_headings"]
+__all__ = ["HeadingChain", "HeadingLink", "TranslationLink", "link_innovation", "solve_headings",
+           "solve_translations", "translation_innovation"]
 
 #: What measured a link: the odometry's step, or walls both frames share.
 LINK_SOURCES = ("odometry", "walls")
@@ -65,21 +66,26 @@ class HeadingLink:
     source: str
 
     def __post_init__(self) -> None:
-        for name in ("earlier", "later"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ValueError(f"HeadingLink.{name} must be an int >= 0, got {value!r}")
-        if self.earlier >= self.later:
-            raise ValueError(f"HeadingLink.earlier must be < later, got {self.earlier!r} and "
-                             f"{self.later!r}")
-        if not math.isfinite(self.delta_deg):
-            raise ValueError(f"HeadingLink.delta_deg must be finite, got {self.delta_deg!r}")
-        if not (math.isfinite(self.sigma_deg) and self.sigma_deg > 0):
-            raise ValueError(f"HeadingLink.sigma_deg must be a finite number > 0, got "
-                             f"{self.sigma_deg!r}")
-        if self.source not in LINK_SOURCES:
-            raise ValueError(f"HeadingLink.source must be one of {LINK_SOURCES}, got "
-                             f"{self.source!r}")
+        _check_link(self, "delta_deg", "sigma_deg")
+
+
+def _check_link(link, value_name: str, sigma_name: str) -> None:
+    """The checks a :class:`HeadingLink` and a :class:`TranslationLink` share."""
+    kind = type(link).__name__
+    for name in ("earlier", "later"):
+        value = getattr(link, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"{kind}.{name} must be an int >= 0, got {value!r}")
+    if link.earlier >= link.later:
+        raise ValueError(f"{kind}.earlier must be < later, got {link.earlier!r} and "
+                         f"{link.later!r}")
+    value, sigma = getattr(link, value_name), getattr(link, sigma_name)
+    if not math.isfinite(value):
+        raise ValueError(f"{kind}.{value_name} must be finite, got {value!r}")
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"{kind}.{sigma_name} must be a finite number > 0, got {sigma!r}")
+    if link.source not in LINK_SOURCES:
+        raise ValueError(f"{kind}.source must be one of {LINK_SOURCES}, got {link.source!r}")
 
 
 def _wrap_deg(angle):
@@ -197,23 +203,141 @@ def link_innovation(headings, links, candidate: HeadingLink) -> tuple[float, flo
     return innovation, math.sqrt(candidate.sigma_deg ** 2 + float(e @ covariance @ e))
 
 
+@dataclass(frozen=True)
+class TranslationLink:
+    """One measured component of the translation between two used frames.
+
+    Attributes
+    ----------
+    earlier, later : int
+        The frames' places among the used frames (``earlier < later``).
+    direction : (2,) tuple of float
+        A unit direction in ``earlier``'s levelled frame.
+    offset_m : float, metres
+        ``direction . R(-theta_earlier) (t_later - t_earlier)`` as measured.
+    sigma_m : float, metres
+        Its standard deviation (> 0).
+    source : {"odometry", "walls"}
+    """
+
+    earlier: int
+    later: int
+    direction: tuple
+    offset_m: float
+    sigma_m: float
+    source: str
+
+    def __post_init__(self) -> None:
+        _check_link(self, "offset_m", "sigma_m")
+        d = np.asarray(self.direction, dtype=np.float64)
+        if d.shape != (2,) or not np.all(np.isfinite(d)) or abs(np.linalg.norm(d) - 1) > 1e-6:
+            raise ValueError(f"TranslationLink.direction must be a unit (dx, dy), got "
+                             f"{self.direction!r}")
+
+
+def solve_translations(headings, translations, links) -> np.ndarray:
+    """The least-squares translations of a chain of used frames given their headings.
+
+    Parameters
+    ----------
+    headings : (n,) float, degrees
+        The frames' headings (solved first, :func:`solve_headings`): each link's direction
+        turns into the map frame with its earlier frame's.
+    translations : (n, 2) float, metres
+        The first is kept.
+    links : list of TranslationLink
+        Together they must fix both horizontal directions of every frame after the first.
+
+    Returns
+    -------
+    (n, 2) float, metres
+        ``translations[0]`` and the translations minimising ``sum ((u_i . (t_j - t_i) -
+        offset) / sigma)^2``, ``u_i`` the direction turned by ``theta_i``.
+
+    Raises
+    ------
+    ValueError
+        When the links leave a frame's translation open.
+    """
+    headings, translations = _checked_translations(headings, translations)
+    n = len(headings)
+    if n == 1:
+        return translations.copy()
+    a, b = _translation_system(headings, translations, links)
+    if np.linalg.matrix_rank(a) < 2 * (n - 1):
+        raise ValueError("the links leave a frame's translation open")
+    solved = np.linalg.lstsq(a, b, rcond=None)[0].reshape(n - 1, 2)
+    return np.concatenate([translations[:1], solved])
+
+
+def translation_innovation(headings, translations, links, candidate: TranslationLink
+                           ) -> tuple[float, float]:
+    """:func:`link_innovation` for a translation link: how far ``candidate`` is from the
+    ``translations`` the ``links`` give (metres), and that misfit's standard deviation."""
+    headings, translations = _checked_translations(headings, translations)
+    a, _ = _translation_system(headings, translations, list(links))
+    row, _ = _translation_system(headings, translations, [candidate])
+    covariance = np.linalg.inv(a.T @ a)
+    e = row[0] * candidate.sigma_m
+    u = e[2 * (candidate.later - 1):2 * candidate.later]
+    predicted = u @ (translations[candidate.later] - translations[candidate.earlier])
+    return (float(candidate.offset_m - predicted),
+            math.sqrt(candidate.sigma_m ** 2 + float(e @ covariance @ e)))
+
+
+def _checked_translations(headings, translations) -> tuple[np.ndarray, np.ndarray]:
+    headings = np.asarray(headings, dtype=np.float64)
+    translations = np.asarray(translations, dtype=np.float64)
+    n = len(headings)
+    if translations.shape != (n, 2) or not np.all(np.isfinite(translations)):
+        raise ValueError(f"translations must be finite ({n}, 2) metres, got shape "
+                         f"{translations.shape}")
+    return headings, translations
+
+
+def _translation_system(headings: np.ndarray, translations: np.ndarray, links: list):
+    """The weighted rows of the translations after the first: ``(A (m, 2 (n - 1)), b (m,))``."""
+    n = len(headings)
+    a = np.zeros((len(links), 2 * (n - 1)))
+    b = np.zeros(len(links))
+    for row, link in enumerate(links):
+        if not isinstance(link, TranslationLink):
+            raise TypeError(f"links[{row}] must be a TranslationLink, got "
+                            f"{type(link).__name__}")
+        if link.later >= n:
+            raise ValueError(f"links[{row}].later must be < {n}, got {link.later!r}")
+        u = rotation_z(headings[link.earlier])[:2, :2] @ np.asarray(link.direction) / link.sigma_m
+        a[row, 2 * (link.later - 1):2 * link.later] = u
+        if link.earlier > 0:
+            a[row, 2 * (link.earlier - 1):2 * link.earlier] = -u
+        b[row] = link.offset_m / link.sigma_m + (u @ translations[0] if link.earlier == 0
+                                                 else 0.0)
+    return a, b
+
+
 #: ``rotation_from`` of a step whose heading change the walls of its two frames measured.
 WALL_HEADINGS = ("planes", "pose_planes", "icp")
 
-#: Turns smaller than this (degrees) are rounding, not moves: the frame stays as it was.
+#: Turns (degrees) and shifts (metres) smaller than these are rounding, not moves: the frame
+#: stays as it was.
 _NO_TURN_DEG = 1e-9
+_NO_SHIFT_M = 1e-9
 
 
 class HeadingChain:
-    """The heading links of a capture's used frames so far, solved by least squares over the
-    chain whenever a frame brings links across it (see the module docstring).
+    """The heading (and with a chained pose, translation) links of a capture's used frames
+    so far, solved by least squares over the chain whenever a frame brings links across it
+    (see the module docstring).
 
     Parameters
     ----------
     params : PipelineParams
-        ``PoseParams.odometry_heading_sigma_deg``, ``wall_heading_sigma_deg`` and
+        ``PoseParams.odometry_heading_sigma_deg``, ``wall_heading_sigma_deg``,
         ``link_gate_sigma``; with ``pose_source`` planes or icp the frames' translations are
-        chained and move with the headings, else they are the odometry's and stay.
+        chained and, with ``PoseParams.chain_translations``, solved the same way after the
+        headings (``odometry_translation_sigma_m``, ``wall_offset_sigma_m``), else they move
+        with their steps as the headings turn them; with the odometry's translations
+        (``rotation_source="planes"`` alone) they stay.
     """
 
     def __init__(self, params: PipelineParams) -> None:
@@ -222,8 +346,14 @@ class HeadingChain:
         self.params = params
         self.headings: list[float] = []
         self.links: list[HeadingLink] = []
+        self.translations: list[tuple] = []
+        self.translation_links: list[TranslationLink] = []
         self._readings: list = []          # per used frame, its capture reading
         self._indices: list[int] = []      # ... and its place in the capture
+
+    @property
+    def _solves_translations(self) -> bool:
+        return self.params.pose_source != "odometry" and self.params.pose.chain_translations
 
     def step_link(self, index: int, frame, result: FrameResult) -> HeadingLink:
         """The link of a new used frame to the one before it: the walls' heading change where
@@ -236,6 +366,39 @@ class HeadingChain:
         steps = index - self._indices[-1]
         return HeadingLink(p - 1, p, float(frame.rotation_deg - self._readings[-1].rotation_deg),
                            pose.odometry_heading_sigma_deg * math.sqrt(steps), "odometry")
+
+    def step_translation_links(self, index: int, frame, result: FrameResult
+                               ) -> list[TranslationLink]:
+        """The translation links of a new used frame's step: the directions its walls fixed
+        (``pose["translation_components"]`` from ``"walls"`` or ``"wall_ends"``, from the frame
+        it was placed from), the odometry's step from the frame before for the others (both
+        directions for ``rotation_from="map_walls"``, whose other directions were predicted
+        from it), its sigma growing with the capture steps it spans."""
+        p, pose = len(self.headings), self.params.pose
+        record = result.pose or {}
+        relative = np.asarray((record.get("relative_levelled") or {}).get(
+            "translation_m", [0.0, 0.0, 0.0]), dtype=np.float64)[:2]
+        reference = p - _placed_from(result)
+        steps = index - self._indices[-1]
+        odometry = odometry_step(self._readings[-1], frame)[1][:2]
+        sigma = pose.odometry_translation_sigma_m * math.sqrt(steps)
+        links = []
+        for component in record.get("translation_components") or []:
+            direction = np.asarray(component["direction"], dtype=np.float64)
+            if abs(direction[2]) > 0.5:                 # the floor's: the vertical
+                continue
+            d = tuple(float(v) for v in direction[:2])
+            if component["from"] in ("walls", "wall_ends"):
+                links.append(TranslationLink(reference, p, d, float(np.dot(d, relative)),
+                                             pose.wall_offset_sigma_m, "walls"))
+            elif reference == p - 1:
+                # the odometry's step there (or ICP's refinement of it), as the step used it
+                links.append(TranslationLink(p - 1, p, d, float(np.dot(d, relative)), sigma,
+                                             "odometry"))
+        if reference != p - 1 or not links:
+            links += [TranslationLink(p - 1, p, d, float(np.dot(d, odometry)), sigma,
+                                      "odometry") for d in ((1.0, 0.0), (0.0, 1.0))]
+        return links
 
     def add(self, index: int, frame, result: FrameResult, previous: PreviousFrame | None,
             unremoved: list, notes: list) -> tuple[PreviousFrame | None, FrameResult]:
@@ -262,7 +425,9 @@ class HeadingChain:
             With the moved frames' results.
         result : FrameResult
             The frame, turned and moved to its solved heading; ``pose["heading_links"][k]``
-            gains ``used``, ``innovation_deg`` and ``sd_deg``.
+            gains ``used``, ``innovation_deg`` and ``sd_deg`` (and with
+            ``chain_translations`` its ``translation_fixed`` entries ``used``, ``innovation_m``
+            and ``sd_m``).
         """
         if not self.headings:
             self._append(index, frame, result)
@@ -270,6 +435,8 @@ class HeadingChain:
         p, pose = len(self.headings), self.params.pose
         records = [dict(r) for r in (result.pose or {}).get("heading_links") or []]
         self.links.append(self.step_link(index, frame, result))
+        if self._solves_translations:
+            self.translation_links += self.step_translation_links(index, frame, result)
         self._append(index, frame, result)
         if not records:
             return previous, result
@@ -289,17 +456,21 @@ class HeadingChain:
                              f"left out of the chain's headings: {innovation:+.2f} deg from "
                              f"the chain's, more than {pose.link_gate_sigma:g} x its "
                              f"{sd:.2f} deg")
+        translations = None
+        if self._solves_translations:
+            translations = self._solved_translations(solved, p, records)
         result = dataclasses.replace(result, pose={**result.pose, "heading_links": records})
         turns = solved - np.asarray(self.headings)
         turns[np.abs(turns) < _NO_TURN_DEG] = 0.0
-        if not turns.any():
-            return previous, result
         frames = [before for _, before in unremoved] + [result]
-        moved = self._moved(frames, turns, frame.file)
+        moved = self._moved(frames, turns, translations, frame.file)
+        if all(new is old for new, old in zip(moved, frames)):
+            return previous, result
         for q, new in enumerate(moved[:-1]):
             if new is not frames[q]:
                 unremoved[q] = (unremoved[q][0], new)
         self.headings = [float(r.rotation_deg) for r in moved]
+        self.translations = [tuple(float(v) for v in r.translation_m) for r in moved]
         by_file = {new.file: new for q, new in enumerate(moved[:-1]) if new is not frames[q]}
 
         def refreshed(earlier: PreviousFrame) -> PreviousFrame:
@@ -309,23 +480,51 @@ class HeadingChain:
                                        earlier=tuple(refreshed(e) for e in previous.earlier))
         return previous, moved[-1]
 
+    def _solved_translations(self, headings: np.ndarray, p: int, records: list[dict]
+                             ) -> np.ndarray:
+        """The chain's least-squares translations given the solved ``headings``, with the
+        directions the walls of the used links across the chain fix (each gated as the
+        headings are); ``records`` gain their entries' ``used``, ``innovation_m``, ``sd_m``."""
+        pose = self.params.pose
+        current = np.asarray(self.translations, dtype=np.float64)
+        solved = solve_translations(headings, current, self.translation_links)
+        for record in records:
+            fixed = [dict(f) for f in record.get("translation_fixed") or []]
+            for entry in fixed:
+                link = TranslationLink(p - record["frames_back"], p, tuple(entry["direction"]),
+                                       entry["offset_m"], pose.wall_offset_sigma_m, "walls")
+                innovation, sd = translation_innovation(headings, solved,
+                                                        self.translation_links, link)
+                used = record["used"] and abs(innovation) <= pose.link_gate_sigma * sd
+                entry.update(used=bool(used), innovation_m=innovation, sd_m=sd)
+                if used:
+                    self.translation_links.append(link)
+                    solved = solve_translations(headings, solved, self.translation_links)
+            record["translation_fixed"] = fixed
+        return solved
+
     def _append(self, index: int, frame, result: FrameResult) -> None:
         self.headings.append(float(result.rotation_deg))
+        self.translations.append(tuple(float(v) for v in result.translation_m))
         self._readings.append(frame)
         self._indices.append(index)
 
-    def _moved(self, frames: list[FrameResult], turns: np.ndarray, closed_by: str
-               ) -> list[FrameResult]:
-        """The frames turned by ``turns`` about their sensors; with a chained pose each frame's
-        step from the frame it was placed from (the one before, or for
-        ``rotation_from="map_walls"`` the anchor) turns with that frame, so the translations
-        follow (a frame neither turned nor shifted is returned as it is)."""
+    def _moved(self, frames: list[FrameResult], turns: np.ndarray,
+               translations: np.ndarray | None, closed_by: str) -> list[FrameResult]:
+        """The frames turned by ``turns`` about their sensors and put at ``translations``;
+        without those, with a chained pose each frame's step from the frame it was placed from
+        (the one before, or for ``rotation_from="map_walls"`` the anchor) turns with that
+        frame, so the translations follow. A frame neither turned nor moved is returned as it
+        is."""
         chained = self.params.pose_source != "odometry"
         out, shifts = [], np.zeros((len(frames), 2))
         for q, result in enumerate(frames):
             old = np.asarray(result.translation_m, dtype=np.float64)
             r = q - _placed_from(result)
-            if chained and q > 0 and (turns[r] or shifts[r].any()):
+            if translations is not None:
+                shifts[q] = translations[q] - old
+                shifts[q][np.abs(shifts[q]) < _NO_SHIFT_M] = 0.0
+            elif chained and q > 0 and (turns[r] or shifts[r].any()):
                 step = old - np.asarray(frames[r].translation_m, dtype=np.float64)
                 shifts[q] = shifts[r] + (rotation_z(turns[r])[:2, :2] - np.eye(2)) @ step
             if turns[q] or shifts[q].any():

@@ -475,6 +475,21 @@ class PoseParams:
         The heading error of a heading change the floor and a wall fix (the normals of one
         wall seen in two frames; a quarter of ``heading_tolerance_deg``, the widest two walls
         may disagree by and both be kept).
+    chain_links : {"all", "loops"}
+        Which earlier frames sharing a wall link a frame across the chain: every one, or
+        only those beyond the latest step whose heading change was the odometry's (where the
+        walls between do not fix it already).
+    chain_translations : bool
+        With a pose from planes (``pose_source`` planes or icp) and ``share_closure``: after
+        the headings, the used frames' translations are solved the same way, the odometry's
+        step in the directions no wall of a step fixes (``odometry_translation_sigma_m``) and
+        the directions walls fix, between consecutive frames and across the chain
+        (``wall_offset_sigma_m``); off, each frame's step turns with the frame it starts from.
+    odometry_translation_sigma_m : float, metres
+        The odometry's translation error per capture step and axis (``--odometry-noise``'s
+        5 cm).
+    wall_offset_sigma_m : float, metres
+        The error of a step's length across a wall both frames see (the two planes' offsets).
     link_gate_sigma : float
         A link across the chain further from what the links before it say than this many of
         its standard deviations is left out of the solve (``pose["heading_links"][k]["used"]``
@@ -506,6 +521,10 @@ class PoseParams:
     odometry_heading_sigma_deg: float = 2.0
     wall_heading_sigma_deg: float = 0.25
     link_gate_sigma: float = 3.0
+    chain_links: str = "all"
+    chain_translations: bool = True
+    odometry_translation_sigma_m: float = 0.05
+    wall_offset_sigma_m: float = 0.02
 
     def __post_init__(self) -> None:
         _check_range(self, "min_angle_deg", 1.0, 89.0)
@@ -534,6 +553,11 @@ class PoseParams:
         _check_positive(self, "odometry_heading_sigma_deg")
         _check_positive(self, "wall_heading_sigma_deg")
         _check_positive(self, "link_gate_sigma")
+        _check_choice(self, "chain_links", ("all", "loops"))
+        if not isinstance(self.chain_translations, bool):
+            _fail(self, "chain_translations", "a bool", self.chain_translations)
+        _check_positive(self, "odometry_translation_sigma_m")
+        _check_positive(self, "wall_offset_sigma_m")
         if not isinstance(self.rotation_map_walls, bool):
             _fail(self, "rotation_map_walls", "a bool", self.rotation_map_walls)
 

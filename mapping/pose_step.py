@@ -346,10 +346,11 @@ class PoseStep:
         The frame the heading was taken from when it is not the previous used frame
         (``PoseParams.map_walls``: ``rotation_from="map_walls"``; ``relative`` and
         ``components`` are then in that frame's levelled frame); None otherwise.
-    links : list of (StepPrior, float, int)
+    links : list of (StepPrior, float, int, list)
         With ``PoseParams.map_walls`` and ``share_closure``: every earlier used frame beyond the
         previous one whose walls fix this frame's heading, the heading change from it they give
-        (degrees, this frame's minus that frame's) and the walls kept (:func:`wall_links`;
+        (degrees, this frame's minus that frame's), the walls kept and the translation's
+        directions they fix with the step along each (:func:`wall_links`;
         ``pose["heading_links"]``, the links of :mod:`mapping.heading_chain`).
     """
 
@@ -404,7 +405,8 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                 if step[0].rotation_axes_from_planes == 3:
                     found, anchor = step, earlier
                     break
-        links = (wall_links(previous, frame, floor, surfaces, params)
+        links = (wall_links(previous, frame, floor, surfaces, params,
+                            anchor is None and found[0].rotation_axes_from_planes == 3)
                  if params.pose.map_walls and params.pose.share_closure else [])
         relative, source, components, matches, dropped, refined, disagreeing = found
         reference = (anchor or prior).reference.result
@@ -434,7 +436,8 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
                                 disagreeing=disagreeing)
         if params.pose.map_walls and params.pose.rotation_map_walls:
             planes_levelled, sizes = _thesis_planes(surfaces)
-            links = wall_links(previous, frame, floor, surfaces, params) if rotation_links else []
+            links = wall_links(previous, frame, floor, surfaces, params, False) \
+                if rotation_links else []
             for earlier in earlier_priors(previous, frame, params):
                 matches = thesis_wall_pairs(earlier, planes_levelled, sizes, surfaces, params)
                 if matches:
@@ -448,31 +451,56 @@ def extend_pose(previous: PreviousFrame | None, frame: FrameInput, floor: Plane,
 
 
 def wall_links(previous: PreviousFrame, frame: FrameInput, floor: Plane,
-               surfaces: FrameSurfaces, params: PipelineParams) -> list[tuple]:
+               surfaces: FrameSurfaces, params: PipelineParams,
+               step_fixed: bool = True) -> list[tuple]:
     """The earlier used frames beyond the previous one whose walls fix this frame's heading,
-    the most recent first: ``(StepPrior, heading change in degrees, walls kept)`` each, the
-    heading change this frame's heading minus that frame's (:class:`PoseStep` ``links``).
+    the most recent first: ``(StepPrior, heading change in degrees, walls kept, fixed)`` each,
+    the heading change this frame's heading minus that frame's, ``fixed`` the horizontal
+    directions of the translation from that frame the walls fix, ``[((dx, dy), metres)]`` in
+    its levelled frame (empty with ``rotation_source="planes"`` alone; :class:`PoseStep`
+    ``links``).
 
     With a pose from planes, each earlier frame's walls are matched and the rotation estimated
     as for the previous frame (:func:`_plane_step`, the plane pose alone: ICP does not turn
     the heading), and a link is kept where the floor and a wall fix it; with
     ``rotation_source="planes"`` alone, the thesis's wall pairs (:func:`thesis_wall_pairs`)
     and the best pair's angle. The frame is predicted at each from the previous estimate and
-    the odometry's step (:func:`step_prior`)."""
+    the odometry's step (:func:`step_prior`). With ``PoseParams.chain_links="loops"`` and
+    ``step_fixed`` (the previous frame's walls fixed this step), only the frames beyond the
+    latest step whose heading change was the odometry's."""
     planes_levelled, sizes = _thesis_planes(surfaces)
     planes_only = dataclasses.replace(params, pose_source="planes")
     links = []
+    nearest = 2
+    if params.pose.chain_links == "loops" and step_fixed:
+        # only across a step whose heading change was the odometry's: the walls between fix
+        # the others already
+        chain = [previous, *previous.earlier][:-1]       # the first used frame has no step
+        free = next((i for i, used in enumerate(chain)
+                     if used.result.rotation_from not in ("planes", "pose_planes", "icp")), None)
+        if free is None:
+            return []
+        nearest = free + 2
     for earlier in earlier_priors(previous, frame, params):
+        if earlier.frames_back < nearest:
+            continue
         pairs = thesis_wall_pairs(earlier, planes_levelled, sizes, surfaces, params)
         if params.pose_source == "odometry":
             if pairs:
-                links.append((earlier, float(pairs[0].angle_deg), len(pairs)))
+                links.append((earlier, float(pairs[0].angle_deg), len(pairs), []))
             continue
         step = _plane_step(earlier, floor, surfaces, planes_only, pairs)
         if step[0].rotation_axes_from_planes == 3:
             links.append((earlier, float(yaw_deg_of(step[0].rotation)),
-                          len(step[3]) - step[4]))
+                          len(step[3]) - step[4], _wall_fixed(step[0], step[2])))
     return links
+
+
+def _wall_fixed(relative: RelativePose, components: list) -> list[tuple]:
+    """The horizontal directions of a step's translation its walls (or their ends) fixed and
+    the step's length along each: ``[((dx, dy), metres)]``, the reference's levelled frame."""
+    return [((float(d[0]), float(d[1])), float(np.dot(d[:2], relative.translation[:2])))
+            for d, source in components if source in ("walls", "wall_ends")]
 
 
 def _thesis_planes(surfaces: FrameSurfaces) -> tuple[np.ndarray, np.ndarray]:
@@ -798,8 +826,9 @@ def pose_record(previous: PreviousFrame, frame: FrameInput, floor: Plane,
         # whether each joined the chain's solve
         record["heading_links"] = [
             {"file": prior.reference.result.file, "frames_back": int(prior.frames_back),
-             "heading_change_deg": float(change), "walls": int(walls)}
-            for prior, change, walls in step.links]
+             "heading_change_deg": float(change), "walls": int(walls),
+             "translation_fixed": [{"direction": list(d), "offset_m": v} for d, v in fixed]}
+            for prior, change, walls, fixed in step.links]
     if relative is not None:
         # what the planes fixed of this step (issue 19): the rotation needs the floor and a
         # wall, each horizontal axis a wall across it; walls whose normals the estimate

@@ -10,7 +10,15 @@ import numpy as np
 import pytest
 
 from mapping.capture_io import FrameInput
-from mapping.heading_chain import HeadingChain, HeadingLink, link_innovation, solve_headings
+from mapping.heading_chain import (
+    HeadingChain,
+    HeadingLink,
+    TranslationLink,
+    link_innovation,
+    solve_headings,
+    solve_translations,
+    translation_innovation,
+)
 from mapping.params import PipelineParams
 from mapping.results import FrameResult, PreviousFrame
 
@@ -144,6 +152,45 @@ def test_a_link_far_off_the_chain_is_left_out_and_noted():
 
 
 def test_pose_params_check_the_chain_settings():
-    for name in ("odometry_heading_sigma_deg", "wall_heading_sigma_deg", "link_gate_sigma"):
+    for name in ("odometry_heading_sigma_deg", "wall_heading_sigma_deg", "link_gate_sigma",
+                 "odometry_translation_sigma_m", "wall_offset_sigma_m"):
         with pytest.raises(ValueError, match=name):
             PipelineParams.from_dict({"pose": {name: 0.0}})
+
+
+def _x_y_links(earlier, later, x, y, sigma, source):
+    return [TranslationLink(earlier, later, (1.0, 0.0), x, sigma, source),
+            TranslationLink(earlier, later, (0.0, 1.0), y, sigma, source)]
+
+
+def test_translations_are_solved_along_the_directions_each_link_fixes():
+    # three frames heading 90 deg (their levelled x is the map's y): the odometry's 1 m step
+    # 0 -> 1 (sigma 5 cm), a wall across x fixing 1 -> 2 at 1 m (sigma 2 cm) with the
+    # odometry's 0 along y, and a wall of frame 0 that frame 2 sees at 1.9 m (sigma 2 cm). By
+    # hand, along x: 400 (x1 - 1) - 2500 (x2 - x1 - 1) = 0 and (x2 - x1 - 1) + (x2 - 1.9) = 0,
+    # so x2 = 631/330, x1 = 305/330 (the odometry step takes most of the 10 cm misfit)
+    links = (_x_y_links(0, 1, 1.0, 0.0, 0.05, "odometry")
+             + [TranslationLink(1, 2, (1.0, 0.0), 1.0, 0.02, "walls"),
+                TranslationLink(1, 2, (0.0, 1.0), 0.0, 0.05, "odometry"),
+                TranslationLink(0, 2, (1.0, 0.0), 1.9, 0.02, "walls")])
+    solved = solve_translations([90.0, 90.0, 90.0], np.zeros((3, 2)), links)
+    assert solved == pytest.approx(np.array([[0.0, 0.0], [0.0, 305 / 330],
+                                             [0.0, 631 / 330]]), abs=1e-9)
+    # the first frame's translation is kept and the others follow it
+    shifted = solve_translations([90.0, 90.0, 90.0], np.array([[5.0, 1.0]] * 3), links)
+    assert shifted == pytest.approx(solved + [5.0, 1.0], abs=1e-9)
+    # the misfit of the link 0 -> 2 against the other links alone: 1.9 - 2 = -0.1 m, its sd
+    # sqrt(0.02^2 + 0.05^2 + 0.02^2)
+    chain = solve_translations([90.0, 90.0, 90.0], np.zeros((3, 2)), links[:-1])
+    innovation, sd = translation_innovation([90.0, 90.0, 90.0], chain, links[:-1], links[-1])
+    assert innovation == pytest.approx(-0.1) and sd == pytest.approx(math.sqrt(0.0033))
+
+
+def test_translations_left_open_are_refused():
+    with pytest.raises(ValueError, match="translation open"):
+        solve_translations([0.0, 0.0], np.zeros((2, 2)),
+                           [TranslationLink(0, 1, (1.0, 0.0), 1.0, 0.05, "odometry")])
+    with pytest.raises(ValueError, match="direction must be a unit"):
+        TranslationLink(0, 1, (1.0, 1.0), 1.0, 0.05, "odometry")
+    with pytest.raises(ValueError, match="TranslationLink.sigma_m"):
+        TranslationLink(0, 1, (1.0, 0.0), 1.0, -0.05, "odometry")
