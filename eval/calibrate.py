@@ -94,7 +94,7 @@ __all__ = ["RealFrames", "load_frames", "measure_statistics", "plane_replica_fra
            "SD_BANDS_M", "FLOOR_BAND_M", "GATE_M", "LAYOUTS", "summary_row_values",
            "grid_mesh_topology", "BLOB_KEYS", "MESH_JUMP_RATIO", "BLOB_START_PX",
            "BLOB_ROWS", "blob_row_values", "TABLE_INCIDENCE_EDGES_DEG", "TABLE_RANGE_EDGES_M",
-           "TABLE_MIN_PIXELS", "table_counts", "fit_keep_table", "keep_table_update"]
+           "TABLE_MIN_PIXELS", "table_counts", "fit_keep_table", "table_loss_factor"]
 
 #: Lags of the autocorrelation, pixels.
 LAGS = (1, 2, 4, 8)
@@ -799,78 +799,21 @@ def _table_centres() -> tuple[tuple, tuple]:
             tuple(0.5 * (a + b) for a, b in zip(edges_z, edges_z[1:])))
 
 
-#: How strongly :func:`fit_keep_table` pulls a measured cell towards its own kept share (a
-#: share of the cell's pixel count): enough to pin a cell whose pixels lie near a neighbour's
-#: centre, little against the bilinear fit elsewhere.
-_TABLE_RIDGE = 0.1
-
-
-def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
-                   min_pixels: int = TABLE_MIN_PIXELS) -> dict:
-    """The dropout's keep table fitted to the real frames' expected-plane pixels.
-
-    Cells with at least ``min_pixels`` real pixels (``counts["n"]``) are *measured*: their
-    values are the bounded least-squares fit of the pixels' kept indicator (1 with a reading)
-    by the table's bilinear interpolant (:func:`kinect_model.noise.table_keep_probability`,
-    linear in the cells), each also pulled towards its own kept share (:data:`_TABLE_RIDGE`).
-    The others fall back to the logistic model (``logistic``, :func:`fit_dropout`'s fields):
-    its keep chance at the cell's centre, base rate included, and are not fitted.
-
-    Parameters
-    ----------
-    samples : (incidence_deg (n,), depth_m (n,), invalid (n,) bool[, ...])
-        The real pixels (``measure_statistics``'s ``_dropout_samples``).
-    counts : dict
-        :func:`table_counts` of the real frames (all their pixels).
-    logistic : dict
-        The logistic curves (``incidence50_deg`` ... ``base_probability``).
-    min_pixels : int
-
-    Returns
-    -------
-    dict
-        ``table_incidence_deg``, ``table_range_m`` (the cells' centres), ``table_keep``
-        ((rows, columns) tuples, rounded to 1e-5) for :class:`kinect_model.noise.
-        GradualDropout`, and ``measured`` ((rows, columns) bool lists).
-    """
-    from scipy.optimize import lsq_linear
-    from scipy.sparse import csr_matrix, vstack
-
-    from kinect_model.noise import GradualDropout
-
-    inc, z, bad = (np.asarray(a) for a in samples[:3])
-    centres_i, centres_z = _table_centres()
-    rows, columns = len(centres_i), len(centres_z)
-    curves = GradualDropout(**logistic)
-    ii, zz = np.meshgrid(centres_i, centres_z, indexing="ij")
-    fallback = curves.keep_probability(zz, np.radians(ii))
-    n_real = np.asarray(counts["n"], dtype=float)
-    kept_real = n_real - np.asarray(counts["invalid"], dtype=float)
-    measured = n_real >= min_pixels
-    table = fallback.copy()
-    if measured.any():
-        # the bilinear weights of every sample on the four cells around it
-        design = _bilinear_design(inc, z, centres_i, centres_z)
-        free = np.flatnonzero(measured.ravel())
-        fixed = np.flatnonzero(~measured.ravel())
-        target = (~bad.astype(bool)).astype(float) - design[:, fixed] @ table.ravel()[fixed]
-        share = kept_real.ravel()[free] / n_real.ravel()[free]
-        # the ridge rows: sqrt(ridge * the cell's share of the samples) (T_c - share_c)
-        sample_n = np.asarray(design[:, free].sum(axis=0)).ravel()
-        ridge = np.sqrt(_TABLE_RIDGE * np.maximum(sample_n, 1.0))
-        a = vstack([design[:, free], csr_matrix(np.diag(ridge))]).tocsr()
-        b = np.concatenate([target, ridge * share])
-        solution = lsq_linear(a, b, bounds=(0.0, 1.0), method="trf", lsmr_tol="auto")
-        table.flat[free] = solution.x
-    table = np.clip(np.round(table, 5), 0.0, 1.0)
-    return {"table_incidence_deg": centres_i, "table_range_m": centres_z,
-            "table_keep": tuple(tuple(float(v) for v in row) for row in table),
-            "measured": measured.tolist()}
+#: The keep table's fit (:func:`fit_keep_table`): the weight of the first differences between
+#: neighbouring cells and of the pull towards the logistic curves, each per real pixel of the
+#: fit. Chosen on the TUM sample's pixels (the model's expected shares against the real
+#: ones): 1e-4 and 1e-5 put the five dropout bins of the statistics within 2.3 points and
+#: give a smooth table; 1e-3 smooths the 75-80 deg rise away (46.5 against 49.9 %), 1e-2 much
+#: more (35 %). Without them the fit is a checkerboard (0.21 beside 1.0): on a floor the pixels
+#: lie along a narrow band of the table (incidence and range rise together), so the cells off
+#: the band are barely determined.
+TABLE_SMOOTHNESS = 1e-4
+TABLE_PRIOR = 1e-5
 
 
 def _bilinear_design(inc: np.ndarray, z: np.ndarray, centres_i: tuple, centres_z: tuple):
-    """The (n, cells) sparse matrix of each sample's bilinear weights on the table's cells
-    (row-major), the same interpolation as :func:`kinect_model.noise.table_keep_probability`."""
+    """The (n, cells) sparse matrix of each pixel's bilinear weights on the table's cells
+    (row-major), the interpolation of :func:`kinect_model.noise.table_keep_probability`."""
     from scipy.sparse import csr_matrix
 
     from kinect_model.noise import _bilinear_axis
@@ -885,33 +828,138 @@ def _bilinear_design(inc: np.ndarray, z: np.ndarray, centres_i: tuple, centres_z
     return csr_matrix((values, (rows, cells)), shape=(len(inc), len(centres_i) * columns))
 
 
-#: The most one round of :func:`keep_table_update` changes a cell by (a factor).
-_TABLE_STEP = 1.5
+def _difference_operator(rows: int, columns: int):
+    """The (pairs, cells) sparse first differences between each cell and its right and lower
+    neighbour (row-major cells)."""
+    from scipy.sparse import csr_matrix
+
+    index = np.arange(rows * columns).reshape(rows, columns)
+    left = np.concatenate([index[:, :-1].ravel(), index[:-1, :].ravel()])
+    right = np.concatenate([index[:, 1:].ravel(), index[1:, :].ravel()])
+    pair = np.arange(left.size)
+    return csr_matrix((np.r_[np.ones(left.size), -np.ones(left.size)],
+                       (np.r_[pair, pair], np.r_[left, right])),
+                      shape=(left.size, rows * columns))
 
 
-def keep_table_update(dropout, real: dict, sim: dict, *,
-                      min_pixels: int = TABLE_MIN_PIXELS) -> tuple:
-    """One round of the keep table: each measured cell (at least ``min_pixels`` pixels in
-    the real frames, as :func:`fit_keep_table`; and as many in the simulated) is multiplied by the ratio of the real
-    to the simulated kept share in it (``invalid_table`` of :func:`measure_statistics`), at
-    most a factor :data:`_TABLE_STEP` either way, and kept in [0, 1]; the other cells stay.
+def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
+                   loss_factor: np.ndarray | None = None,
+                   smoothness: float = TABLE_SMOOTHNESS, prior: float = TABLE_PRIOR,
+                   min_pixels: int = TABLE_MIN_PIXELS) -> dict:
+    """The dropout's keep table fitted to the real frames' expected-plane pixels.
+
+    A bounded (0 to 1) least-squares fit of the table's bilinear interpolant
+    (:func:`kinect_model.noise.table_keep_probability`, linear in the cells) to the pixels'
+    kept indicator (1 with a reading), with two penalties per pixel of the fit:
+    ``smoothness`` on the first differences between neighbouring cells and ``prior`` on each
+    cell's distance from the logistic curves' chance at its centre (``logistic``,
+    :func:`fit_dropout`'s fields, base rate included). Cells with fewer than ``min_pixels``
+    real pixels (``counts["n"]``) are thereby filled in from their neighbours (smoothly; the
+    curves weigh in only where no pixel is near: beyond 85 deg, a frontal plane beyond 2.5 m
+    on the TUM sample); they are reported as not *measured*.
+
+    Parameters
+    ----------
+    samples : (incidence_deg (n,), depth_m (n,), invalid (n,) bool[, ...])
+        The real pixels (``measure_statistics``'s ``_dropout_samples``, a subsample).
+    counts : dict
+        :func:`table_counts` of the real frames (all their pixels).
+    logistic : dict
+        The logistic curves (``incidence50_deg`` ... ``base_probability``).
+    loss_factor : (rows, columns) float, optional
+        Per cell, what the other losses (depth edges, shadows, the range cut) do to the
+        kept share (:func:`table_loss_factor`): the pixels' targets are divided by it. 1 by
+        default.
+    smoothness, prior : float, >= 0
+        :data:`TABLE_SMOOTHNESS`, :data:`TABLE_PRIOR`.
+    min_pixels : int
 
     Returns
     -------
-    tuple of tuples
-        The new ``table_keep``.
+    dict
+        ``table_incidence_deg``, ``table_range_m`` (the cells' centres), ``table_keep``
+        ((rows, columns) tuples, rounded to 1e-5) for :class:`kinect_model.noise.
+        GradualDropout`, and ``measured`` ((rows, columns) bool lists).
     """
-    table = np.array(dropout.table_keep, dtype=float)
-    r, m = real.get("invalid_table"), sim.get("invalid_table")
-    if r is None or m is None:
-        return dropout.table_keep
+    from scipy.optimize import lsq_linear
+    from scipy.sparse import identity, vstack
+
+    from kinect_model.noise import GradualDropout
+
+    inc, z, bad = (np.asarray(a) for a in samples[:3])
+    centres_i, centres_z = _table_centres()
+    rows, columns = len(centres_i), len(centres_z)
+    ii, zz = np.meshgrid(centres_i, centres_z, indexing="ij")
+    curves = GradualDropout(**logistic).keep_probability(zz, np.radians(ii)).ravel()
+    target = (~bad.astype(bool)).astype(float)
+    if loss_factor is not None:
+        cells = _table_cells(inc, z)
+        factor = np.asarray(loss_factor, dtype=float).ravel()
+        target = target / np.where(cells >= 0, factor[np.maximum(cells, 0)], 1.0)
+    n = max(len(inc), 1)
+    differences = _difference_operator(rows, columns)
+    design = vstack([_bilinear_design(inc, z, centres_i, centres_z),
+                     math.sqrt(smoothness * n) * differences,
+                     math.sqrt(prior * n) * identity(rows * columns, format="csr")]).tocsr()
+    b = np.concatenate([target, np.zeros(differences.shape[0]),
+                        math.sqrt(prior * n) * curves])
+    solution = lsq_linear(design, b, bounds=(0.0, 1.0), method="trf", lsmr_tol="auto")
+    table = np.clip(np.round(solution.x.reshape(rows, columns), 5), 0.0, 1.0)
+    measured = np.asarray(counts["n"], dtype=float) >= min_pixels
+    return {"table_incidence_deg": centres_i, "table_range_m": centres_z,
+            "table_keep": tuple(tuple(float(v) for v in row) for row in table),
+            "measured": measured.tolist()}
+
+
+#: The most :func:`table_loss_factor` moves a cell's chance by (a factor either way).
+_TABLE_STEP = 1.25
+
+
+def table_loss_factor(dropout, real: dict, sim: dict, *,
+                      min_pixels: int = TABLE_MIN_PIXELS) -> np.ndarray:
+    """Per keep-table cell, the simulated kept share over the one the table itself gives
+    the real pixels: what the other losses (depth edges, including the rims of the table's
+    own holes, shadows, the range cut) and the draws change.
+
+    Parameters
+    ----------
+    dropout : GradualDropout
+        With its ``table_keep``: the model ``sim`` was simulated with.
+    real, sim : dict
+        :func:`measure_statistics` of the real frames (its ``invalid_table`` and the pixels
+        ``_dropout_samples``) and of the simulated ones (``invalid_table``).
+    min_pixels : int
+        Cells with fewer pixels on either side get 1.
+
+    Returns
+    -------
+    (rows, columns) float64
+        Within a factor :data:`_TABLE_STEP` of 1. :func:`calibrate_noise` averages it over
+        rounds simulated with other seeds and fits the table again with the real pixels'
+        targets divided by it (:func:`fit_keep_table`), so the table times the other losses
+        keeps the real share in each cell.
+
+    Why other seeds: with the clumped dropout (blobs of some 500 pixels) a cell of the far
+    floor holds only some tens of blobs, and its simulated share changes by up to 7 points from
+    one seed to another (4.5-6 m: 60 % with seed 0, 67 % with seed 1): the ratio on one seed
+    fits that seed's draws, not the model.
+    """
+    from kinect_model.noise import table_keep_probability
+
+    r, m = real["invalid_table"], sim["invalid_table"]
+    inc, z = (np.asarray(v, float) for v in real["_dropout_samples"][:2])
+    shape = np.asarray(r["n"]).shape
+    cells = _table_cells(inc, z)
+    inside = cells >= 0
+    keep = table_keep_probability(dropout, inc, z)
+    expected = np.bincount(cells[inside], weights=keep[inside], minlength=shape[0] * shape[1])
+    count = np.bincount(cells[inside], minlength=shape[0] * shape[1])
+    expected = (expected / np.maximum(count, 1)).reshape(shape)
     n_real, n_sim = np.asarray(r["n"], float), np.asarray(m["n"], float)
-    kept_real = (n_real - np.asarray(r["invalid"], float)) / np.maximum(n_real, 1.0)
     kept_sim = (n_sim - np.asarray(m["invalid"], float)) / np.maximum(n_sim, 1.0)
-    use = (n_real >= min_pixels) & (n_sim >= min_pixels) & (kept_sim > 0)
-    ratio = np.clip(kept_real / np.where(use, kept_sim, 1.0), 1.0 / _TABLE_STEP, _TABLE_STEP)
-    table = np.where(use, np.clip(table * ratio, 0.0, 1.0), table)
-    return tuple(tuple(float(v) for v in row) for row in np.round(table, 5))
+    use = (n_real >= min_pixels) & (n_sim >= min_pixels) & (expected > 0)
+    return np.where(use, np.clip(kept_sim / np.where(use, expected, 1.0), 1.0 / _TABLE_STEP,
+                                 _TABLE_STEP), 1.0)
 
 
 def real_occluders(frames: RealFrames, planes: list) -> list:
@@ -1152,8 +1200,9 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
     start : KinectNoise, optional
         The first guess (:func:`default_start` by default).
     progress : callable(done, total), optional
-    simulate : callable(noise) -> RealFrames, optional
-        The simulated frames of a model at the real poses; each frame's plane alone
+    simulate : callable(noise, seed=...) -> RealFrames, optional
+        The simulated frames of a model at the real poses (drawn with ``seed`` by default;
+        the keep table's rounds draw with others); each frame's plane alone
         (:func:`plane_replica_frames`) by default. A replica with the scene's objects (e.g.
         :func:`eval.realism.render_replica` of the TUM cabinet) lets shadows and depth edges
         come from the geometry rather than from the dropout's base rate.
@@ -1161,9 +1210,10 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
         The dropout fitted (:data:`DROPOUT_FITS`): ``full`` adds the angle's ceiling and the
         corner fall-off (maximum likelihood with the pixels' image radius; then only the base
         rate follows the simulation); ``table`` fits the logistic curves, then a keep table
-        over incidence x depth from them and the real pixels (:func:`fit_keep_table`), whose
-        measured cells follow the simulation round by round (:func:`keep_table_update`);
-        the base rate is then in the table (0 apart).
+        over incidence x depth to the real pixels (:func:`fit_keep_table`, the curves
+        filling the cells far from any pixel), fitted again each round for the other losses
+        (:func:`table_loss_factor`, on frames drawn with seed ``seed + 1 + round``, averaged
+        over the rounds); the base rate is then in the table (0 apart).
     blob_px : float, optional
         The dropout's blob scale to start from (pixels; :class:`kinect_model.noise.
         GradualDropout`), fitted in the rounds to the real frames' ``invalid_blobs_per_1000``;
@@ -1201,6 +1251,7 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
     curves = fit_dropout(samples if dropout == "full" else samples[:3])
     if dropout == "table":
         table = fit_keep_table(samples, real["invalid_table"], curves)
+        real["_dropout_curves"] = dict(curves)      # what the table's empty cells lean to
         del table["measured"]
         curves = {**curves, **table, "base_probability": 0.0}
     dropout = GradualDropout(**curves, blob_px=float(blob_px))
@@ -1217,15 +1268,27 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
             noise.tilt, offset_sd_px=measured["offset"]["sd"],
             tilt_x_sd_px=measured["tilt_x"]["sd"], tilt_y_sd_px=measured["tilt_y"]["sd"]))
     if simulate is None:
-        def simulate(model):
+        def simulate(model, seed=seed):
             return plane_replica_frames(frames, planes, model, seed=seed)
 
     occluded = real_occluders(frames, real["planes"])
-    sim, history = None, []
+    sim, history, loss_factors = None, [], []
     for it in range(iterations):
         sim = measure_statistics(simulate(noise), rng=seed, border=real["border"],
                                  occluded=occluded)
+        if getattr(noise.dropout, "table_keep", None) is not None:
+            # the keep table's loss factor, on frames drawn with another seed each round and
+            # averaged over the rounds (table_loss_factor)
+            other = measure_statistics(simulate(noise, seed=seed + 1 + it), rng=seed,
+                                       border=real["border"], occluded=occluded)
+            loss_factors.append(table_loss_factor(noise.dropout, real, other))
         noise = _update(noise, real, sim, history)
+        if loss_factors:
+            table = fit_keep_table(real["_dropout_samples"], real["invalid_table"],
+                                   real["_dropout_curves"],
+                                   loss_factor=np.mean(loss_factors, axis=0))
+            noise = replace(noise, dropout=replace(noise.dropout,
+                                                   table_keep=table["table_keep"]))
         if progress is not None:
             progress(it + 1, iterations + 1)
     sim = measure_statistics(simulate(noise), rng=seed, border=real["border"],
@@ -1330,8 +1393,9 @@ def _update(noise, real: dict, sim: dict, history: list):
         pattern = replace(pattern, band_px=pattern.band_px * (0.7 if s8 > r8 else 1.25))
     dropout = noise.dropout
     if isinstance(dropout, GradualDropout) and dropout.table_keep is not None:
-        # the keep table holds the angle's, the range's and the base rate's losses together
-        dropout = replace(dropout, table_keep=keep_table_update(dropout, real, sim))
+        # the keep table holds the angle's, the range's and the base rate's losses together;
+        # calibrate_noise fits it again each round (table_loss_factor)
+        pass
     elif isinstance(dropout, GradualDropout):
         dropout = replace(dropout, **_dropout_shift(dropout, real, sim))
     if isinstance(dropout, GradualDropout):

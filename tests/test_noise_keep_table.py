@@ -1,5 +1,5 @@
 """The dropout's keep table (session 7, issue 18): ``GradualDropout(table_*)`` and its fit
-(``eval.calibrate.fit_keep_table``, ``keep_table_update``, ``table_counts``), and the per-frame
+(``eval.calibrate.fit_keep_table``, ``table_loss_factor``, ``table_counts``), and the per-frame
 tilt's correlated draws (``FrameTilt(*_corr)``, ``eval.calibrate._tilt_update``), against
 known answers."""
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from eval.calibrate import (TABLE_INCIDENCE_EDGES_DEG, TABLE_RANGE_EDGES_M, _tilt_update,
-                            fit_keep_table, keep_table_update, table_counts)
+                            fit_keep_table, table_counts, table_loss_factor)
 from kinect_model.noise import (FrameTilt, GradualDropout, KinectNoise, noise_from_dict,
                                 noise_from_toml, noise_to_toml, table_keep_probability)
 from kinect_model.spec import KINECT_V1
@@ -161,58 +161,87 @@ def test_table_counts_bins_pixels_by_incidence_and_depth():
     assert (n[-1, -1], invalid[-1, -1]) == (1, 0)         # 85-90 deg, 6-8 m
 
 
-def test_fit_keep_table_recovers_a_known_table_and_falls_back_to_the_curves():
-    # samples at the cells' centres of two rows, drawn from a known keep chance; the other
-    # cells have none and take the logistic model's chance at their centre
+def _at_centres(shares: dict, per_cell: int = 20):
+    """Pixels at the centres of the given cells, ``shares[(i, j)]`` of them kept."""
+    ci, cz = _centres(TABLE_INCIDENCE_EDGES_DEG), _centres(TABLE_RANGE_EDGES_M)
+    inc, z, bad = [], [], []
+    for (i, j), keep in shares.items():
+        kept = int(round(keep * per_cell))
+        inc += [ci[i]] * per_cell
+        z += [cz[j]] * per_cell
+        bad += [False] * kept + [True] * (per_cell - kept)
+    return np.array(inc), np.array(z), np.array(bad)
+
+
+ROWS, COLUMNS = len(TABLE_INCIDENCE_EDGES_DEG) - 1, len(TABLE_RANGE_EDGES_M) - 1
+EVERY_CELL = [(i, j) for i in range(ROWS) for j in range(COLUMNS)]
+#: Logistic curves out of reach with a base rate: a constant chance 1 - base everywhere.
+FLAT = {"incidence50_deg": 180.0, "incidence_width_deg": 2.0, "range50_m": 1000.0,
+        "range_width_m": 0.5}
+
+
+def test_fit_keep_table_without_penalties_is_each_centres_kept_share_and_the_curves_else():
+    # pixels at the centres of four cells: there the bilinear weight is the cell's alone, so
+    # the fit is the cell's kept share; the cells without pixels take the curves' chance
     ci, cz = _centres(TABLE_INCIDENCE_EDGES_DEG), _centres(TABLE_RANGE_EDGES_M)
     truth = {(6, 3): 0.8, (6, 4): 0.6, (7, 4): 0.4, (7, 5): 0.25}
-    inc, z, bad = [], [], []
-    for (i, j), keep in truth.items():
-        n = 6000
-        kept = int(round(keep * n))
-        inc += [ci[i]] * n
-        z += [cz[j]] * n
-        bad += [False] * kept + [True] * (n - kept)
-    inc, z, bad = np.array(inc), np.array(z), np.array(bad)
-    counts = table_counts(inc, z, bad)
-    fit = fit_keep_table((inc, z, bad), counts, LOGISTIC, min_pixels=5000)
+    samples = _at_centres(truth, per_cell=6000)
+    counts = table_counts(*samples)
+    fit = fit_keep_table(samples, counts, LOGISTIC, smoothness=0.0, prior=1e-9,
+                         min_pixels=5000)
     table = np.array(fit["table_keep"])
     for (i, j), keep in truth.items():
         assert table[i, j] == pytest.approx(keep, abs=1e-4)
         assert fit["measured"][i][j]
-    # a fallback cell: (1 - base) L((i50 - inc) / w) L((r50 - z) / rw) at its centre
+    # (1 - base) L((i50 - inc) / w) L((r50 - z) / rw) at the centre
     i, j = 2, 7
     expected = ((1 - 0.05) / (1 + math.exp(-(76.0 - ci[i]) / 2.0))
                 / (1 + math.exp(-(6.0 - cz[j]) / 0.5)))
     assert not fit["measured"][i][j]
-    assert table[i, j] == pytest.approx(expected, abs=1e-5)
+    assert table[i, j] == pytest.approx(expected, abs=1e-4)
     assert tuple(fit["table_incidence_deg"]) == pytest.approx(tuple(ci))
     assert tuple(fit["table_range_m"]) == pytest.approx(tuple(cz))
 
 
+def test_fit_keep_table_smooths_into_the_cells_without_pixels():
+    # a constant 0.7 kept in every cell with pixels and curves of 0.7: 0.7 everywhere
+    shares = {(i, j): 0.7 for i in range(4, 9) for j in range(3, 8)}
+    samples = _at_centres(shares, per_cell=200)
+    fit = fit_keep_table(samples, table_counts(*samples), {**FLAT, "base_probability": 0.3},
+                         min_pixels=100)
+    assert np.allclose(fit["table_keep"], 0.7, atol=1e-3)
+    # two measured cells of a row, 0.8 and 0.4, two apart: the cell between lies between
+    samples = _at_centres({(6, 2): 0.8, (6, 4): 0.4}, per_cell=2000)
+    table = np.array(fit_keep_table(samples, table_counts(*samples), LOGISTIC)["table_keep"])
+    assert table[6, 4] < table[6, 3] < table[6, 2]
+
+
+def test_the_loss_factor_is_the_simulated_over_the_tables_own_kept_share():
+    # real pixels at the cells' centres; the table keeps 0.5 there; the simulation kept 0.4
+    # (other losses took a fifth): 0.8, within a factor 1.25 of 1, 1 with too few pixels
+    samples = _at_centres({cell: 0.6 for cell in EVERY_CELL})
+    real = {"invalid_table": table_counts(*samples), "_dropout_samples": samples}
+    ci, cz = _centres(TABLE_INCIDENCE_EDGES_DEG), _centres(TABLE_RANGE_EDGES_M)
+    model = GradualDropout(table_incidence_deg=tuple(ci), table_range_m=tuple(cz),
+                           table_keep=((0.5,) * COLUMNS,) * ROWS)
+    sim = {"invalid_table": _counts_with({(0, 0): (1000, 600), (1, 1): (1000, 900),
+                                          (2, 2): (1000, 350), (3, 3): (5, 0)})}
+    factor = table_loss_factor(model, real, sim, min_pixels=10)
+    assert factor[0, 0] == pytest.approx(0.8)
+    assert factor[1, 1] == pytest.approx(0.8)              # 0.2: capped at 1 / 1.25
+    assert factor[2, 2] == pytest.approx(1.25)             # 1.3: capped at 1.25
+    assert factor[3, 3] == 1.0 and factor[5, 5] == 1.0     # too few pixels, none
+    # the refit divides the targets by it: 0.6 / 0.8 = 0.75 (curves at 0.75, so exactly)
+    table = fit_keep_table(samples, real["invalid_table"], {**FLAT, "base_probability": 0.25},
+                           loss_factor=np.full((ROWS, COLUMNS), 0.8), min_pixels=10)
+    assert np.allclose(table["table_keep"], 0.75, atol=1e-3)
+
+
 def _counts_with(cells: dict) -> dict:
-    shape = (len(TABLE_INCIDENCE_EDGES_DEG) - 1, len(TABLE_RANGE_EDGES_M) - 1)
-    n, invalid = np.zeros(shape, int), np.zeros(shape, int)
+    n, invalid = np.zeros((ROWS, COLUMNS), int), np.zeros((ROWS, COLUMNS), int)
     for (i, j), (count, lost) in cells.items():
         n[i, j], invalid[i, j] = count, lost
     return {"n": n.tolist(), "invalid": invalid.tolist()}
-
-
-def test_keep_table_update_multiplies_by_the_real_over_simulated_kept_share():
-    shape = (len(TABLE_INCIDENCE_EDGES_DEG) - 1, len(TABLE_RANGE_EDGES_M) - 1)
-    ci, cz = _centres(TABLE_INCIDENCE_EDGES_DEG), _centres(TABLE_RANGE_EDGES_M)
-    model = GradualDropout(table_incidence_deg=tuple(ci), table_range_m=tuple(cz),
-                           table_keep=tuple(tuple(0.5 for _ in range(shape[1]))
-                                            for _ in range(shape[0])))
-    real = {"invalid_table": _counts_with({(0, 0): (10000, 4000), (1, 1): (10000, 1000),
-                                           (2, 2): (100, 0), (3, 3): (10000, 5000)})}
-    sim = {"invalid_table": _counts_with({(0, 0): (10000, 5000), (1, 1): (10000, 8000),
-                                          (2, 2): (100, 90), (3, 3): (100, 0)})}
-    table = np.array(keep_table_update(model, real, sim, min_pixels=5000))
-    assert table[0, 0] == pytest.approx(0.5 * 0.6 / 0.5)        # the ratio step
-    assert table[1, 1] == pytest.approx(0.5 * 1.5)              # 4.5x, capped at 1.5x
-    assert table[2, 2] == 0.5 and table[3, 3] == 0.5            # too few pixels: unchanged
-    assert table[5, 5] == 0.5                                   # no pixels
 
 
 # --------------------------------------------------------------------------------------------
@@ -266,3 +295,35 @@ def test_tilt_update_moves_the_covariance_by_real_less_simulated():
                                                       rel=1e-9)
     assert out["tilt_x_tilt_y_corr"] == pytest.approx(expected[1, 2] / (sd[1] * sd[2]),
                                                       rel=1e-9)
+
+
+def test_calibrating_a_table_on_a_known_models_frames_gives_its_dropout_back():
+    # four hand-held 160x120 frames of a floor through a known logistic dropout (no blobs,
+    # a tenth of the edge readings lost): the table fitted to them keeps what the model
+    # keeps, cell by cell, and the simulation through it loses what the frames lost
+    from dataclasses import replace
+
+    from eval.calibrate import calibrate_noise
+    from tests.test_calibrate import TRUE, _frames
+
+    # (axial noise and dropout only: a fixed pattern or tilt turns each frame's fitted plane,
+    # and with it the incidence the statistics bin by, from the one the dropout saw)
+    truth = replace(TRUE.dropout, edge_probability=0.1)
+    frames = _frames(KinectNoise(shadow=None, lateral=None, quantisation=None, dropout=truth))
+    noise, real, sim = calibrate_noise(frames, iterations=2, seed=1, blob_px=0.0,
+                                       dropout="table")
+    d = noise.dropout
+    assert d.table_keep is not None and d.base_probability == 0.0
+    counts = real["invalid_table"]
+    n = np.array(counts["n"])
+    table = np.array(d.table_keep)
+    ci, cz = _centres(TABLE_INCIDENCE_EDGES_DEG), _centres(TABLE_RANGE_EDGES_M)
+    measured = np.argwhere(n >= 2000)
+    assert len(measured) >= 5
+    for i, j in measured:
+        # the model's own chance at the centre, edges aside (few on a bare floor)
+        keep = truth.keep_probability(cz[j], math.radians(ci[i]))
+        assert table[i, j] == pytest.approx(keep, abs=0.08)
+    for r, m in zip(real["invalid_by_incidence"], sim["invalid_by_incidence"]):
+        if r["invalid"] is not None and r["n"] >= 2000:
+            assert m["invalid"] == pytest.approx(r["invalid"], abs=0.03)

@@ -121,8 +121,8 @@ def run(args) -> int:
 
         views = ReplicaViews(frames, tum_cabinet_scene(), backend=args.renderer)
 
-        def simulate(model):
-            return views.apply(model, seed=args.seed)
+        def simulate(model, seed=args.seed):
+            return views.apply(model, seed=seed)
 
     with progress_bar("calibrate", args.iterations + 1) as update:
         noise, real, sim = calibrate_noise(frames, iterations=args.iterations, seed=args.seed,
