@@ -7,10 +7,13 @@ consecutive frames or across the chain (a wall the map already holds). Each is a
 ``theta_later - theta_earlier = delta_deg`` with a standard deviation ``sigma_deg``.
 
 The rule: **the headings are those that minimise the sum of the links' squared residuals, each
-divided by its variance, with the first used frame's heading fixed**; a step whose frames share
-no wall with any frame has only its odometry link and keeps the odometry's step unless a loop
-through it closes, and a chain without loops (every frame linked only to the one before) is
-the chain itself, unchanged.
+divided by its variance, with the first used frame's heading fixed, the links being the walls'
+heading change on each step whose two frames' walls fix it, the odometry's on every other step,
+and the walls' between each frame and every earlier one it shares a wall with**
+(``PoseParams.chain_links``). A step whose frames share no wall with any frame (the office's
+and the U-room's first steps, issue 19) has only its odometry link and keeps the odometry's
+step unless a loop through it closes: no plane can do better there. A chain without loops
+(every frame linked only to the one before) is the chain itself, unchanged.
 
 With the odometry's heading error independent from step to step and the same on every step,
 a loop's misfit is shared by its odometry steps equally (more to a step over skipped frames),
@@ -18,6 +21,12 @@ the wall links taking ``sigma_walls^2 / sigma_odometry^2`` as much each. Before 
 across the chain joins, :func:`link_innovation` compares it with what the links so far
 predict; one further off than ``gate`` of its standard deviations (the walls are not the same
 surface) is left out (``PoseParams.link_gate_sigma``).
+
+With a pose from planes the translations follow by the same rule, given the solved headings
+(:func:`solve_translations`, ``PoseParams.chain_translations``): a step's walls fix the
+directions across them (``wall_offset_sigma_m``), the odometry's step the others
+(``odometry_translation_sigma_m``), and the walls a frame shares with an earlier one across
+the chain the directions across those walls.
 
 :class:`HeadingChain` keeps the links of a capture's used frames as they are mapped
 (:func:`mapping.pipeline.map_capture`) and turns, and with a pose from planes moves, the frames
@@ -434,7 +443,13 @@ class HeadingChain:
             return previous, result
         p, pose = len(self.headings), self.params.pose
         records = [dict(r) for r in (result.pose or {}).get("heading_links") or []]
-        self.links.append(self.step_link(index, frame, result))
+        step = self.step_link(index, frame, result)
+        self.links.append(step)
+        # what constrains the step's heading change: its walls, or (sharing none with the
+        # frame before) the odometry's step, kept unless a loop through it closes
+        result = dataclasses.replace(result, pose={**result.pose, "step_link": {
+            "source": step.source, "heading_change_deg": step.delta_deg,
+            "sigma_deg": step.sigma_deg}})
         if self._solves_translations:
             self.translation_links += self.step_translation_links(index, frame, result)
         self._append(index, frame, result)

@@ -475,10 +475,15 @@ class PoseParams:
         The heading error of a heading change the floor and a wall fix (the normals of one
         wall seen in two frames; a quarter of ``heading_tolerance_deg``, the widest two walls
         may disagree by and both be kept).
-    chain_links : {"all", "loops"}
-        Which earlier frames sharing a wall link a frame across the chain: every one, or
-        only those beyond the latest step whose heading change was the odometry's (where the
-        walls between do not fix it already).
+    chain_links : {"loops", "all"}
+        Which earlier frames sharing a wall link a frame across the chain: ``"loops"`` only
+        those beyond the latest step whose heading change was the odometry's, ``"all"`` every
+        one. A link across a chain of steps the walls fixed differences the same wall normals
+        the steps do (its error is theirs, not independent) and only weights them again; and
+        the farther apart the frames, the noisier (library runs: rms link error 0.12 deg two
+        frames back, 0.27 six or more); across an odometry step it brings what the chain
+        lacks. ``"all"`` on the library's 15 runs: mean boundary 6.72 cm against 6.96, pair
+        test 13 of 15 against 14 (issue 19).
     chain_translations : bool
         With a pose from planes (``pose_source`` planes or icp) and ``share_closure``: after
         the headings, the used frames' translations are solved the same way, the odometry's
@@ -521,7 +526,7 @@ class PoseParams:
     odometry_heading_sigma_deg: float = 2.0
     wall_heading_sigma_deg: float = 0.25
     link_gate_sigma: float = 3.0
-    chain_links: str = "all"
+    chain_links: str = "loops"
     chain_translations: bool = True
     odometry_translation_sigma_m: float = 0.05
     wall_offset_sigma_m: float = 0.02

@@ -185,7 +185,11 @@ class FrameResult:
         chain's least-squares headings, or the gate left it out), ``"innovation_deg",
         "sd_deg"}]`` (how far it was from the chain before it, and that misfit's standard
         deviation); absent where there is none: the step's link is then the previous frame's
-        walls where ``rotation_from`` is theirs, else the odometry's step), ``"closure"`` (only
+        walls where ``rotation_from`` is theirs, else the odometry's step), ``"step_link"``
+        (with the chain solved: ``{"source": "walls" | "odometry", "heading_change_deg",
+        "sigma_deg"}``, the link to the previous used frame as measured; a step with
+        ``"odometry"`` and no used ``heading_links`` on it or across it keeps the odometry's
+        step), ``"closure"`` (only
         on a frame a solve of the chain turned: ``{"turn_deg", "file"}``, the turn added to
         its heading, summed over the solves, with a chained pose its translation moved with
         its steps, and the frame whose links set off the last; ``rotation_deg``,

@@ -123,6 +123,9 @@ def test_heading_chain_turns_and_moves_the_frames_to_the_solved_headings(pose_so
     frames, previous, notes = _run(-3.0, pose_source)
     turn_1, turn_2 = -3.0 * 4.0 / 4.125, -3.0 * 4.0625 / 4.125
     assert [f.rotation_deg for f in frames] == pytest.approx([0.0, turn_1, turn_2])
+    assert frames[1].pose["step_link"] == {"source": "odometry", "heading_change_deg": 0.0,
+                                          "sigma_deg": 2.0}
+    assert frames[2].pose["step_link"]["source"] == "walls"
     assert frames[0].pose is None and frames[1].pose["closure"] == {
         "turn_deg": pytest.approx(turn_1), "file": "2.ply"}
     link, = frames[2].pose["heading_links"]
@@ -194,3 +197,46 @@ def test_translations_left_open_are_refused():
         TranslationLink(0, 1, (1.0, 1.0), 1.0, 0.05, "odometry")
     with pytest.raises(ValueError, match="TranslationLink.sigma_m"):
         TranslationLink(0, 1, (1.0, 0.0), 1.0, -0.05, "odometry")
+
+
+#: A 12 x 12 m hall, three frames 2-2.4 m from the wall x = 0 facing it, a few degrees apart:
+#: every step's walls fix it (a chain of wall steps, no odometry step between).
+WALL_CHAIN = {
+    "name": "hall", "outline": [[0, 0], [12, 0], [12, 12], [0, 12]], "wall_height_m": 2.5,
+    "trajectories": [{"name": "t", "poses": [
+        {"x": 2.0, "y": 6.0, "yaw_deg": 180.0, "height_m": H, "tilt_deg": -15.0},
+        {"x": 2.2, "y": 6.1, "yaw_deg": 176.0, "height_m": H, "tilt_deg": -15.0},
+        {"x": 2.4, "y": 6.2, "yaw_deg": 183.0, "height_m": H, "tilt_deg": -15.0}]}],
+}
+
+
+@pytest.fixture(scope="module")
+def wall_chain(tmp_path_factory):
+    from kinect_model.spec import KinectSpec
+    from scenes.io import scene_from_dict
+    from sim.capture import write_capture
+    from sim.odometry import OdometryNoise
+
+    out = tmp_path_factory.mktemp("wall_chain") / "capture"
+    write_capture(scene_from_dict(WALL_CHAIN), out, spec=KinectSpec().with_resolution(160, 120),
+                  seed=0, odometry_noise=OdometryNoise(drift_rotation_deg=2.0))
+    return out
+
+
+@pytest.mark.parametrize("chain_links", ["loops", "all"])
+def test_links_across_a_chain_of_wall_steps_only_with_chain_links_all(wall_chain, chain_links):
+    from mapping.pipeline import map_capture
+
+    params = PipelineParams.from_dict({"pose_source": "planes",
+                                       "pose": {"chain_links": chain_links}})
+    f0, f1, f2 = map_capture(wall_chain, params).frames
+    assert [f.rotation_from for f in (f1, f2)] == ["planes", "planes"]
+    assert f2.pose["step_link"]["source"] == "walls"
+    if chain_links == "loops":
+        # the walls between fix every step: frame 0's wall would only weigh them again
+        assert "heading_links" not in f2.pose and "closure" not in f1.pose
+        return
+    link, = f2.pose["heading_links"]
+    assert link["file"] == f0.file and link["frames_back"] == 2 and link["used"] is True
+    # the same wall x = 0 seen from frames 0 and 2: its heading change is theirs, 3 deg
+    assert link["heading_change_deg"] == pytest.approx(3.0, abs=0.3)
