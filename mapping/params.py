@@ -503,7 +503,11 @@ class PoseParams:
         Let ``map_walls`` (and so ``share_closure``) act with ``rotation_source="planes"`` and
         the odometry's translation too. Off: on the same 15 library runs it made
         ``--rotation planes`` worse on the pair test (no pair more than 0.3 deg worse than the
-        odometry: 15 -> 11 of 15 with the closure shared, 13 without), so that path keeps
+        odometry: 15 -> 11 of 15 with last round's equal shares, 13 without sharing; with the
+        chain's least squares 15 -> 12, though the worst pair is then below the odometry's on
+        15 of 15 against 13 and the boundary error no worse on 15 against 13, mean 11.91 ->
+        11.11 cm: the loops' misfit goes to steps the odometry happened to get right, U-room
+        seed 0 frame 14 -> 15 0.09 -> -1.23 deg, seed 2 0.28 -> 1.01), so that path keeps
         chaining the odometry's step where the previous frame's walls match none.
     """
 
