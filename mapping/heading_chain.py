@@ -341,18 +341,29 @@ class HeadingChain:
     Parameters
     ----------
     params : PipelineParams
-        ``PoseParams.odometry_heading_sigma_deg``, ``wall_heading_sigma_deg``,
-        ``link_gate_sigma``; with ``pose_source`` planes or icp the frames' translations are
+        ``PoseParams.odometry_heading_sigma_deg`` (unless ``odometry_noise`` gives it),
+        ``wall_heading_sigma_deg``, ``link_gate_sigma``; with ``pose_source`` planes or icp the frames' translations are
         chained and, with ``PoseParams.chain_translations``, solved the same way after the
         headings (``odometry_translation_sigma_m``, ``wall_offset_sigma_m``), else they move
         with their steps as the headings turn them; with the odometry's translations
         (``rotation_source="planes"`` alone) they stay.
+    odometry_noise : dict, optional
+        The capture manifest's ``odometry_noise`` (``{"sigma_rotation_deg",
+        "sigma_translation_m", ...}``): the odometry links' errors where it records them.
     """
 
-    def __init__(self, params: PipelineParams) -> None:
+    def __init__(self, params: PipelineParams, odometry_noise: dict | None = None) -> None:
         if not isinstance(params, PipelineParams):
             raise TypeError(f"params must be a PipelineParams, got {type(params).__name__}")
         self.params = params
+        #: The odometry's heading and translation error per capture step the odometry links
+        #: are weighted by: the capture's own (``odometry_noise`` of a simulated capture's
+        #: manifest, ``sigma_rotation_deg`` / ``sigma_translation_m`` when > 0), else
+        #: ``PoseParams.odometry_heading_sigma_deg`` / ``odometry_translation_sigma_m``.
+        self.odometry_sigma_deg = _recorded(odometry_noise, "sigma_rotation_deg",
+                                            params.pose.odometry_heading_sigma_deg)
+        self.odometry_sigma_m = _recorded(odometry_noise, "sigma_translation_m",
+                                          params.pose.odometry_translation_sigma_m)
         self.headings: list[float] = []
         self.links: list[HeadingLink] = []
         self.translations: list[tuple] = []
@@ -374,7 +385,7 @@ class HeadingChain:
                                pose.wall_heading_sigma_deg, "walls")
         steps = index - self._indices[-1]
         return HeadingLink(p - 1, p, float(frame.rotation_deg - self._readings[-1].rotation_deg),
-                           pose.odometry_heading_sigma_deg * math.sqrt(steps), "odometry")
+                           self.odometry_sigma_deg * math.sqrt(steps), "odometry")
 
     def step_translation_links(self, index: int, frame, result: FrameResult
                                ) -> list[TranslationLink]:
@@ -390,7 +401,7 @@ class HeadingChain:
         reference = p - _placed_from(result)
         steps = index - self._indices[-1]
         odometry = odometry_step(self._readings[-1], frame)[1][:2]
-        sigma = pose.odometry_translation_sigma_m * math.sqrt(steps)
+        sigma = self.odometry_sigma_m * math.sqrt(steps)
         links = []
         for component in record.get("translation_components") or []:
             direction = np.asarray(component["direction"], dtype=np.float64)
@@ -548,6 +559,16 @@ class HeadingChain:
             else:
                 out.append(result)
         return out
+
+
+def _recorded(odometry_noise: dict | None, name: str, default: float) -> float:
+    """A capture's recorded per-step odometry error ``name`` when it is a number > 0 (a
+    Gaussian per step, :class:`sim.odometry.OdometryNoise`), else ``default``."""
+    value = (odometry_noise or {}).get(name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value <= 0:
+        return float(default)
+    return float(value)
 
 
 def _placed_from(result: FrameResult) -> int:

@@ -23,7 +23,7 @@ import shapely
 
 from kinect_model.errors import NoFloorFound
 from kinect_model.ply import read_ply
-from mapping.capture_io import FrameInput, read_capture
+from mapping.capture_io import FrameInput, read_capture, read_manifest
 from mapping.contour import (
     contour_polygon,
     floor_geometry,
@@ -393,7 +393,8 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
     previous: PreviousFrame | None = None
     used_at: list[int] = []              # per used frame, its place in results
     unremoved: list[tuple[int, FrameResult]] = []  # per used frame, before 2.8
-    chain = HeadingChain(params) if _solves_chain(params) else None
+    chain = (HeadingChain(params, read_manifest(capture_dir).get("odometry_noise"))
+             if _solves_chain(params) else None)
     for index, frame in enumerate(frames_in):
         rng = np.random.default_rng([params.seed, index])
         result = map_frame(frame, params, rng, previous, keep_artifacts=keep_artifacts)

@@ -240,3 +240,22 @@ def test_links_across_a_chain_of_wall_steps_only_with_chain_links_all(wall_chain
     assert link["file"] == f0.file and link["frames_back"] == 2 and link["used"] is True
     # the same wall x = 0 seen from frames 0 and 2: its heading change is theirs, 3 deg
     assert link["heading_change_deg"] == pytest.approx(3.0, abs=0.3)
+
+
+@pytest.mark.parametrize("recorded, sigma_deg, sigma_m", [
+    ({"model": "gaussian_per_step", "sigma_rotation_deg": 1.0, "sigma_translation_m": 0.02},
+     1.0, 0.02),
+    ({"model": "gaussian_per_step", "sigma_rotation_deg": 0.0, "drift_rotation_deg": 3.0},
+     2.0, 0.05),                                  # a drift alone records no per-step error
+    (None, 2.0, 0.05)])
+def test_odometry_links_are_weighted_by_the_captures_odometry_noise(recorded, sigma_deg,
+                                                                    sigma_m):
+    chain = HeadingChain(PipelineParams(pose_source="planes"), recorded)
+    reading, result = _frame(0, "odometry")
+    chain.add(0, reading, result, None, [], [])
+    reading, result = _frame(3, "odometry")        # three capture steps on from frame 0
+    link = chain.step_link(3, reading, result)
+    assert link.source == "odometry" and link.sigma_deg == pytest.approx(sigma_deg * math.sqrt(3))
+    x, y = chain.step_translation_links(3, reading, result)
+    assert x.sigma_m == pytest.approx(sigma_m * math.sqrt(3)) and x.offset_m == pytest.approx(3.0)
+    assert y.offset_m == pytest.approx(0.0)
