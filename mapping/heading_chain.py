@@ -342,9 +342,9 @@ class HeadingChain:
     ----------
     params : PipelineParams
         ``PoseParams.odometry_heading_sigma_deg`` (unless ``odometry_noise`` gives it),
-        ``wall_heading_sigma_deg``, ``link_gate_sigma``; with ``pose_source`` planes or icp the frames' translations are
-        chained and, with ``PoseParams.chain_translations``, solved the same way after the
-        headings (``odometry_translation_sigma_m``, ``wall_offset_sigma_m``), else they move
+        ``wall_heading_sigma_deg``, ``link_gate_sigma``; with ``pose_source`` planes or icp
+        the frames' translations are chained and, with ``PoseParams.chain_translations``,
+        solved the same way after the headings (``odometry_translation_sigma_m``, ``wall_offset_sigma_m``), else they move
         with their steps as the headings turn them; with the odometry's translations
         (``rotation_source="planes"`` alone) they stay.
     odometry_noise : dict, optional
@@ -461,10 +461,11 @@ class HeadingChain:
         result = dataclasses.replace(result, pose={**result.pose, "step_link": {
             "source": step.source, "heading_change_deg": step.delta_deg,
             "sigma_deg": step.sigma_deg}})
-        if self._solves_translations:
-            self.translation_links += self.step_translation_links(index, frame, result)
+        step_translations = (self.step_translation_links(index, frame, result)
+                             if self._solves_translations else [])
         self._append(index, frame, result)
         if not records:
+            self.translation_links += step_translations
             return previous, result
         solved = solve_headings(self.headings, self.links)
         for record in records:
@@ -484,6 +485,12 @@ class HeadingChain:
                              f"{sd:.2f} deg")
         translations = None
         if self._solves_translations:
+            anchor = p - _placed_from(result)
+            if anchor != p - 1 and not any(r["used"] for r in records
+                                           if p - r["frames_back"] == anchor):
+                # the walls that placed the frame failed the gate: their translation too
+                step_translations = [t for t in step_translations if t.earlier != anchor]
+            self.translation_links += step_translations
             translations = self._solved_translations(solved, p, records)
         result = dataclasses.replace(result, pose={**result.pose, "heading_links": records})
         turns = solved - np.asarray(self.headings)

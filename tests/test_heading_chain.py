@@ -3,6 +3,7 @@ mapping.heading_chain): known answers worked out by hand."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -259,3 +260,33 @@ def test_odometry_links_are_weighted_by_the_captures_odometry_noise(recorded, si
     x, y = chain.step_translation_links(3, reading, result)
     assert x.sigma_m == pytest.approx(sigma_m * math.sqrt(3)) and x.offset_m == pytest.approx(3.0)
     assert y.offset_m == pytest.approx(0.0)
+
+
+def test_a_frame_placed_by_walls_the_gate_leaves_out_falls_back_to_the_odometrys_step():
+    # frame 2 shares no wall with frame 1; a wall of frame 0 put its heading at -10 deg, more
+    # than 3 sds from the odometry's chain (sd sqrt(0.0625 + 2 x 4) = 2.85): left out, the
+    # frame turns back to the odometry's step (0 deg) and its translation to the odometry's
+    # step from frame 1
+    chain = HeadingChain(PipelineParams(pose_source="planes"))
+    previous, unremoved, notes = None, [], []
+    link = {"file": "0.ply", "frames_back": 2, "heading_change_deg": -10.0, "walls": 1,
+            "translation_fixed": [{"direction": [0.0, 1.0], "offset_m": 0.3}]}
+    for k, rotation_from in enumerate(["odometry", "odometry", "map_walls"]):
+        reading, result = _frame(k, rotation_from, [link] if k == 2 else None)
+        if k == 2:
+            result = dataclasses.replace(result, rotation_deg=-10.0, translation_m=[2.0, 0.3],
+                                         pose={**result.pose, "anchor": {"frames_back": 2},
+                                               "relative_levelled": {
+                                                   "translation_m": [2.0, 0.3, 0.0]},
+                                               "translation_components": [
+                                                   {"direction": [0.0, 1.0, 0.0],
+                                                    "from": "walls"}]})
+        previous, result = chain.add(k, reading, result, previous, unremoved, notes)
+        unremoved.append((k, result))
+        previous = PreviousFrame(result, reading, np.ones(0, bool), np.ones(0, bool))
+    f2 = unremoved[2][1]
+    assert f2.pose["heading_links"][0]["used"] is False
+    assert f2.pose["heading_links"][0]["translation_fixed"][0]["used"] is False
+    assert f2.rotation_deg == pytest.approx(0.0, abs=1e-9)
+    assert f2.translation_m == pytest.approx([2.0, 0.0], abs=1e-9)
+    assert f2.pose["closure"]["turn_deg"] == pytest.approx(10.0) and len(notes) == 1
