@@ -165,11 +165,22 @@ def behind_walls(frames, params) -> Polygon | MultiPolygon:
     return shapely.union_all(strips)
 
 
+#: A hole the cut leaves with less area than this, square metres, is a floating-point artefact
+#: (two of the cut's edges meeting a pixel corner 1e-16 m apart), not a hole: it is dropped.
+ZERO_HOLE_AREA_M2 = 1e-10
+
+
+def _without_zero_holes(polygon: Polygon) -> Polygon:
+    holes = [ring for ring in polygon.interiors if Polygon(ring).area >= ZERO_HOLE_AREA_M2]
+    return polygon if len(holes) == len(polygon.interiors) else Polygon(polygon.exterior, holes)
+
+
 def _polygons(geometry) -> list[Polygon]:
+    """The non-empty polygons of a difference's result, without zero-area holes."""
     if isinstance(geometry, Polygon):
-        return [geometry] if not geometry.is_empty else []
-    return [g for g in getattr(geometry, "geoms", []) if isinstance(g, Polygon) and
-            not g.is_empty]
+        return [_without_zero_holes(geometry)] if not geometry.is_empty else []
+    return [_without_zero_holes(g) for g in getattr(geometry, "geoms", [])
+            if isinstance(g, Polygon) and not g.is_empty]
 
 
 def clip_pieces(pieces: list, region, min_piece_area_m2: float) -> list:

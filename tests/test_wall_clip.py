@@ -211,3 +211,14 @@ def test_a_mapped_wall_keeps_no_floor_beyond_it_and_the_door_stays_open(rooms_ma
     near = _in_map(box(0.0, 0.0, FACE, 3.0), first)
     assert on.floor_geometry.intersection(near).area == pytest.approx(
         off.floor_geometry.intersection(near).area, abs=1e-5)
+
+
+def test_the_cut_leaves_no_zero_area_hole():
+    # a hole of 4e-18 m² (two vertices 1e-15 m apart), as the cut of a library office map left
+    # two: dropped, while a real 1 cm² hole stays
+    sliver = [(0.5, 0.5), (0.5 + 1e-15, 0.5), (0.4932, 0.508)]
+    real = [(0.2, 0.2), (0.21, 0.2), (0.21, 0.21), (0.2, 0.21)]
+    floor = Polygon([(0, 0), (1, 0), (1, 1), (0, 1)], [sliver, real])
+    cut = clip_geometry(floor, box(0.9, 0.0, 1.0, 1.0))
+    assert isinstance(cut, Polygon) and len(cut.interiors) == 1
+    assert cut.area == pytest.approx(0.9 - 1e-4, abs=1e-12)
