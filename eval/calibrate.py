@@ -123,11 +123,11 @@ BLOB_KEYS = ("invalid_blobs_per_1000", "invalid_blob_px_mean", "mesh_border_per_
 MESH_JUMP_RATIO = 0.05
 #: The dropout's keep table (``floorbench calibrate --dropout table``, session 7): its bins'
 #: edges in incidence (degrees) and depth (metres); the table holds one keep chance per bin at
-#: the bin's centre (:class:`kinect_model.noise.GradualDropout`'s ``table_keep``). Finer where
-#: the TUM floor's dropout changes fast (70-85 deg, 3-5 m).
-TABLE_INCIDENCE_EDGES_DEG = (0.0, 50.0, 60.0, 65.0, 70.0, 72.5, 75.0, 77.5, 80.0, 82.5, 85.0,
-                             90.0)
-TABLE_RANGE_EDGES_M = (0.5, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 6.0, 8.0)
+#: the bin's centre (:class:`kinect_model.noise.GradualDropout`'s ``table_keep``). Evenly
+#: spaced, so the sensor finds a pixel's cell by arithmetic (``numpy.interp`` on uneven
+#: centres made the dropout 3.5x slower than the logistic curves' on a 640x480 frame).
+TABLE_INCIDENCE_EDGES_DEG = tuple(2.5 * k for k in range(37))
+TABLE_RANGE_EDGES_M = tuple(0.5 + 0.5 * k for k in range(16))
 #: A table cell is measured (fitted to the real frames) when the real frames hold at least
 #: this many expected-plane pixels in it (about 10 of the clumped dropout's blobs at the
 #: shipped preset's 18 px); the others keep the logistic model's chance at their centre.
@@ -801,14 +801,16 @@ def _table_centres() -> tuple[tuple, tuple]:
 
 #: The keep table's fit (:func:`fit_keep_table`): the weight of the first differences between
 #: neighbouring cells and of the pull towards the logistic curves, each per real pixel of the
-#: fit. Chosen on the TUM sample's pixels (the model's expected shares against the real
-#: ones): 1e-4 and 1e-5 put the five dropout bins of the statistics within 2.3 points and
-#: give a smooth table; 1e-3 smooths the 75-80 deg rise away (46.5 against 49.9 %), 1e-2 much
-#: more (35 %). Without them the fit is a checkerboard (0.21 beside 1.0): on a floor the pixels
-#: lie along a narrow band of the table (incidence and range rise together), so the cells off
-#: the band are barely determined.
+#: fit. Chosen on the TUM sample's pixels (the table's expected shares against the real
+#: ones, invalid at 70-75 / 75-80 / > 80 deg and 3.5-4.5 / 4.5-6 m): 1e-4 and 1e-6 give
+#: 13.8 / 49.3 / 47.3 / 39.0 / 59.2 % against the real 13.8 / 49.9 / 45.4 / 39.5 / 59.8; a
+#: prior of 1e-5 pulls the empty grazing rows towards the curves' 0 and the > 80 deg bin to
+#: 49.2 %; smoothness 1e-5 gives a rough table (steps of 0.73 between neighbours against
+#: 0.32), 1e-3 smooths the 75-80 deg rise away (46.5 %). Without them the fit is a
+#: checkerboard (0.21 beside 1.0): on a floor the pixels lie along a narrow band of the table
+#: (incidence and range rise together), so the cells off the band are barely determined.
 TABLE_SMOOTHNESS = 1e-4
-TABLE_PRIOR = 1e-5
+TABLE_PRIOR = 1e-6
 
 
 def _bilinear_design(inc: np.ndarray, z: np.ndarray, centres_i: tuple, centres_z: tuple):
@@ -903,7 +905,14 @@ def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
                      math.sqrt(prior * n) * identity(rows * columns, format="csr")]).tocsr()
     b = np.concatenate([target, np.zeros(differences.shape[0]),
                         math.sqrt(prior * n) * curves])
-    solution = lsq_linear(design, b, bounds=(0.0, 1.0), method="trf", lsmr_tol="auto")
+    # the same bounded least squares through its normal equations: ||A x - b||^2 is
+    # ||R x - R^-T A^T b||^2 plus a constant, R the Cholesky factor of A^T A (cells x
+    # cells, positive definite with the prior), so the bounded solve has one row per cell
+    # instead of one per pixel (seconds -> milliseconds)
+    normal = (design.T @ design).toarray()
+    upper = np.linalg.cholesky(normal).T
+    rhs = np.linalg.solve(upper.T, design.T @ b)
+    solution = lsq_linear(upper, rhs, bounds=(0.0, 1.0), method="bvls")
     table = np.clip(np.round(solution.x.reshape(rows, columns), 5), 0.0, 1.0)
     measured = np.asarray(counts["n"], dtype=float) >= min_pixels
     return {"table_incidence_deg": centres_i, "table_range_m": centres_z,
@@ -912,11 +921,16 @@ def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
 
 
 #: The most :func:`table_loss_factor` moves a cell's chance by (a factor either way).
-_TABLE_STEP = 1.25
+_TABLE_STEP = 2.0
+#: The fewest pixels a cell needs on both sides for :func:`table_loss_factor` (fewer than
+#: :data:`TABLE_MIN_PIXELS`: the far floor's cells beyond 80 deg hold 1000-5000 on the TUM
+#: sample and lose there what the range cut and the far noise add; the rounds' average over
+#: seeds evens out their draws).
+TABLE_FACTOR_MIN_PIXELS = 1000
 
 
 def table_loss_factor(dropout, real: dict, sim: dict, *,
-                      min_pixels: int = TABLE_MIN_PIXELS) -> np.ndarray:
+                      min_pixels: int = TABLE_FACTOR_MIN_PIXELS) -> np.ndarray:
     """Per keep-table cell, the simulated kept share over the one the table itself gives
     the real pixels: what the other losses (depth edges, including the rims of the table's
     own holes, shadows, the range cut) and the draws change.

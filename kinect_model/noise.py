@@ -1256,10 +1256,59 @@ def _bilinear_axis(values: np.ndarray, centres: tuple) -> tuple[np.ndarray, np.n
     if n == 1:
         zero = np.zeros(np.shape(values), dtype=np.int64)
         return zero, zero, np.zeros(np.shape(values))
-    position = np.interp(values, np.asarray(centres, dtype=np.float64),
-                         np.arange(n, dtype=np.float64))
+    position = _table_position(np.asarray(values, dtype=np.float64), tuple(centres))
     low = np.minimum(position.astype(np.int64), n - 2)
     return low, low + 1, position - low
+
+
+def _table_position(values: np.ndarray, centres: tuple) -> np.ndarray:
+    """The fractional index of ``values`` among the increasing ``centres`` (two or more),
+    clipped to ``[0, n - 1]``, a new float64 array: arithmetic for evenly spaced centres
+    (the calibrated tables'; several times faster), ``numpy.interp`` otherwise."""
+    n = len(centres)
+    step = _even_step(centres)
+    if step is None:
+        return np.interp(values, np.asarray(centres, dtype=np.float64),
+                         np.arange(n, dtype=np.float64))
+    position = np.array(values, dtype=np.float64)
+    position -= centres[0]
+    position *= 1.0 / step
+    return np.clip(position, 0.0, n - 1.0, out=position)
+
+
+@functools.lru_cache(maxsize=32)
+def _even_step(centres: tuple) -> float | None:
+    """The spacing of evenly spaced ``centres`` (to 1e-9 of it), else None."""
+    steps = np.diff(np.asarray(centres, dtype=np.float64))
+    if steps.size and np.allclose(steps, steps[0], rtol=1e-9, atol=0.0):
+        return float(steps[0])
+    return None
+
+
+@functools.lru_cache(maxsize=8)
+def _padded_table(table: tuple) -> tuple[np.ndarray, int]:
+    """The keep table as a flat float64 array with a single row or column repeated (so every
+    axis has two centres to lie between) and its row length; read-only."""
+    array = np.asarray(table, dtype=np.float64)
+    if array.shape[0] == 1:
+        array = np.repeat(array, 2, axis=0)
+    if array.shape[1] == 1:
+        array = np.repeat(array, 2, axis=1)
+    flat = array.reshape(-1)
+    flat.flags.writeable = False
+    return flat, array.shape[1]
+
+
+def _axis_weights(values: np.ndarray, centres: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """``(low index (intp), upper weight (float64))`` of ``values`` on an axis of the padded
+    table (:func:`_padded_table`; a single centre: index 0, weight 0)."""
+    if len(centres) == 1:
+        return np.zeros(values.shape, dtype=np.intp), np.zeros(values.shape)
+    position = _table_position(values, centres)
+    low = position.astype(np.intp)
+    np.minimum(low, len(centres) - 2, out=low)
+    position -= low
+    return low, position
 
 
 def table_keep_probability(model: "GradualDropout", incidence_deg: np.ndarray,
@@ -1270,14 +1319,21 @@ def table_keep_probability(model: "GradualDropout", incidence_deg: np.ndarray,
     beyond the outermost ones; neither the base rate nor the corners."""
     incidence_deg, z = np.broadcast_arrays(np.asarray(incidence_deg, dtype=np.float64),
                                            np.asarray(z, dtype=np.float64))
-    table = np.asarray(model.table_keep, dtype=np.float64)
-    i0, i1, ti = _bilinear_axis(incidence_deg, model.table_incidence_deg)
-    j0, j1, tj = _bilinear_axis(z, model.table_range_m)
-    flat = table.reshape(-1)
-    columns = table.shape[1]
-    low = flat[i0 * columns + j0] * (1.0 - tj) + flat[i0 * columns + j1] * tj
-    high = flat[i1 * columns + j0] * (1.0 - tj) + flat[i1 * columns + j1] * tj
-    return low * (1.0 - ti) + high * ti
+    flat, columns = _padded_table(model.table_keep)
+    row, ti = _axis_weights(incidence_deg, model.table_incidence_deg)
+    column, tj = _axis_weights(z, model.table_range_m)
+    index = row * columns
+    index += column
+    # a + (b - a) t along the range, then along the incidence
+    low = flat[index]
+    low += (flat[index + 1] - low) * tj
+    index += columns
+    high = flat[index]
+    high += (flat[index + 1] - high) * tj
+    high -= low
+    high *= ti
+    low += high
+    return low
 
 
 def image_radius2(spec: KinectSpec) -> np.ndarray:

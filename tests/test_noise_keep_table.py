@@ -156,9 +156,9 @@ def test_table_counts_bins_pixels_by_incidence_and_depth():
     n, invalid = np.array(counts["n"]), np.array(counts["invalid"])
     assert n.shape == (len(TABLE_INCIDENCE_EDGES_DEG) - 1, len(TABLE_RANGE_EDGES_M) - 1)
     assert n.sum() == 6                                   # 95 deg is outside
-    assert (n[0, 0], invalid[0, 0]) == (2, 1)             # 0-50 deg, 0.5-1.5 m
-    assert (n[4, 4], invalid[4, 4]) == (3, 2)             # 70-72.5 deg, 3-3.5 m
-    assert (n[-1, -1], invalid[-1, -1]) == (1, 0)         # 85-90 deg, 6-8 m
+    assert (n[4, 1], invalid[4, 1]) == (2, 1)             # 10-12.5 deg, 1-1.5 m
+    assert (n[28, 5], invalid[28, 5]) == (3, 2)           # 70-72.5 deg, 3-3.5 m
+    assert (n[-1, -1], invalid[-1, -1]) == (1, 0)         # 87.5-90 deg, 7.5-8 m
 
 
 def _at_centres(shares: dict, per_cell: int = 20):
@@ -218,18 +218,18 @@ def test_fit_keep_table_smooths_into_the_cells_without_pixels():
 
 def test_the_loss_factor_is_the_simulated_over_the_tables_own_kept_share():
     # real pixels at the cells' centres; the table keeps 0.5 there; the simulation kept 0.4
-    # (other losses took a fifth): 0.8, within a factor 1.25 of 1, 1 with too few pixels
+    # (other losses took a fifth): 0.8, within a factor 2 of 1, 1 with too few pixels
     samples = _at_centres({cell: 0.6 for cell in EVERY_CELL})
     real = {"invalid_table": table_counts(*samples), "_dropout_samples": samples}
     ci, cz = _centres(TABLE_INCIDENCE_EDGES_DEG), _centres(TABLE_RANGE_EDGES_M)
     model = GradualDropout(table_incidence_deg=tuple(ci), table_range_m=tuple(cz),
                            table_keep=((0.5,) * COLUMNS,) * ROWS)
     sim = {"invalid_table": _counts_with({(0, 0): (1000, 600), (1, 1): (1000, 900),
-                                          (2, 2): (1000, 350), (3, 3): (5, 0)})}
+                                          (2, 2): (1000, 0), (3, 3): (5, 0)})}
     factor = table_loss_factor(model, real, sim, min_pixels=10)
     assert factor[0, 0] == pytest.approx(0.8)
-    assert factor[1, 1] == pytest.approx(0.8)              # 0.2: capped at 1 / 1.25
-    assert factor[2, 2] == pytest.approx(1.25)             # 1.3: capped at 1.25
+    assert factor[1, 1] == pytest.approx(0.5)              # 0.2: capped at 1 / 2
+    assert factor[2, 2] == pytest.approx(2.0)              # 2.0: the cap itself
     assert factor[3, 3] == 1.0 and factor[5, 5] == 1.0     # too few pixels, none
     # the refit divides the targets by it: 0.6 / 0.8 = 0.75 (curves at 0.75, so exactly)
     table = fit_keep_table(samples, real["invalid_table"], {**FLAT, "base_probability": 0.25},
