@@ -1433,6 +1433,12 @@ def _blob_update(blob_px: float, real: dict, sim: dict) -> float:
     return float(np.clip(blob_px * np.clip(ratio, 0.5, 2.0), 0.5, 200.0))
 
 
+#: The fewest frames with a per-frame disparity plane (on both sides) from which
+#: :func:`_tilt_update` fits the tilt's correlations; with fewer only the sds move (four frames'
+#: sample correlation is anywhere within about +-0.9 of the truth).
+TILT_CORRELATION_MIN_FRAMES = 10
+
+
 def _tilt_update(tilt, real: dict, sim: dict) -> dict:
     """The per-frame tilt's spread (:func:`measure_statistics`'s ``disparity_plane_px`` of the
     real and the simulated frames), fitted in the sensor's own terms: the covariance of the
@@ -1442,7 +1448,8 @@ def _tilt_update(tilt, real: dict, sim: dict) -> dict:
     variances give the sds, the rest the correlations (session 7: on the TUM sample the
     offset and ``tilt_y`` go together at -0.74, which independent draws turned into a
     frame-to-frame height error of 0.95 cm against the real 0.58 and a worst frame of 3.8 cm
-    against 2.7). Without per-frame planes on both sides only the variances move.
+    against 2.7). With fewer than :data:`TILT_CORRELATION_MIN_FRAMES` per-frame planes on
+    either side only the variances move.
 
     The floor normal's own frame-to-frame spread is not fitted: on the TUM sample it asks for
     about twice the disparity tilt the real frames show, with height errors the real frames do
@@ -1455,7 +1462,7 @@ def _tilt_update(tilt, real: dict, sim: dict) -> dict:
     model = tilt.correlation() * np.outer(sd, sd)
     per_frame = [np.asarray(stats["disparity_plane_px"].get("per_frame") or [], float)
                  for stats in (real, sim)]
-    if all(len(rows) >= 3 for rows in per_frame):
+    if all(len(rows) >= TILT_CORRELATION_MIN_FRAMES for rows in per_frame):
         measured = [np.cov(rows.T, bias=True) for rows in per_frame]
     else:
         measured = [np.diag([stats["disparity_plane_px"][key]["sd"] ** 2 for key in keys])

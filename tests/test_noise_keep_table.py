@@ -270,7 +270,7 @@ def test_correlated_tilt_draws_have_their_correlation_and_zero_is_the_old_draw()
 
 def test_tilt_update_moves_the_covariance_by_real_less_simulated():
     rng = np.random.default_rng(0)
-    base = rng.standard_normal((200, 3))
+    base = rng.standard_normal((200, 3))          # 200 frames
     base -= base.mean(axis=0)
     # whitened: exactly identity covariance (bias=True), so the frames' covariances are known
     base = base @ np.linalg.inv(np.linalg.cholesky(np.cov(base.T, bias=True))).T
@@ -282,7 +282,10 @@ def test_tilt_update_moves_the_covariance_by_real_less_simulated():
     tilt = FrameTilt(offset_sd_px=0.2, tilt_x_sd_px=0.1, tilt_y_sd_px=0.1)
 
     def stats(rows):
-        return {"disparity_plane_px": {"per_frame": rows.tolist()}}
+        return {"disparity_plane_px": {
+            "per_frame": rows.tolist(),
+            **{key: {"sd": float(rows[:, i].std())}
+               for i, key in enumerate(("offset", "tilt_x", "tilt_y"))}}}
 
     out = _tilt_update(tilt, stats(real_rows), stats(sim_rows))
     expected = np.diag([0.04, 0.01, 0.01]) + real_cov - sim_cov
@@ -295,6 +298,9 @@ def test_tilt_update_moves_the_covariance_by_real_less_simulated():
                                                       rel=1e-9)
     assert out["tilt_x_tilt_y_corr"] == pytest.approx(expected[1, 2] / (sd[1] * sd[2]),
                                                       rel=1e-9)
+    # four frames: only the sds move (by the variances), the correlations stay
+    few = _tilt_update(tilt, stats(real_rows[:4]), stats(sim_rows[:4]))
+    assert few["offset_tilt_y_corr"] == 0.0 and few["offset_tilt_x_corr"] == 0.0
 
 
 def test_calibrating_a_table_on_a_known_models_frames_gives_its_dropout_back():
