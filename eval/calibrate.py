@@ -129,9 +129,10 @@ MESH_JUMP_RATIO = 0.05
 TABLE_INCIDENCE_EDGES_DEG = tuple(2.5 * k for k in range(37))
 TABLE_RANGE_EDGES_M = tuple(0.5 + 0.5 * k for k in range(16))
 #: A table cell is measured (fitted to the real frames) when the real frames hold at least
-#: this many expected-plane pixels in it (about 10 of the clumped dropout's blobs at the
-#: shipped preset's 18 px); the others keep the logistic model's chance at their centre.
-TABLE_MIN_PIXELS = 5000
+#: this many expected-plane pixels in it (two of the clumped dropout's 500-pixel blobs; the
+#: TUM floor's cells beyond 82.5 deg hold 1400-4900); the others lean on the logistic
+#: curves (:func:`fit_keep_table`).
+TABLE_MIN_PIXELS = 1000
 
 _OPTICAL_TO_KINECT = np.diag([1.0, -1.0, -1.0])
 _SD_BINS = tuple((0.5 * k, 0.5 * k + 0.5) for k in range(1, 12))
@@ -811,6 +812,12 @@ def _table_centres() -> tuple[tuple, tuple]:
 #: (incidence and range rise together), so the cells off the band are barely determined.
 TABLE_SMOOTHNESS = 1e-4
 TABLE_PRIOR = 1e-6
+#: The pull towards the curves in the cells the real frames did not measure (fewer than
+#: :data:`TABLE_MIN_PIXELS`): there the curves are the model. With the weak pull alone the
+#: smoothness carried the TUM floor's band into the empty cells: frontal surfaces (walls, 0-40
+#: deg) kept 0.83-0.89 of their readings against the curves' 0.96, and the floor within 1 m
+#: at 40-50 deg 0.41-0.55, which took exp2 from 5.37 to 9.46 cm.
+TABLE_EMPTY_PRIOR = 1e-2
 
 
 def _bilinear_design(inc: np.ndarray, z: np.ndarray, centres_i: tuple, centres_z: tuple):
@@ -847,6 +854,7 @@ def _difference_operator(rows: int, columns: int):
 def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
                    loss_factor: np.ndarray | None = None,
                    smoothness: float = TABLE_SMOOTHNESS, prior: float = TABLE_PRIOR,
+                   empty_prior: float = TABLE_EMPTY_PRIOR,
                    min_pixels: int = TABLE_MIN_PIXELS) -> dict:
     """The dropout's keep table fitted to the real frames' expected-plane pixels.
 
@@ -855,10 +863,10 @@ def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
     kept indicator (1 with a reading), with two penalties per pixel of the fit:
     ``smoothness`` on the first differences between neighbouring cells and ``prior`` on each
     cell's distance from the logistic curves' chance at its centre (``logistic``,
-    :func:`fit_dropout`'s fields, base rate included). Cells with fewer than ``min_pixels``
-    real pixels (``counts["n"]``) are thereby filled in from their neighbours (smoothly; the
-    curves weigh in only where no pixel is near: beyond 85 deg, a frontal plane beyond 2.5 m
-    on the TUM sample); they are reported as not *measured*.
+    :func:`fit_dropout`'s fields, base rate included): ``prior`` in the *measured* cells (at
+    least ``min_pixels`` real pixels, ``counts["n"]``), ``empty_prior`` in the others, which
+    so fall back to the curves (on the TUM sample: frontal surfaces, the floor beyond the
+    band the hand-held camera saw, beyond 85 deg), joined to the measured ones smoothly.
 
     Parameters
     ----------
@@ -872,8 +880,8 @@ def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
         Per cell, what the other losses (depth edges, shadows, the range cut) do to the
         kept share (:func:`table_loss_factor`): the pixels' targets are divided by it. 1 by
         default.
-    smoothness, prior : float, >= 0
-        :data:`TABLE_SMOOTHNESS`, :data:`TABLE_PRIOR`.
+    smoothness, prior, empty_prior : float, >= 0
+        :data:`TABLE_SMOOTHNESS`, :data:`TABLE_PRIOR`, :data:`TABLE_EMPTY_PRIOR`.
     min_pixels : int
 
     Returns
@@ -884,7 +892,7 @@ def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
         GradualDropout`, and ``measured`` ((rows, columns) bool lists).
     """
     from scipy.optimize import lsq_linear
-    from scipy.sparse import identity, vstack
+    from scipy.sparse import diags, vstack
 
     from kinect_model.noise import GradualDropout
 
@@ -899,12 +907,22 @@ def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
         factor = np.asarray(loss_factor, dtype=float).ravel()
         target = target / np.where(cells >= 0, factor[np.maximum(cells, 0)], 1.0)
     n = max(len(inc), 1)
+    measured = np.asarray(counts["n"], dtype=float) >= min_pixels
+    # the pull towards the curves: weak where the real frames measured the cell, strong
+    # where they did not (there the curves are the model, not the neighbours' values),
+    # except beyond the steepest incidence measured, where the smoothness carries the last
+    # measured row on (the curves would drop everything there, which the real frames do not
+    # do as far as they reach: 45 % lost beyond 80 deg on the TUM sample)
+    weight = np.where(measured, prior, empty_prior)
+    rows_measured = np.flatnonzero(measured.any(axis=1))
+    if rows_measured.size:
+        weight[rows_measured[-1] + 1:] = prior
+    pull = np.sqrt(weight.ravel() * n)
     differences = _difference_operator(rows, columns)
     design = vstack([_bilinear_design(inc, z, centres_i, centres_z),
                      math.sqrt(smoothness * n) * differences,
-                     math.sqrt(prior * n) * identity(rows * columns, format="csr")]).tocsr()
-    b = np.concatenate([target, np.zeros(differences.shape[0]),
-                        math.sqrt(prior * n) * curves])
+                     diags(pull, format="csr")]).tocsr()
+    b = np.concatenate([target, np.zeros(differences.shape[0]), pull * curves])
     # the same bounded least squares through its normal equations: ||A x - b||^2 is
     # ||R x - R^-T A^T b||^2 plus a constant, R the Cholesky factor of A^T A (cells x
     # cells, positive definite with the prior), so the bounded solve has one row per cell
@@ -914,7 +932,6 @@ def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
     rhs = np.linalg.solve(upper.T, design.T @ b)
     solution = lsq_linear(upper, rhs, bounds=(0.0, 1.0), method="bvls")
     table = np.clip(np.round(solution.x.reshape(rows, columns), 5), 0.0, 1.0)
-    measured = np.asarray(counts["n"], dtype=float) >= min_pixels
     return {"table_incidence_deg": centres_i, "table_range_m": centres_z,
             "table_keep": tuple(tuple(float(v) for v in row) for row in table),
             "measured": measured.tolist()}
@@ -922,11 +939,10 @@ def fit_keep_table(samples: tuple, counts: dict, logistic: dict, *,
 
 #: The most :func:`table_loss_factor` moves a cell's chance by (a factor either way).
 _TABLE_STEP = 2.0
-#: The fewest pixels a cell needs on both sides for :func:`table_loss_factor` (fewer than
-#: :data:`TABLE_MIN_PIXELS`: the far floor's cells beyond 80 deg hold 1000-5000 on the TUM
-#: sample and lose there what the range cut and the far noise add; the rounds' average over
-#: seeds evens out their draws).
-TABLE_FACTOR_MIN_PIXELS = 1000
+#: The fewest pixels a cell needs on both sides for :func:`table_loss_factor` (the far
+#: floor's cells beyond 80 deg hold 1000-5000 on the TUM sample and lose there what the range
+#: cut and the far noise add; the rounds' average over seeds evens out their draws).
+TABLE_FACTOR_MIN_PIXELS = TABLE_MIN_PIXELS
 
 
 def table_loss_factor(dropout, real: dict, sim: dict, *,

@@ -210,10 +210,17 @@ def test_fit_keep_table_smooths_into_the_cells_without_pixels():
     fit = fit_keep_table(samples, table_counts(*samples), {**FLAT, "base_probability": 0.3},
                          min_pixels=100)
     assert np.allclose(fit["table_keep"], 0.7, atol=1e-3)
-    # two measured cells of a row, 0.8 and 0.4, two apart: the cell between lies between
-    samples = _at_centres({(6, 2): 0.8, (6, 4): 0.4}, per_cell=2000)
+    # measured cells 0.8 in one row: an empty cell at a smaller incidence takes the curves'
+    # chance at its centre; the rows beyond the steepest measured one carry its value on
+    ci, cz = _centres(TABLE_INCIDENCE_EDGES_DEG), _centres(TABLE_RANGE_EDGES_M)
+    samples = _at_centres({(29, 2): 0.8, (29, 3): 0.8, (29, 4): 0.8}, per_cell=2000)
     table = np.array(fit_keep_table(samples, table_counts(*samples), LOGISTIC)["table_keep"])
-    assert table[6, 4] < table[6, 3] < table[6, 2]
+    assert table[29, 3] == pytest.approx(0.8, abs=0.01)
+    curves = ((1 - 0.05) / (1 + math.exp(-(76.0 - ci[5]) / 2.0))
+              / (1 + math.exp(-(6.0 - cz[10]) / 0.5)))
+    assert table[5, 10] == pytest.approx(curves, abs=0.01)
+    # (the smoothness, not the curves: 0.95 L((76 - 78.75) / 2) = 0.19 there)
+    assert table[31, 3] > 0.6
 
 
 def test_the_loss_factor_is_the_simulated_over_the_tables_own_kept_share():
