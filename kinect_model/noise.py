@@ -1138,7 +1138,7 @@ class GradualDropout(Dropout):
         theta = np.asarray(theta, dtype=np.float64)
         z = np.asarray(z, dtype=np.float64)
         if self.table_keep is not None:
-            keep = table_keep_probability(self, np.degrees(theta), z)
+            keep = table_keep_probability(self, theta, z, incidence_scale=180.0 / math.pi)
             return self._corner_and_base(keep, rho2)
         argument = np.subtract(math.radians(self.incidence50_deg), theta)
         argument *= 180.0 / math.pi / self.incidence_width_deg
@@ -1286,54 +1286,73 @@ def _even_step(centres: tuple) -> float | None:
 
 
 @functools.lru_cache(maxsize=8)
-def _padded_table(table: tuple) -> tuple[np.ndarray, int]:
-    """The keep table as a flat float64 array with a single row or column repeated (so every
-    axis has two centres to lie between) and its row length; read-only."""
+def _table_coefficients(table: tuple) -> tuple[np.ndarray, int]:
+    """The keep table as bilinear coefficients per cell, float32, read-only: ``(4, cells)``
+    rows ``T[i, j]``, ``T[i, j+1] - T[i, j]``, ``T[i+1, j] - T[i, j]`` and ``T[i+1, j+1] -
+    T[i+1, j] - T[i, j+1] + T[i, j]`` (a single row or column repeated first, so every axis
+    has two centres to lie between; the last row and column repeated too, never read), and
+    the row length."""
     array = np.asarray(table, dtype=np.float64)
     if array.shape[0] == 1:
         array = np.repeat(array, 2, axis=0)
     if array.shape[1] == 1:
         array = np.repeat(array, 2, axis=1)
-    flat = array.reshape(-1)
-    flat.flags.writeable = False
-    return flat, array.shape[1]
+    padded = np.pad(array, ((0, 1), (0, 1)), mode="edge")
+    t00, t01 = padded[:-1, :-1], padded[:-1, 1:]
+    t10, t11 = padded[1:, :-1], padded[1:, 1:]
+    out = np.stack([t00, t01 - t00, t10 - t00, t11 - t10 - t01 + t00]).reshape(4, -1)
+    out = out.astype(np.float32)
+    out.flags.writeable = False
+    return out, array.shape[1]
 
 
-def _axis_weights(values: np.ndarray, centres: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """``(low index (intp), upper weight (float64))`` of ``values`` on an axis of the padded
-    table (:func:`_padded_table`; a single centre: index 0, weight 0)."""
-    if len(centres) == 1:
-        return np.zeros(values.shape, dtype=np.intp), np.zeros(values.shape)
-    position = _table_position(values, centres)
+def _axis_weights(values: np.ndarray, centres: tuple, scale: float = 1.0
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``(low index (intp), upper weight (float32))`` of ``values * scale`` between the
+    increasing ``centres`` (constant beyond the outermost; a single centre: index 0, weight
+    0)."""
+    n = len(centres)
+    if n == 1:
+        return np.zeros(values.shape, dtype=np.intp), np.zeros(values.shape, dtype=np.float32)
+    step = _even_step(tuple(centres))
+    if step is None:
+        position = _table_position(values * scale, tuple(centres)).astype(np.float32)
+    else:
+        position = np.multiply(values, scale / step, dtype=np.float32)
+        position -= np.float32(centres[0] / step)
+        np.clip(position, 0.0, n - 1.0, out=position)
     low = position.astype(np.intp)
-    np.minimum(low, len(centres) - 2, out=low)
-    position -= low
+    np.minimum(low, n - 2, out=low)
+    np.subtract(position, low, out=position, casting="unsafe")
     return low, position
 
 
 def table_keep_probability(model: "GradualDropout", incidence_deg: np.ndarray,
-                           z: np.ndarray) -> np.ndarray:
+                           z: np.ndarray, *, incidence_scale: float = 1.0) -> np.ndarray:
     """The keep chance of :class:`GradualDropout`'s table at incidence angles
-    ``incidence_deg`` (degrees) and depths ``z`` (metres), broadcast, float64: bilinear
-    between the table's centres (``table_incidence_deg`` x ``table_range_m``), constant
-    beyond the outermost ones; neither the base rate nor the corners."""
+    ``incidence_deg * incidence_scale`` (degrees; ``180 / pi`` for radians) and depths ``z``
+    (metres), broadcast, float32 (to about 1e-7): bilinear between the table's centres
+    (``table_incidence_deg`` x ``table_range_m``), constant beyond the outermost ones;
+    neither the base rate nor the corners. float32 and precomputed per-cell coefficients
+    (:func:`_table_coefficients`): on a 640x480 frame about 4x faster than float64."""
     incidence_deg, z = np.broadcast_arrays(np.asarray(incidence_deg, dtype=np.float64),
                                            np.asarray(z, dtype=np.float64))
-    flat, columns = _padded_table(model.table_keep)
-    row, ti = _axis_weights(incidence_deg, model.table_incidence_deg)
+    shape = incidence_deg.shape
+    incidence_deg, z = incidence_deg.reshape(-1), z.reshape(-1)   # 0-d inputs too
+    coefficients, columns = _table_coefficients(model.table_keep)
+    row, ti = _axis_weights(incidence_deg, model.table_incidence_deg, incidence_scale)
     column, tj = _axis_weights(z, model.table_range_m)
-    index = row * columns
-    index += column
-    # a + (b - a) t along the range, then along the incidence
-    low = flat[index]
-    low += (flat[index + 1] - low) * tj
-    index += columns
-    high = flat[index]
-    high += (flat[index + 1] - high) * tj
-    high -= low
-    high *= ti
-    low += high
-    return low
+    row *= columns
+    row += column
+    # T + dT_j tj + ti (dT_i + dT_ij tj)
+    keep = coefficients[3][row]
+    keep *= tj
+    keep += coefficients[2][row]
+    keep *= ti
+    tj *= coefficients[1][row]
+    keep += tj
+    keep += coefficients[0][row]
+    return keep.reshape(shape)
 
 
 def image_radius2(spec: KinectSpec) -> np.ndarray:

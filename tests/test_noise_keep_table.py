@@ -40,7 +40,7 @@ def test_a_constant_table_is_the_base_dropout_rate():
                           edge_probability=0.0)
     theta = np.radians(np.linspace(0.0, 89.0, 50))
     z = np.linspace(0.5, 7.5, 50)
-    assert np.allclose(with_table.keep_probability(z, theta), 0.7, atol=1e-15)
+    assert np.allclose(with_table.keep_probability(z, theta), 0.7, atol=1e-7)   # float32
     depth, normals = _wall()
     a = with_table.apply(depth, 5, spec=SPEC, normals=normals)
     b = base.apply(depth, 5, spec=SPEC, normals=normals)
@@ -53,7 +53,7 @@ def test_a_one_cell_table_is_one_chance_everywhere():
                            table_keep=((0.25,),))
     theta = np.radians([0.0, 60.0, 75.0, 89.9])
     z = np.array([0.5, 3.0, 4.0, 8.0])
-    assert np.allclose(model.keep_probability(z, theta), 0.25, atol=1e-15)
+    assert np.allclose(model.keep_probability(z, theta), 0.25, atol=1e-7)
     # the logistic curves are not used with a table: the same chance with other curves
     other = GradualDropout(table_incidence_deg=(60.0,), table_range_m=(3.0,),
                            table_keep=((0.25,),), incidence50_deg=10.0, range50_m=0.1)
@@ -69,11 +69,11 @@ def test_a_one_cell_table_is_one_chance_everywhere():
 ])
 def test_the_table_is_bilinear_between_its_centres(incidence, z, expected):
     model = GradualDropout(**TWO_BY_TWO)
-    assert table_keep_probability(model, incidence, z) == pytest.approx(expected, abs=1e-12)
+    assert table_keep_probability(model, incidence, z) == pytest.approx(expected, abs=1e-6)
     # keep_probability takes radians, and the base rate multiplies
     with_base = GradualDropout(**TWO_BY_TWO, base_probability=0.1)
     assert with_base.keep_probability(z, math.radians(incidence)) == pytest.approx(
-        0.9 * expected, abs=1e-12)
+        0.9 * expected, abs=1e-6)
 
 
 def test_a_table_drops_each_cell_at_its_rate_and_keeps_the_blobs():
