@@ -203,7 +203,9 @@ def add_parser(sub) -> None:
                     "depth frames and fit the full noise model to them; write a TOML noise "
                     "preset (the shipped kinect-v1-real was made with: floorbench calibrate "
                     "../shared/realdata/tum_fr3_cabinet --out "
-                    "kinect_model/presets/kinect-v1-real.toml --iterations 6 --dropout table).")
+                    "kinect_model/presets/kinect-v1-real.toml --iterations 6; --dropout table "
+                    "fits a keep chance per incidence x range cell instead, which matched the "
+                    "TUM sample no better and the held-out sequences worse).")
     add_common_real_options(p)
     p.add_argument("--out", required=True,
                    help="the preset file to write (.toml; replaces only an earlier preset of "
