@@ -200,12 +200,14 @@ def write_report(out_dir: str | Path, title: str, sections: list[Section]) -> tu
 
 
 def _setup_paragraph(experiment, run, n_seeds: int) -> str:
+    from kinect_model.noise import noise_label
+
     manifest, params = run.manifest, run.result.params
     sensor = manifest["sensor"]
     noise = manifest["noise"]
     return (f"Scene `{manifest['scene']['name']}`, {len(manifest['frames'])} frames at "
             f"{sensor.get('width', '?')}x{sensor.get('height', '?')}, depth noise "
-            f"`{noise.get('name')}`, {n_seeds} seed(s) from {run.seed}. Experiment settings: "
+            f"`{noise_label(noise)}`, {n_seeds} seed(s) from {run.seed}. Experiment settings: "
             f"{params.decimation.target_faces} faces, RANSAC "
             f"{100 * params.ransac.distance_threshold_m:g} cm / "
             f"{100 * params.ransac.min_consensus_fraction:g} %, normal threshold "

@@ -60,7 +60,7 @@ __all__ = ["NoiseModel", "NoNoise", "GaussianNoise", "AxialNoise", "LateralNoise
            "RegistrationBorder", "correlated_field", "fixed_pattern_px", "image_radius2",
            "incidence_angle", "axial_sigma", "lateral_sigma_px", "quantisation_step",
            "noise_from_name", "noise_from_dict", "NOISE_MODELS", "NOISE_PRESETS",
-           "noise_preset_path", "noise_to_toml", "noise_from_toml"]
+           "noise_preset_path", "noise_to_toml", "noise_from_toml", "noise_label"]
 
 _HALF_PI = math.pi / 2.0
 #: Keeps ``pi/2 - theta`` away from 0 at exactly grazing incidence (radians).
@@ -1835,6 +1835,23 @@ def noise_from_dict(data: dict) -> NoiseModel:
 
 #: Noise presets shipped as TOML files: name -> file in ``kinect_model/presets``.
 NOISE_PRESETS: dict[str, str] = {"kinect-v1-real": "kinect-v1-real.toml"}
+
+
+def noise_label(noise: dict) -> str:
+    """How a report names a capture's noise model (its ``capture.json`` ``"noise"``).
+
+    A model equal to a shipped preset's (:data:`NOISE_PRESETS`) is named by the preset
+    (``kinect-v1-real``: its ``to_dict`` says only ``kinect``, the model class); a ``kinect``
+    model with parts of its own (a preset file, issue 18's parts) says so; any other model is
+    its ``name``.
+    """
+    for preset in NOISE_PRESETS:
+        if noise_from_toml(noise_preset_path(preset)).to_dict() == noise:
+            return preset
+    name = str(noise.get("name"))
+    if name == "kinect" and noise_from_name("kinect").to_dict() != noise:
+        return "kinect with parts of its own (a preset file)"
+    return name
 
 
 def noise_preset_path(name: str):

@@ -5,6 +5,7 @@ quantisation deducted once, TOML presets, square pixels and hand-held poses."""
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 
 import numpy as np
@@ -354,3 +355,16 @@ def test_a_preset_file_of_ones_own_is_a_noise_name(tmp_path):
         noise_from_name(str(path), shadow=None)
     with pytest.raises(ValueError, match="missing.toml"):
         noise_from_name(str(tmp_path / "missing.toml"))
+
+
+def test_reports_name_the_shipped_preset_not_its_model_class():
+    # kinect-v1-real's to_dict() says only "kinect" (the class): reports must not call it that
+    from kinect_model.noise import noise_label
+
+    real = noise_from_name("kinect-v1-real").to_dict()
+    assert real["name"] == "kinect"
+    assert noise_label(json.loads(json.dumps(real))) == "kinect-v1-real"   # as capture.json
+    assert noise_label(noise_from_name("kinect").to_dict()) == "kinect"
+    own = noise_from_name("kinect", quantisation=None).to_dict()
+    assert noise_label(own) == "kinect with parts of its own (a preset file)"
+    assert noise_label(noise_from_name("none").to_dict()) == "none"

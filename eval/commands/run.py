@@ -253,9 +253,11 @@ def _run_table8(out: Path, args) -> None:
                                     for grid in grids],
         "trends_pixel_contour_phase_mean": [table8_trends(grid, "contour_error_phase_mean_cm")
                                             for grid in grids]})
+    from kinect_model.noise import noise_label
+
     sensor = spec.to_dict()
     setup = (f"Experiment 2's capture ({sensor.get('width')}x{sensor.get('height')}, noise "
-             f"`{noise.to_dict().get('name')}`, seeds {seeds}) decimated once per face count and "
+             f"`{noise_label(noise.to_dict())}`, seeds {seeds}) decimated once per face count and "
              f"mapped at every pixel size; other settings as experiment 2 (rotation from "
              f"`{rotation}`). Errors: mean ± spread over the seeds.")
     if not args.no_report:
