@@ -1258,7 +1258,7 @@ def calibrate_noise(frames: RealFrames, *, iterations: int = 5, seed: int = 0,
     sim : dict
         The statistics of the calibrated model on the frames' planes.
     """
-    from kinect_model.noise import FixedPattern, GradualDropout, RegistrationBorder
+    from kinect_model.noise import GradualDropout, RegistrationBorder
 
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")

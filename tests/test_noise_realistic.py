@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from kinect_model.noise import (NOISE_PRESETS, AxialNoise, CorrelatedAxialNoise,
+from kinect_model.noise import (NOISE_PRESETS, CorrelatedAxialNoise,
                                 EdgeLateralNoise, FixedPattern, GradualDropout, KinectNoise,
                                 LateralNoise, RegistrationBorder, correlated_field,
                                 noise_from_dict, noise_from_name, noise_from_toml,

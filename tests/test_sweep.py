@@ -7,7 +7,6 @@ import pytest
 from eval.cli import main
 from eval.sweep import (ResultsLog, SweepError, canonical_cell, cell_hash, execute, load_sweep,
                         run_cell, sweep_from_dict)
-from kinect_model.errors import FloorbenchError
 
 #: A cell that runs in about half a second: the corner's 3 frames at 80x60.
 TINY = {"scene": "corner", "sensor": {"resolution": "80x60", "min_range_m": 0.35,
