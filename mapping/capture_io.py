@@ -22,8 +22,9 @@ from kinect_model.atomic import json_loads_bounded
 from kinect_model.errors import CaptureError
 
 __all__ = ["MANIFEST_NAME", "SUPPORTED_SCHEMA_VERSIONS", "CAPTURE_KINDS", "FrameInput",
-           "read_capture", "read_manifest", "validate_manifest", "points_beyond_range",
-           "drop_points_beyond_range", "RANGE_TOLERANCE", "ROLL_LIMIT_DEG", "unroll_rotation"]
+           "read_capture", "capture_frames", "read_manifest", "validate_manifest",
+           "points_beyond_range", "drop_points_beyond_range", "RANGE_TOLERANCE",
+           "ROLL_LIMIT_DEG", "unroll_rotation"]
 
 #: ``kind`` of a capture as floorbench writes it: rendered by ``sim`` or imported from a real
 #: sensor (other tools may name their own; scoring needs ``"simulated"``).
@@ -274,11 +275,16 @@ def read_capture(capture_dir: str | Path) -> list[FrameInput]:
         frames[3].odometry.rotation_deg missing``), a frame path that is absolute or escapes the
         folder, or a frame file that does not exist or is not a regular file.
     """
+    return capture_frames(capture_dir, read_manifest(capture_dir))
+
+
+def capture_frames(capture_dir: str | Path, manifest: dict) -> list[FrameInput]:
+    """:func:`read_capture` for a manifest already read (:func:`read_manifest`), so a caller
+    that needs more of ``capture.json`` than the frames reads it once."""
     folder = Path(capture_dir)
-    data = read_manifest(folder)
     root = folder.resolve()
     return [_read_frame(entry, f"{MANIFEST_NAME}: frames[{k}]", folder, root)
-            for k, entry in enumerate(data["frames"])]
+            for k, entry in enumerate(manifest["frames"])]
 
 
 def _read_frame(entry: object, where: str, folder: Path, root: Path) -> FrameInput:

@@ -23,7 +23,7 @@ import shapely
 
 from kinect_model.errors import NoFloorFound
 from kinect_model.ply import read_ply
-from mapping.capture_io import FrameInput, read_capture, read_manifest
+from mapping.capture_io import FrameInput, capture_frames, read_manifest
 from mapping.contour import (
     contour_polygon,
     floor_geometry,
@@ -386,14 +386,15 @@ def map_capture(capture_dir: str | Path, params: PipelineParams = PipelineParams
         from mapping.fast import map_capture_fast
 
         return map_capture_fast(capture_dir, params, progress)
-    frames_in = read_capture(capture_dir)
+    manifest = read_manifest(capture_dir)
+    frames_in = capture_frames(capture_dir, manifest)
     results: list[FrameResult | None] = []
     warnings: list[str] = []
     notes: list[str] = []
     previous: PreviousFrame | None = None
     used_at: list[int] = []              # per used frame, its place in results
     unremoved: list[tuple[int, FrameResult]] = []  # per used frame, before 2.8
-    chain = (HeadingChain(params, read_manifest(capture_dir).get("odometry_noise"))
+    chain = (HeadingChain(params, manifest.get("odometry_noise"))
              if _solves_chain(params) else None)
     for index, frame in enumerate(frames_in):
         rng = np.random.default_rng([params.seed, index])
